@@ -55,6 +55,11 @@ def ee(swarm: str) -> str:
     return f"{root(swarm)}/pose/ee"
 
 
+def state(swarm: str) -> str:
+    """The simulator's whole tick in one sample (every encoder, the end effector, the goal): the agents' fast feed."""
+    return f"{root(swarm)}/state"
+
+
 def base_pose(swarm: str) -> str:
     return f"{root(swarm)}/pose/base"
 

@@ -10,6 +10,7 @@ publish what a receiver would reject. Units: radians, metres, seconds.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import threading
@@ -23,6 +24,7 @@ VERSION = 1
 MAX_PAYLOAD = 64 * 1024  # bytes; larger payloads are rejected before unpacking
 MAX_STR = 256  # characters, for every string including map keys
 MAX_DEPTH = 8  # nesting of free-form maps (Request.args, Reply.data)
+MAX_JOINTS = 64  # joint values in one State
 FAULT_KINDS = ("none", "locked", "noisy", "encoder")
 ROLES = ("agent", "simulator", "supervisor")
 
@@ -48,8 +50,13 @@ def _fail(where: str, what: str, value: Any) -> MessageError:
     return MessageError(f"{where}: expected {what}, got {type(value).__name__}")
 
 
+_INT64 = (-(2**63), 2**63)
+
+
 def real(value: Any, where: str) -> float:
     """A finite number; ints are accepted, bools are not."""
+    if type(value) is float and math.isfinite(value):  # the common case, first: this runs on every hot message
+        return value
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _fail(where, "a number", value)
     try:
@@ -63,6 +70,8 @@ def real(value: Any, where: str) -> float:
 
 def integer(value: Any, where: str) -> int:
     """An int in the msgpack range; bools are not ints here."""
+    if type(value) is int and _INT64[0] <= value < _INT64[1]:  # the common case, first
+        return value
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise _fail(where, "an int", value)
     out = int(value)
@@ -108,6 +117,14 @@ def choice(*options: str) -> Check:
     return run
 
 
+def _numbers(value: list | tuple, where: str) -> tuple[float, ...]:
+    # Fast path: all floats with a finite sum are all finite (NaN or inf anywhere makes the sum NaN or inf);
+    # anything else (ints, an overflowing sum, garbage) takes the element-wise check and its reason.
+    if all(type(x) is float for x in value) and math.isfinite(sum(value)):
+        return tuple(value)
+    return tuple(real(x, f"{where}[{i}]") for i, x in enumerate(value))
+
+
 def vector(*lengths: int) -> Check:
     """A list or tuple of finite numbers whose length is one of ``lengths``; normalised to a tuple of floats."""
 
@@ -117,7 +134,20 @@ def vector(*lengths: int) -> Check:
         if len(value) not in lengths:
             allowed = " or ".join(map(str, lengths))
             raise MessageError(f"{where}: expected {allowed} numbers, got {len(value)}")
-        return tuple(real(x, f"{where}[{i}]") for i, x in enumerate(value))
+        return _numbers(value, where)
+
+    return run
+
+
+def floats(most: int) -> Check:
+    """A list or tuple of 1 to ``most`` finite numbers; normalised to a tuple of floats."""
+
+    def run(value: Any, where: str) -> tuple[float, ...]:
+        if not isinstance(value, list | tuple):
+            raise _fail(where, "a list of numbers", value)
+        if not 1 <= len(value) <= most:
+            raise MessageError(f"{where}: expected 1 to {most} numbers, got {len(value)}")
+        return _numbers(value, where)
 
     return run
 
@@ -175,10 +205,19 @@ class Message:
     """Base of all bus messages: validates and normalises every field on construction."""
 
     def __post_init__(self) -> None:
-        name = type(self).__name__
-        for f in fields(self):  # type: ignore[arg-type]
-            value = f.metadata["check"](getattr(self, f.name), f"{name}.{f.name}")
-            object.__setattr__(self, f.name, value)
+        for name, check, where in _checks(type(self)):
+            object.__setattr__(self, name, check(getattr(self, name), where))
+
+
+@functools.cache
+def _checks(cls: type) -> tuple[tuple[str, Check, str], ...]:
+    """Each field's name, check and error prefix, computed once per class (``fields`` is slow per message)."""
+    return tuple((f.name, f.metadata["check"], f"{cls.__name__}.{f.name}") for f in fields(cls))
+
+
+@functools.cache
+def _required(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING)
 
 
 @dataclass(frozen=True)
@@ -199,6 +238,20 @@ class EePose(Message):
     tick: int = spec(integer)
     t: float = spec(real)
     g: int = spec(nonneg(integer), default=0)  # the simulator's goal sequence number in effect at this tick
+
+
+@dataclass(frozen=True)
+class State(Message):
+    """One whole tick in one sample, published by the simulator beside ``blackboard/*`` and ``pose/ee``:
+    an agent then decodes one message per tick instead of one per joint, and needs no goal query."""
+
+    tick: int = spec(integer)
+    t: float = spec(real)
+    q: tuple[float, ...] = spec(floats(MAX_JOINTS))  # every joint as its blackboard reads it (encoder faults too)
+    ee: tuple[float, ...] = spec(vector(2, 3))  # as on pose/ee
+    g: int = spec(nonneg(integer), default=0)  # the goal sequence number in effect at this tick ...
+    goal: tuple[float, ...] = spec(vector(0, 2, 3), default=())  # ... that goal (empty before the first) ...
+    since: int = spec(nonneg(integer), default=0)  # ... and the tick from which it holds (as the goal queryable says)
 
 
 @dataclass(frozen=True)
@@ -274,7 +327,7 @@ class Reply(Message):
 
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (
-    Blackboard, EePose, BasePose, Goal, Command, BaseCommand, Fault, Status, Request, Reply,
+    Blackboard, EePose, State, BasePose, Goal, Command, BaseCommand, Fault, Status, Request, Reply,
 )  # fmt: skip
 
 M = TypeVar("M", bound=Message)
@@ -287,7 +340,9 @@ def encode(msg: Message) -> bytes:
     """Pack a message as a msgpack map with the schema version; raises MessageError if it would be too big."""
     if not isinstance(msg, Message):
         raise MessageError(f"cannot encode {type(msg).__name__}: not a bus message")
-    payload = {"v": VERSION, **{f.name: getattr(msg, f.name) for f in fields(msg)}}  # type: ignore[arg-type]
+    payload = {"v": VERSION}
+    for name, _, _ in _checks(type(msg)):
+        payload[name] = getattr(msg, name)
     data = msgpack.packb(payload, use_bin_type=True)
     if len(data) > MAX_PAYLOAD:
         raise MessageError(f"{type(msg).__name__}: encoded size {len(data)} exceeds {MAX_PAYLOAD} bytes")
@@ -312,12 +367,10 @@ def decode(cls: type[M], data: bytes | bytearray | memoryview) -> M:
     version = obj["v"]
     if type(version) is not int or version != VERSION:
         raise MessageError(f"{name}: unknown schema version {version!r:.40}")
-    kwargs = {}
-    for f in fields(cls):  # type: ignore[arg-type]
-        if f.name in obj:
-            kwargs[f.name] = obj[f.name]
-        elif f.default is MISSING and f.default_factory is MISSING:
-            raise MessageError(f"{name}: missing field {f.name!r}")
+    for key in _required(cls):
+        if key not in obj:
+            raise MessageError(f"{name}: missing field {key!r}")
+    kwargs = {key: obj[key] for key, _, _ in _checks(cls) if key in obj}
     try:
         return cls(**kwargs)
     except MessageError:

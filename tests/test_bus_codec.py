@@ -22,6 +22,7 @@ from arph.bus.messages import (
     MessageError,
     Reply,
     Request,
+    State,
     Status,
     decode,
     decode_or_drop,
@@ -32,6 +33,8 @@ SAMPLES = [
     Blackboard(q=0.5, tick=3, t=0.03),
     EePose(p=(0.1, 0.2), tick=1, t=0.01),
     EePose(p=(0.1, 0.2, 0.3), tick=1, t=0.01),
+    State(tick=4, t=0.04, q=(0.1, -0.2, 0.3, 0.0, 1.5), ee=(0.5, 0.3), g=2, goal=(0.4, 0.5), since=1),
+    State(tick=0, t=0.0, q=(0.0,), ee=(0.1, 0.2, 0.3)),
     BasePose(p=(1.0, -2.0, math.pi), tick=7, t=0.7),
     Goal(p=(0.4, 0.5)),
     Goal(p=(0.4, 0.5, 0.6)),
@@ -101,6 +104,12 @@ def test_normalisation():
     assert type(decode(Blackboard, msgpack.packb({"v": 1, "q": 1, "tick": 0, "t": 0})).q) is float
 
 
+def test_vector_fast_path_keeps_the_checks_verdict():
+    """Finite floats whose sum overflows are still accepted; ints are normalised to floats."""
+    s = decode(State, msgpack.packb({"v": 1, "tick": 0, "t": 0.0, "q": [1e308, 1e308, 1], "ee": [0, 0.5]}))
+    assert s.q == (1e308, 1e308, 1.0) and all(type(x) is float for x in s.q + s.ee)
+
+
 def test_extra_keys_ignored():
     data = msgpack.packb({"v": 1, "p": [0, 0], "future": {"x": float("nan")}, "more": [1, 2]})
     assert decode(Goal, data) == Goal(p=(0.0, 0.0))
@@ -141,6 +150,15 @@ def test_extra_keys_ignored():
         (Reply, {"ok": 1}, "bool"),
         (Reply, {"data": []}, "map"),
         (Request, {"args": {"a": [[[[[[[[[[1]]]]]]]]]]}}, "nested deeper"),
+        (State, {"q": []}, "1 to 64"),
+        (State, {"q": [0.0] * 65}, "1 to 64"),
+        (State, {"q": [0.1, float("nan")]}, "finite"),
+        (State, {"q": [1e308, 1e308, float("inf")]}, "finite"),
+        (State, {"q": [0.1, True]}, "number"),
+        (State, {"ee": [1.0]}, "2 or 3"),
+        (State, {"goal": [1.0]}, "0 or 2 or 3"),
+        (State, {"since": -1}, ">= 0"),
+        (State, {"q": _DELETE}, "missing field 'q'"),
     ],
 )
 def test_rejects(cls, overrides, reason):

@@ -9,6 +9,7 @@ def test_concrete_keys():
     assert keys.root("s1") == "arph/s1"
     assert keys.blackboard("s1", "joint2") == "arph/s1/blackboard/joint2"
     assert keys.ee("s1") == "arph/s1/pose/ee"
+    assert keys.state("s1") == "arph/s1/state"
     assert keys.base_pose("s1") == "arph/s1/pose/base"
     assert keys.goal("s1") == "arph/s1/goal"
     assert keys.cmd("s1", "joint3") == "arph/s1/cmd/joint3"
@@ -57,7 +58,7 @@ def test_check_name_rejects(name):
         keys.check_name(name)
 
 
-@pytest.mark.parametrize("fn", [keys.root, keys.goal, keys.ee])
+@pytest.mark.parametrize("fn", [keys.root, keys.goal, keys.ee, keys.state])
 def test_bad_swarm_rejected(fn):
     with pytest.raises(ValueError):
         fn("a/b")

@@ -145,6 +145,7 @@ def _sample(cls):
     return {
         "Blackboard": lambda: Blackboard(q=0.1, tick=3, t=1.0, g=1),
         "EePose": lambda: cls(p=(0.1, 0.2), tick=3, t=1.0, g=1),
+        "State": lambda: cls(tick=3, t=1.0, q=(0.1, -0.2, 0.3), ee=(0.1, 0.2), g=1, goal=(0.4, 0.5), since=2),
         "BasePose": lambda: cls(p=(0.1, 0.2, 0.3), tick=3, t=1.0),
         "Goal": lambda: cls(p=(0.1, 0.2), seq=1, since=2),
         "Command": lambda: Command(dq=0.01, tick=3),
