@@ -1,8 +1,10 @@
 """The simulator process: applies the agents' commands each tick and publishes what sensors see.
 
-Per tick k it publishes every joint's encoder reading on ``blackboard/<joint>`` and the
-end effector on ``pose/ee`` (both stamped with k and the goal sequence in effect), then
-gathers the commands ``cmd/<joint>`` that answer tick k and advances the joints.
+Per tick k it publishes the whole tick on ``state`` (every encoder reading, the end
+effector, the goal in effect: the agents' one sample per tick), then every joint's encoder
+reading on ``blackboard/<joint>`` and the end effector on ``pose/ee`` (all stamped with k
+and the goal sequence in effect), then gathers the commands ``cmd/<joint>`` that answer
+tick k and advances the joints.
 
 Clocks: ``--rate HZ`` (real time: the latest unconsumed command wins, a missing one is
 no motion) or ``--lockstep`` (tick k+1 starts once every live agent has answered k, or
@@ -27,7 +29,7 @@ import numpy as np
 import zenoh
 
 from arph.bus import access, keys
-from arph.bus.messages import Blackboard, Command, EePose, Fault, Goal, encode
+from arph.bus.messages import Blackboard, Command, EePose, Fault, Goal, State, encode
 from arph.bus.node import Node
 from arph.sim.arm import load_arm
 from arph.sim.world import World
@@ -41,13 +43,18 @@ class Inbox:
     def __init__(self, n: int):
         self.lock = threading.Condition()
         self.commands: list[Command | None] = [None] * n
-        self.answered_at = np.full(n, -1)  # last tick each joint answered
+        self.answered_at = [-1] * n  # last tick each joint answered
+        self._awaited: set[int] = set()  # wait_for: the joints that have not answered yet ...
+        self._tick = 0  # ... the tick they are to answer
 
     def put(self, j: int, cmd: Command) -> None:
         with self.lock:
             self.commands[j] = cmd
             self.answered_at[j] = max(self.answered_at[j], cmd.tick)
-            self.lock.notify_all()
+            if j in self._awaited and cmd.tick >= self._tick:
+                self._awaited.discard(j)
+                if not self._awaited:  # wake the tick loop once, when the last one is in
+                    self.lock.notify_all()
 
     def take(self, tick: int, oldest: int) -> np.ndarray:
         """Steps of the commands answering ticks in [oldest, tick]; each is consumed."""
@@ -62,12 +69,12 @@ class Inbox:
     def wait_for(self, joints: set[int], tick: int, deadline: float) -> set[int]:
         """Block until every joint in ``joints`` answered ``tick`` or the deadline passed; the late ones."""
         with self.lock:
-            while True:
-                late = {j for j in joints if self.answered_at[j] < tick}
-                left = deadline - time.monotonic()
-                if not late or left <= 0:
-                    return late
+            self._tick = tick
+            self._awaited = {j for j in joints if self.answered_at[j] < tick}
+            while self._awaited and (left := deadline - time.monotonic()) > 0:
                 self.lock.wait(left)
+            late, self._awaited = self._awaited, set()
+            return late
 
 
 def run(args: argparse.Namespace) -> None:
@@ -118,6 +125,7 @@ def run(args: argparse.Namespace) -> None:
         node.subscribe(keys.goal(s), Goal, on_goal)
         node.declare(node.session.liveliness().declare_subscriber(keys.alive(s), on_alive, history=True))
         node.declare(node.session.declare_queryable(keys.goal(s), on_goal_query))
+        state = node.publisher(keys.state(s))
         board = [node.publisher(keys.blackboard(s, j)) for j in arm.joints]
         pose = node.publisher(keys.ee(s))
 
@@ -130,11 +138,14 @@ def run(args: argparse.Namespace) -> None:
                     world.set_goal(pending_goal.pop())
                     pending_goal.clear()
                 k, g = world.tick, world.goal_seq
-                enc, ee = world.encoders(), world.ee()
+                enc, ee = world.encoders().tolist(), world.ee().tolist()
+                goal = () if world.goal is None else tuple(world.goal.tolist())
+                since = world.goal_since
             now = time.time()
+            state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since))  # first: the agents wait on it
             for j in range(arm.n):
-                board[j](Blackboard(q=float(enc[j]), tick=k, t=now, g=g))
-            pose(EePose(p=ee.tolist(), tick=k, t=now, g=g))
+                board[j](Blackboard(q=enc[j], tick=k, t=now, g=g))
+            pose(EePose(p=ee, tick=k, t=now, g=g))
 
             if args.lockstep:
                 # Live: a liveliness token, or an answer to the previous tick (so an agent whose

@@ -45,6 +45,7 @@ class World:
         self.goal_since = 0
         self.tick = 0
         self._rng = np.random.default_rng(seed)
+        self._faulted()
 
     def set_fault(self, joint: int, kind: str, q: float | None = None, amp: float = 0.0) -> None:
         """Inject (or with ``none`` repair) a fault; a lock without an angle holds where it is."""
@@ -57,6 +58,19 @@ class World:
         else:
             q = None
         self.faults[joint] = JointFault(kind, q, amp if kind == "noisy" else 0.0)
+        self._faulted()
+
+    def _faulted(self) -> None:
+        """The fault table as the arrays a tick needs, rebuilt only when a fault changes (not every tick)."""
+        f = self.faults
+        locked = np.array([x.kind == "locked" for x in f])
+        self._locked = locked if locked.any() else None
+        self._locked_at = np.array([x.q if x.kind == "locked" else 0.0 for x in f])
+        amp = np.array([x.amp for x in f])
+        self._amp = amp if amp.any() else None
+        dead = np.array([x.kind == "encoder" for x in f])
+        self._dead = dead if dead.any() else None
+        self._reading = np.array([x.q if x.kind == "encoder" else 0.0 for x in f])
 
     def set_goal(self, p: np.ndarray) -> None:
         """Adopt a goal from the next tick on; every goal gets a new sequence number."""
@@ -65,16 +79,13 @@ class World:
         self.goal_since = self.tick
 
     def step(self, dq: np.ndarray) -> None:
-        locked = np.array([f.kind == "locked" for f in self.faults])
-        at = np.array([f.q if f.kind == "locked" else 0.0 for f in self.faults])
-        amp = np.array([f.amp for f in self.faults])
-        noise = self._rng.uniform(-1, 1, self.arm.n) * amp if amp.any() else None
-        self.q = advance(self.arm, self.q, dq, self.dt, locked, at, noise)
+        noise = None if self._amp is None else self._rng.uniform(-1, 1, self.arm.n) * self._amp
+        self.q = advance(self.arm, self.q, dq, self.dt, self._locked, self._locked_at, noise)
         self.tick += 1
 
     def encoders(self) -> np.ndarray:
-        """What the blackboard reports: the true angle, except where the encoder is dead."""
-        return np.array([f.q if f.kind == "encoder" else q for q, f in zip(self.q, self.faults, strict=True)])
+        """What the blackboard reports: the true angle, except where the encoder is dead (a new array)."""
+        return self.q.copy() if self._dead is None else np.where(self._dead, self._reading, self.q)
 
     def ee(self) -> np.ndarray:
         return self.arm.fk(self.q)

@@ -1,0 +1,136 @@
+"""MSMA's model-mode joint agent for one episode, in plain Python floats: the agent process's fast path.
+
+``ModelJointAgent`` (``agents/msma.py``) is written once for a batch of B episodes in numpy.  Inside
+an agent process B = 1, and numpy's cost per call on 1-element arrays is most of a tick (~140 µs for
+some 60 calls).  This is the same rule, line for line, on floats.  It stays bit-identical to the batch
+path because every operation is one IEEE operation in the same order, and the forward model is the
+arm's own ``fk`` on a (1, n) array, exactly as the batch path calls it (a hand-written fk would not sum
+in the order the BLAS does).  ``tests/test_scalar_agent.py`` checks the two against each other on
+random episodes, so a change to the rule in ``msma.py`` that is not made here too fails there.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from arph.agents import chance
+from arph.agents.msma import ModelJointAgent
+
+INF, NAN = math.inf, math.nan
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0 else -1.0 if x < 0 else 0.0
+
+
+class ScalarModelAgent:
+    """The state and rule of a ``ModelJointAgent`` for a batch of one, as floats."""
+
+    def __init__(self, agent: ModelJointAgent):
+        if type(agent) is not ModelJointAgent or agent.body is not None:
+            raise TypeError("the scalar path covers the fixed-base model-mode agent only")
+        self.fk = agent.arm.fk
+        self.joint = agent.joint
+        self.params = agent.params
+        self.max_step = agent.max_step
+        self.lo = float(agent.arm.lower[agent.joint])
+        self.hi = float(agent.arm.upper[agent.joint])
+        self.reset()
+
+    @classmethod
+    def covers(cls, agent: object) -> bool:
+        return type(agent) is ModelJointAgent and agent.body is None
+
+    def reset(self) -> None:
+        """A new episode (ModelJointAgent.reset(1))."""
+        self.step = self.params.step0 * self.max_step
+        self.last = 0.0
+        self.velocity = 0.0
+        self.mark = INF
+        self.idle = 0
+        self.explored = 0
+        self.target = NAN
+        self.best = INF
+        self.best_q = 0.0
+        self.seen: tuple[float, ...] | None = None
+
+    def _distance(self, row: np.ndarray, goal: Sequence[float]) -> float:
+        # np.linalg.norm(ee - goal, axis=-1) for one row: the squares summed in order, then the root
+        total = 0.0
+        for e, g in zip(self.fk(row)[0].tolist(), goal, strict=True):
+            total += (e - g) * (e - g)
+        return math.sqrt(total)
+
+    def _trial(self, row: np.ndarray, goal: Sequence[float], value: float) -> float:
+        """The distance with my joint at ``value`` and the others held."""
+        trial = row.copy()
+        trial[0, self.joint] = value
+        return self._distance(trial, goal)
+
+    def act(self, goal: Sequence[float], episode: int, tick: int, q: Sequence[float]) -> float:
+        """My joint's step for this tick; ``tick`` counts from the episode's start, as ``Observation.tick``."""
+        p, j, ms, lo, hi = self.params, self.joint, self.max_step, self.lo, self.hi
+        row = np.array([q], dtype=float)
+        qj = float(row[0, j])
+        d0 = self._distance(row, goal)
+        if d0 < self.best:
+            self.best_q = qj
+        self.best = min(self.best, d0)
+
+        goal = tuple(goal)
+        moved = self.seen is not None and goal != self.seen
+        self.seen = goal
+        center = _clip(qj + (self.velocity if moved else 0.0), lo, hi)
+        d_center = self._trial(row, goal, center) if moved else d0
+        step = self.step
+        up, down = min(center + step, hi), max(center - step, lo)
+        d_plus = self._trial(row, goal, up)
+        d_minus = self._trial(row, goal, down)
+        side = up if d_plus <= d_minus else down
+        better = min(d_plus, d_minus) < d_center
+        curve = d_plus - 2 * d_center + d_minus
+        vertex = _clip(0.5 * step * (d_minus - d_plus) / (curve if curve > 0 else INF), -step, step)
+        inside = _clip(center + p.settle * vertex, lo, hi)
+        move = _clip((side if better else inside) - qj, -ms, ms)
+        direction = _sign(move) if better else 0.0
+        kept = better and direction == self.last
+        self.step = _clip(step * p.grow if kept else step * p.shrink, p.min_step, ms)
+        self.last = direction
+
+        # the stuck watch (_Agent._watch)
+        if d0 < self.mark * p.progress or moved:
+            self.mark, self.idle = d0, 0
+        else:
+            self.idle += 1
+        collapsed = self.step < p.collapse * ms
+        stuck = (
+            self.idle > p.patience
+            and (collapsed or self.idle > p.patience * p.crawl)
+            and d0 > p.hold_m
+            and self.explored < p.max_explorations
+        )
+        if stuck and math.isnan(self.target):
+            draw = float(chance.uniform(p.seed, j, np.array([episode]), np.array([tick]), 0)[0])
+            self.target = lo + (hi - lo) * draw
+            self.explored += 1
+        exploring = not math.isnan(self.target)
+        if exploring:
+            move = _clip(self.target - qj, -ms, ms)
+            self.idle = 0
+            if abs(self.target - qj) <= ms:  # arrived
+                self.target, self.mark, self.step = NAN, INF, p.step0 * ms
+
+        spent = self.explored >= p.max_explorations and not exploring and self.idle > p.patience and d0 > self.best
+        if spent:
+            move = _clip(self.best_q - qj, -ms, ms)
+        if d0 <= p.hold_m and not moved:
+            move = 0.0
+        self.velocity = move
+        return move

@@ -1,0 +1,103 @@
+"""The agent process's scalar fast path is the batch rule, bit for bit.
+
+Closed-loop episodes (each team's moves drive its own arm) from random starts and goals, with locked
+joints and short patience so that the stuck watch, exploration, the spent budget and the hold all
+happen, and with moving goals (tracking); every tick each agent's step must be *equal* to the batch
+agent's at B = 1, not close: the lockstep swarm must give the batch harness's ticks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from arph.agents.msma import ModelJointAgent, MsmaParams, agent_for
+from arph.agents.policy import Observation
+from arph.agents.scalar import ScalarModelAgent
+from arph.sim.arm import load_arm
+from arph.sim.joints import advance
+
+DT = 0.01
+BRANCHY = MsmaParams(patience=5, crawl=2, max_explorations=3, seed=5)  # explores and spends its budget quickly
+
+
+def _episode(arm, params, rng, ticks=400, locked=(), moving=False):
+    """Run a batch team and a scalar team side by side on one arm; every step and state must agree."""
+    joints = arm.positions()
+    batch = {j: agent_for(arm, j, "model", DT, params) for j in joints}
+    scalar = {j: ScalarModelAgent(batch[j]) for j in joints}
+    for j in joints:
+        batch[j].reset(1)
+    q = arm.clip(rng.uniform(arm.lower, arm.upper))
+    goal = arm.fk(arm.clip(rng.uniform(arm.lower, arm.upper)))
+    episode = int(rng.integers(1, 2**31))
+    mask = np.isin(np.arange(arm.n), list(locked))
+    velocity = rng.normal(0, 0.002, arm.dim)
+    counts = {"explored": 0, "held": 0}
+    for tick in range(ticks):
+        if moving and tick % 3:
+            goal = goal + velocity
+        obs = Observation(goal=goal[None], episode=np.array([episode]), tick=np.array([tick]), q=q[None])
+        dq = np.zeros(arm.n)
+        for j in joints:
+            want = batch[j].act(obs)[0]
+            got = scalar[j].act(tuple(goal.tolist()), episode, tick, tuple(q.tolist()))
+            assert type(got) is float
+            assert got == want, f"joint {j} tick {tick}: scalar {got!r} != batch {want!r}"
+            assert scalar[j].step == batch[j].step[0] and scalar[j].explored == batch[j].explored[0]
+            assert scalar[j].idle == batch[j].idle[0] and scalar[j].velocity == batch[j].velocity[0]
+            dq[j] = got
+        counts["held"] += not dq.any()
+        q = advance(arm, q, dq, DT, mask, q.copy())
+    counts["explored"] = max(a.explored for a in scalar.values())
+    return counts
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_scalar_equals_batch_planar(seed):
+    rng = np.random.default_rng(seed)
+    locked = tuple(rng.choice(5, size=seed % 3, replace=False))
+    _episode(load_arm("planar5"), MsmaParams(seed=seed), rng, locked=locked)
+
+
+def test_scalar_equals_batch_through_exploration_and_spent_budget():
+    rng = np.random.default_rng(100)
+    seen = {"explored": 0, "held": 0}
+    for _ in range(6):
+        counts = _episode(load_arm("planar5"), BRANCHY, rng, ticks=500, locked=(1, 3))
+        seen = {k: seen[k] + counts[k] for k in seen}
+    assert seen["explored"] > 0 and seen["held"] > 0  # the branches under test were taken
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_scalar_equals_batch_tracking_a_moving_goal(seed):
+    _episode(load_arm("planar5"), MsmaParams(seed=seed), np.random.default_rng(200 + seed), moving=True)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_scalar_equals_batch_spatial(seed):
+    """A 3-D arm (the distance sums three squares) with its position joints."""
+    _episode(load_arm("manus"), BRANCHY, np.random.default_rng(300 + seed), ticks=300, locked=(1,))
+
+
+def test_reset_restarts_the_episode():
+    arm = load_arm("planar5")
+    agent = agent_for(arm, 2, "model", DT, MsmaParams())
+    agent.reset(1)
+    scalar = ScalarModelAgent(agent)
+    goal, q = (0.5, 0.3), (0.1, 0.2, 0.3, 0.4, 0.5)
+    for tick in range(5):
+        scalar.act(goal, 1, tick, q)
+    scalar.reset()
+    agent.reset(1)
+    obs = Observation(goal=np.array([goal]), episode=np.array([2]), tick=np.array([0]), q=np.array([q]))
+    assert scalar.act(goal, 2, 0, q) == agent.act(obs)[0]
+
+
+def test_only_the_fixed_base_model_agent_is_covered():
+    arm = load_arm("planar5")
+    assert ScalarModelAgent.covers(agent_for(arm, 0, "model", DT, MsmaParams()))
+    assert not ScalarModelAgent.covers(agent_for(arm, 0, "blind", DT, MsmaParams()))
+    with pytest.raises(TypeError):
+        ScalarModelAgent(agent_for(arm, 0, "blind", DT, MsmaParams()))
+    assert isinstance(agent_for(arm, 0, "model", DT, MsmaParams()), ModelJointAgent)
