@@ -1,11 +1,14 @@
 """The agent host: one joint agent as its own OS process on the bus.
 
-It subscribes only to what its sensing mode allows (blind: ``pose/ee``; model: the
-``blackboard``), asks the simulator's ``goal`` queryable for the goal in effect when a
-tick says the goal changed, runs the pure policy (``agents/msma.py``) with a batch of
-one, and answers each tick on ``cmd/<joint>``.  It declares its liveliness token and
-publishes its status from the loop, so a hang (loop stuck, process alive) shows as a
-silent heartbeat.  SIGTERM/SIGINT, or the death of its parent, end it cleanly.
+It subscribes only to what its sensing mode allows (blind: ``pose/ee``; model: ``state``,
+the simulator's whole tick in one sample: every joint as the blackboard reads it and the
+goal in effect), runs the pure policy with a batch of one, and answers each tick on
+``cmd/<joint>``.  A blind agent asks the simulator's ``goal`` queryable for the goal when a
+tick says the goal changed.  The model agent's policy is the scalar twin of the batch rule
+(``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
+batch rule itself (``agents/msma.py``).  It declares its liveliness token and publishes its
+status from the loop, so a hang (loop stuck, process alive) shows as a silent heartbeat.
+SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 """
 
 from __future__ import annotations
@@ -15,104 +18,128 @@ import functools
 import queue
 import signal
 import threading
+from collections.abc import Sequence
 
 import numpy as np
 
 from arph.agents.msma import AGENTS, MsmaParams, agent_for
 from arph.agents.policy import Observation
+from arph.agents.scalar import ScalarModelAgent
 from arph.bus import access, keys
-from arph.bus.messages import Blackboard, Command, EePose, Goal, decode_or_drop
+from arph.bus.messages import Command, EePose, Goal, State, decode_or_drop
 from arph.bus.node import Node
-from arph.sim.arm import load_arm
+from arph.sim.arm import Arm, load_arm
 
 GOAL_QUERY_S = 0.5
 
 
-class Tick:
-    """One tick's observation as the agent's mode sees it."""
+class BatchOfOne:
+    """A batch policy (``agents/msma.py``) asked about one episode: blind mode, holding joints."""
 
-    def __init__(self, tick: int, g: int, ee: np.ndarray | None = None, q: np.ndarray | None = None):
-        self.tick, self.g, self.ee, self.q = tick, g, ee, q
+    def __init__(self, agent):
+        self.agent = agent
+
+    def reset(self) -> None:
+        self.agent.reset(1)
+
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None) -> float:
+        obs = Observation(
+            goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
+            ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
+        )  # fmt: skip
+        return float(self.agent.act(obs)[0])
+
+    def telemetry(self) -> dict:
+        if not len(self.agent.step):  # no state before the first goal
+            return {}
+        return {"step": float(self.agent.step[0]), "explored": int(self.agent.explored[0])}
 
 
-class BlackboardTicks:
-    """Gathers the per-joint blackboard messages into whole ticks (model mode)."""
+class Scalar(ScalarModelAgent):
+    """The scalar model agent behind the same face as ``BatchOfOne``."""
 
-    def __init__(self, joints: tuple[str, ...]):
-        self.joints = joints
-        self.pending: dict[int, dict[int, float]] = {}
-        self.g: dict[int, int] = {}
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None) -> float:
+        return super().act(goal, episode, tick, q)
 
-    def add(self, joint: str, msg: Blackboard) -> Tick | None:
-        if joint not in self.joints:
-            return None
-        values = self.pending.setdefault(msg.tick, {})
-        values[self.joints.index(joint)] = msg.q
-        self.g[msg.tick] = msg.g
-        if len(values) < len(self.joints):
-            return None
-        for old in [t for t in self.pending if t <= msg.tick]:
-            self.pending.pop(old)
-            g = self.g.pop(old)
-        return Tick(msg.tick, g, q=np.array([values[j] for j in range(len(self.joints))]))
+    def telemetry(self) -> dict:
+        return {"step": self.step, "explored": self.explored}
+
+
+def policy_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams):
+    agent = agent_for(arm, joint, mode, dt, params)
+    return Scalar(agent) if ScalarModelAgent.covers(agent) else BatchOfOne(agent)
+
+
+class Episode:
+    """The goal in effect and the policy's answer to each tick, for one agent."""
+
+    def __init__(self, arm: Arm, policy):
+        self.arm, self.policy = arm, policy
+        self.goal: Goal | None = None
+
+    def adopt(self, goal: Goal | None) -> None:
+        """A goal for the episode a tick announced (None: unknown yet); a new one restarts the policy."""
+        if goal is not None and (self.goal is None or goal.seq != self.goal.seq):
+            self.goal = goal
+            self.policy.reset()
+
+    def answer(self, tick: int, g: int, q=None, ee=None) -> float:
+        """My step for a tick of goal ``g``: 0 without a goal of that tick, or with readings that do not fit my arm."""
+        goal = self.goal
+        if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim:
+            return 0.0
+        if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
+            return 0.0
+        return self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee)
+
+
+def goal_of(m: State) -> Goal | None:
+    """The goal a state sample says is in effect (no query needed)."""
+    return Goal(p=m.goal, seq=m.g, since=m.since) if m.g and m.goal else None
 
 
 def run(args: argparse.Namespace) -> None:
     arm = load_arm(args.arm)
     j = arm.index(args.joint)
     dt = 0.01 if args.lockstep else 1.0 / args.rate
-    agent = agent_for(arm, j, args.mode, dt, MsmaParams(seed=args.seed))
-    ticks: queue.SimpleQueue[Tick] = queue.SimpleQueue()
+    episode = Episode(arm, policy_for(arm, j, args.mode, dt, MsmaParams(seed=args.seed)))
+    ticks: queue.SimpleQueue[State | EePose] = queue.SimpleQueue()
     s = args.swarm
 
     with Node(args.joint, "agent", s, connect=args.connect, security=access.bus_security(args)) as node:
         if args.mode == "blind":
-            node.subscribe(keys.ee(s), EePose, lambda m, _k: ticks.put(Tick(m.tick, m.g, ee=np.array(m.p))))
+            node.subscribe(keys.ee(s), EePose, lambda m, _k: ticks.put(m))
         else:
-            board = BlackboardTicks(arm.joints)
-
-            def on_board(m: Blackboard, key: str) -> None:
-                whole = board.add(keys.last(key), m)
-                if whole is not None:
-                    ticks.put(whole)
-
-            node.subscribe(keys.blackboard(s), Blackboard, on_board)
+            node.subscribe(keys.state(s), State, lambda m, _k: ticks.put(m))
         send = node.publisher(keys.cmd(s, args.joint))
 
         # Fault injection (`arph hang`): SIGUSR1 makes this loop stop working while the process
         # and its liveliness token live on, as a deadlocked controller would.
         hung = threading.Event()
         signal.signal(signal.SIGUSR1, lambda *_: hung.set())
-        goal: Goal | None = None
         last_tick = -1
         while node.running():
             if hung.is_set():
                 node.stop.wait(0.1)
                 continue
             try:
-                t = ticks.get(timeout=0.1)
+                m = ticks.get(timeout=0.1)
             except queue.Empty:
                 node.heartbeat(last_tick, "waiting", {"mode": args.mode})
                 continue
             while not ticks.empty():  # fell behind: answer only the newest tick
-                t = ticks.get_nowait()
-            if t.g and (goal is None or goal.seq != t.g):
-                goal = fetch_goal(node, t.g) or goal
-                if goal is not None and goal.seq == t.g:
-                    agent.reset(1)
-            dq = 0.0
-            if goal is not None and goal.seq == t.g and len(goal.p) == arm.dim:
-                obs = Observation(
-                    goal=np.array([goal.p]),
-                    episode=np.array([goal.seq]),
-                    tick=np.array([t.tick - goal.since]),
-                    ee=None if t.ee is None else t.ee[None],
-                    q=None if t.q is None else t.q[None],
-                )
-                dq = float(agent.act(obs)[0])
-            send(Command(dq=dq, tick=t.tick))
-            last_tick = t.tick
-            node.heartbeat(t.tick, "running", functools.partial(telemetry, agent, args.mode, dq))
+                m = ticks.get_nowait()
+            if isinstance(m, State):
+                if m.g and (episode.goal is None or episode.goal.seq != m.g):
+                    episode.adopt(goal_of(m))
+                dq = episode.answer(m.tick, m.g, q=m.q)
+            else:
+                if m.g and (episode.goal is None or episode.goal.seq != m.g):
+                    episode.adopt(fetch_goal(node, m.g))
+                dq = episode.answer(m.tick, m.g, ee=m.p)
+            send(Command(dq=dq, tick=m.tick))
+            last_tick = m.tick
+            node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
         node.heartbeat(last_tick, "stopped", {"mode": args.mode}, force=True)
 
 
@@ -126,11 +153,11 @@ def fetch_goal(node: Node, seq: int) -> Goal | None:
     return None
 
 
-def telemetry(agent, mode: str, dq: float) -> dict:
+def telemetry(episode: Episode, mode: str, dq: float) -> dict:
     """What the dashboard shows of an agent: its last step, direction, step size, explorations."""
     info = {"mode": mode, "dq": dq, "direction": int(np.sign(dq))}
-    if len(agent.step):  # no state before the first goal
-        info |= {"step": float(agent.step[0]), "explored": int(agent.explored[0])}
+    if episode.goal is not None:  # no state before the first goal
+        info |= episode.policy.telemetry()
     return info
 
 

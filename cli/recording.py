@@ -47,6 +47,7 @@ from arph.bus.messages import (
     Message,
     MessageError,
     Reply,
+    State,
     Status,
     decode,
     encode,
@@ -77,8 +78,8 @@ def split_key(key: str) -> tuple[str, str] | None:
 
 def message_class(rel: str) -> type[Message] | None:
     """The message class a key below ``arph/<swarm>/`` carries (the README's key table), or None."""
-    if rel in ("pose/ee", "pose/base", "goal"):
-        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal}[rel]
+    if rel in ("pose/ee", "pose/base", "goal", "state"):
+        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal, "state": State}[rel]
     head, _, name = rel.partition("/")
     if not name or "/" in name:
         return None

@@ -20,7 +20,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from arph.agents.host import BlackboardTicks
+from arph.agents.host import Episode, goal_of, policy_for
+from arph.agents.msma import MsmaParams
 from arph.agents.supervisor import Supervisor, SwarmSpec
 from arph.bus import keys
 from arph.bus.messages import (
@@ -33,6 +34,7 @@ from arph.bus.messages import (
     MessageError,
     Reply,
     Request,
+    State,
     decode,
     decode_or_drop,
     encode,
@@ -205,17 +207,24 @@ def test_ticks_beyond_int64_are_rejected_by_the_codec(tick):
     assert decode_or_drop(Command, payload, counter) is None and counter.total == 1
 
 
+states = st.builds(
+    State, tick=ticks, t=st.floats(allow_nan=False, allow_infinity=False), q=st.lists(angles, min_size=1, max_size=8),
+    ee=st.lists(angles, min_size=2, max_size=3), g=st.integers(0, 2**63 - 1),
+    goal=st.one_of(st.just(()), st.lists(angles, min_size=2, max_size=3)), since=st.integers(0, 2**63 - 1),
+)  # fmt: skip
+
+
 @FUZZ
-@given(samples=st.lists(st.tuples(st.sampled_from([*ARM.joints, "base", "joint0", "x"]), st.builds(
-    Blackboard, q=angles, tick=ticks, t=st.floats(allow_nan=False, allow_infinity=False), g=st.integers(0, 2**63 - 1)
-)), max_size=40))  # fmt: skip
-def test_agent_tick_assembly_survives_any_blackboard(samples):
-    board = BlackboardTicks(ARM.joints)
-    for joint, msg in samples:
-        whole = board.add(joint, msg)
-        if whole is not None:
-            assert whole.q.shape == (ARM.n,) and whole.tick == msg.tick
-    assert all(len(v) < ARM.n for v in board.pending.values())  # only incomplete ticks wait
+@given(samples=st.lists(states, max_size=20), mode=st.sampled_from(["model", "blind"]))
+def test_agent_survives_any_state(samples, mode):
+    """Whatever the codec lets through (other arm sizes, goals of another dimension, any ticks) is
+    answered with a finite step, or 0 where it does not fit the arm; never an exception."""
+    episode = Episode(ARM, policy_for(ARM, 2, mode, 0.01, MsmaParams()))
+    for m in samples:
+        if m.g and (episode.goal is None or episode.goal.seq != m.g):
+            episode.adopt(goal_of(m))
+        dq = episode.answer(m.tick, m.g, q=m.q) if mode == "model" else episode.answer(m.tick, m.g, ee=m.ee)
+        assert math.isfinite(dq) and abs(dq) <= ARM.max_speed[2] * 0.01 + 1e-12
 
 
 @FUZZ
