@@ -6,8 +6,13 @@ goal in effect), runs the pure policy with a batch of one, and answers each tick
 ``cmd/<joint>``.  A blind agent asks the simulator's ``goal`` queryable for the goal when a
 tick says the goal changed.  The model agent's policy is the scalar twin of the batch rule
 (``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
-batch rule itself (``agents/msma.py``).  It declares its liveliness token and publishes its
-status from the loop, so a hang (loop stuck, process alive) shows as a silent heartbeat.
+batch rule itself (``agents/msma.py``).
+
+It answers from the zenoh callback itself, as the raw baseline of ``arph bench loop`` does:
+a hand-over to another thread costs a wake-up per tick on the loop's critical path.  Ticks
+are answered in order (the simulator keeps the newest answer).  The main loop only keeps the
+heartbeat while no tick comes, and falls silent while an answer is stuck, so a hang (process
+alive, no answers) shows as a silent heartbeat.  It declares its liveliness token;
 SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 """
 
@@ -15,9 +20,9 @@ from __future__ import annotations
 
 import argparse
 import functools
-import queue
 import signal
 import threading
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -98,49 +103,51 @@ def goal_of(m: State) -> Goal | None:
     return Goal(p=m.goal, seq=m.g, since=m.since) if m.g and m.goal else None
 
 
+STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat falls silent
+
+
 def run(args: argparse.Namespace) -> None:
     arm = load_arm(args.arm)
     j = arm.index(args.joint)
     dt = 0.01 if args.lockstep else 1.0 / args.rate
     episode = Episode(arm, policy_for(arm, j, args.mode, dt, MsmaParams(seed=args.seed)))
-    ticks: queue.SimpleQueue[State | EePose] = queue.SimpleQueue()
     s = args.swarm
+    # Fault injection (`arph hang`): SIGUSR1 makes the agent stop answering while the process
+    # and its liveliness token live on, as a deadlocked controller would.
+    hung = threading.Event()
+    signal.signal(signal.SIGUSR1, lambda *_: hung.set())
+    busy = [0.0]  # monotonic time the answer in progress started, 0 when none
+    last = [-1, time.monotonic()]  # the last tick answered, and when
 
     with Node(args.joint, "agent", s, connect=args.connect, security=access.bus_security(args)) as node:
-        if args.mode == "blind":
-            node.subscribe(keys.ee(s), EePose, lambda m, _k: ticks.put(m))
-        else:
-            node.subscribe(keys.state(s), State, lambda m, _k: ticks.put(m))
         send = node.publisher(keys.cmd(s, args.joint))
 
-        # Fault injection (`arph hang`): SIGUSR1 makes this loop stop working while the process
-        # and its liveliness token live on, as a deadlocked controller would.
-        hung = threading.Event()
-        signal.signal(signal.SIGUSR1, lambda *_: hung.set())
-        last_tick = -1
-        while node.running():
-            if hung.is_set():
-                node.stop.wait(0.1)
-                continue
+        def on_tick(m: State | EePose, _key: str) -> None:
+            if hung.is_set() or not node.running():
+                return
+            busy[0] = time.monotonic()
             try:
-                m = ticks.get(timeout=0.1)
-            except queue.Empty:
-                node.heartbeat(last_tick, "waiting", {"mode": args.mode})
-                continue
-            while not ticks.empty():  # fell behind: answer only the newest tick
-                m = ticks.get_nowait()
-            if isinstance(m, State):
+                whole = isinstance(m, State)
                 if m.g and (episode.goal is None or episode.goal.seq != m.g):
-                    episode.adopt(goal_of(m))
-                dq = episode.answer(m.tick, m.g, q=m.q)
-            else:
-                if m.g and (episode.goal is None or episode.goal.seq != m.g):
-                    episode.adopt(fetch_goal(node, m.g))
-                dq = episode.answer(m.tick, m.g, ee=m.p)
-            send(Command(dq=dq, tick=m.tick))
-            last_tick = m.tick
-            node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
-        node.heartbeat(last_tick, "stopped", {"mode": args.mode}, force=True)
+                    episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
+                dq = episode.answer(m.tick, m.g, q=m.q) if whole else episode.answer(m.tick, m.g, ee=m.p)
+                send(Command(dq=dq, tick=m.tick))
+                last[0], last[1] = m.tick, time.monotonic()
+                node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
+            finally:
+                busy[0] = 0.0
+
+        if args.mode == "blind":
+            node.subscribe(keys.ee(s), EePose, on_tick)
+        else:
+            node.subscribe(keys.state(s), State, on_tick)
+        while node.running():
+            node.stop.wait(node.status_period)
+            now = time.monotonic()
+            stuck = busy[0] and now - busy[0] > STUCK_S
+            if not hung.is_set() and not stuck and now - last[1] >= node.status_period:
+                node.heartbeat(last[0], "waiting", {"mode": args.mode})
+        node.heartbeat(last[0], "stopped", {"mode": args.mode}, force=True)
 
 
 def fetch_goal(node: Node, seq: int) -> Goal | None:

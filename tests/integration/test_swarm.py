@@ -129,7 +129,8 @@ def test_malformed_messages_are_dropped_and_counted(swarm_factory):
     session = open_session(config("client", connect=[swarm.endpoint]))
     try:
         for key in (keys.cmd(swarm.name, "joint1"), keys.blackboard(swarm.name, "joint2"), keys.goal(swarm.name),
-                    keys.ee(swarm.name), keys.fault(swarm.name, "joint3"), keys.status(swarm.name, "joint4")):  # fmt: skip
+                    keys.ee(swarm.name), keys.state(swarm.name), keys.fault(swarm.name, "joint3"),
+                    keys.status(swarm.name, "joint4")):  # fmt: skip
             for payload in junk:
                 session.put(key, payload)
     finally:
