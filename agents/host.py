@@ -8,12 +8,12 @@ tick says the goal changed.  The model agent's policy is the scalar twin of the 
 (``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
 batch rule itself (``agents/msma.py``).
 
-It answers from the zenoh callback itself, as the raw baseline of ``arph bench loop`` does:
-a hand-over to another thread costs a wake-up per tick on the loop's critical path.  Ticks
-are answered in order (the simulator keeps the newest answer).  The main loop only keeps the
-heartbeat while no tick comes, and falls silent while an answer is stuck, so a hang (process
-alive, no answers) shows as a silent heartbeat.  It declares its liveliness token;
-SIGTERM/SIGINT, or the death of its parent, end it cleanly.
+One thread answers: it blocks on the newest tick (zenoh keeps only the latest unread one, so
+an agent that fell behind answers the present tick, which lockstep needs to take it back),
+and answers it at once: one wake-up per tick, as in the raw baseline of ``arph bench loop``.
+The main thread keeps the heartbeat while no tick comes and falls silent while an answer is
+stuck, so a hang (process alive, no answers) shows as a silent heartbeat.  It declares its
+liveliness token; SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 """
 
 from __future__ import annotations
@@ -121,33 +121,40 @@ def run(args: argparse.Namespace) -> None:
 
     with Node(args.joint, "agent", s, connect=args.connect, security=access.bus_security(args)) as node:
         send = node.publisher(keys.cmd(s, args.joint))
+        read = node.newest(keys.ee(s), EePose) if args.mode == "blind" else node.newest(keys.state(s), State)
 
-        def on_tick(m: State | EePose, _key: str) -> None:
-            if hung.is_set() or not node.running():
-                return
+        def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
-            try:
-                whole = isinstance(m, State)
-                if m.g and (episode.goal is None or episode.goal.seq != m.g):
-                    episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
-                dq = episode.answer(m.tick, m.g, q=m.q) if whole else episode.answer(m.tick, m.g, ee=m.p)
-                send(Command(dq=dq, tick=m.tick))
-                last[0], last[1] = m.tick, time.monotonic()
-                node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
-            finally:
-                busy[0] = 0.0
+            whole = isinstance(m, State)
+            if m.g and (episode.goal is None or episode.goal.seq != m.g):
+                episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
+            dq = episode.answer(m.tick, m.g, q=m.q) if whole else episode.answer(m.tick, m.g, ee=m.p)
+            send(Command(dq=dq, tick=m.tick))
+            last[0], last[1] = m.tick, time.monotonic()
+            node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
+            busy[0] = 0.0
 
-        if args.mode == "blind":
-            node.subscribe(keys.ee(s), EePose, on_tick)
-        else:
-            node.subscribe(keys.state(s), State, on_tick)
+        def answer() -> None:
+            try:
+                while (got := read()) is not None:
+                    if not hung.is_set() and node.running():
+                        answer_one(got[0])
+            except Exception:
+                if not node.stop.is_set():  # not the session closing under a last answer: a bug
+                    raise
+
+        answering = threading.Thread(target=answer, name="answer", daemon=True)
+        answering.start()
         while node.running():
             node.stop.wait(node.status_period)
+            if not answering.is_alive():  # it raised (its traceback is on stderr): end, to be restarted
+                raise RuntimeError(f"{args.joint}: the answering thread died")
             now = time.monotonic()
             stuck = busy[0] and now - busy[0] > STUCK_S
             if not hung.is_set() and not stuck and now - last[1] >= node.status_period:
                 node.heartbeat(last[0], "waiting", {"mode": args.mode})
         node.heartbeat(last[0], "stopped", {"mode": args.mode}, force=True)
+    answering.join(1.0)  # the closed session ended its read
 
 
 def fetch_goal(node: Node, seq: int) -> Goal | None:

@@ -85,6 +85,25 @@ class Node:
 
         self._declared.append(self.session.declare_subscriber(key, on_sample))
 
+    def newest(self, key: str, cls: type[M]) -> Callable[[], tuple[M, str] | None]:
+        """A blocking read of the newest sample on ``key`` as ``cls``: zenoh keeps only the latest unread
+        one (RingChannel), so a reader that fell behind skips to the present.  Bad samples are dropped and
+        counted.  The read returns None once the session is closed (how a reading thread ends)."""
+        sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+        self._declared.append(sub)
+
+        def read() -> tuple[M, str] | None:
+            while True:
+                try:
+                    sample = sub.recv()
+                except zenoh.ZError:  # closed
+                    return None
+                msg = decode_or_drop(cls, sample.payload.to_bytes(), self.drops, str(sample.key_expr))
+                if msg is not None:
+                    return msg, str(sample.key_expr)
+
+        return read
+
     def publisher(self, key: str) -> Callable[[Message], None]:
         """A put function for ``key`` that never blocks the caller (congestion: drop)."""
         pub = fast_publisher(self.session, key)
