@@ -220,6 +220,12 @@ def _required(cls: type) -> tuple[str, ...]:
     return tuple(f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING)
 
 
+@functools.cache
+def _defaults(cls: type) -> dict[str, Callable[[], Any]]:
+    return {f.name: f.default_factory if f.default is MISSING else functools.partial(lambda v: v, f.default)
+            for f in fields(cls) if f.default is not MISSING or f.default_factory is not MISSING}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Blackboard(Message):
     """A joint's measured angle, published by the simulator each tick."""
@@ -370,13 +376,19 @@ def decode(cls: type[M], data: bytes | bytearray | memoryview) -> M:
     for key in _required(cls):
         if key not in obj:
             raise MessageError(f"{name}: missing field {key!r}")
-    kwargs = {key: obj[key] for key, _, _ in _checks(cls) if key in obj}
+    defaults = _defaults(cls)
+    values = {}
     try:
-        return cls(**kwargs)
+        for key, check, where in _checks(cls):
+            values[key] = check(obj[key] if key in obj else defaults[key](), where)
     except MessageError:
         raise
     except Exception as exc:  # defensive: a check must never leak another error type
         raise MessageError(f"{name}: invalid payload ({type(exc).__name__})") from exc
+    # The same checks as cls(**values) runs, once: its __init__ would run them all again (half the cost).
+    msg = object.__new__(cls)
+    msg.__dict__.update(values)
+    return msg
 
 
 class DropCounter:

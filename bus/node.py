@@ -24,6 +24,21 @@ from arph.bus.session import config, fast_publisher, open_session
 M = TypeVar("M", bound=Message)
 
 
+class Publication:
+    """Puts messages on one key; ``listened`` says whether any subscriber matches it now, so a
+    publisher may skip building a message nobody would receive (zenoh would not send it either)."""
+
+    def __init__(self, pub: zenoh.Publisher):
+        self._pub = pub
+
+    def __call__(self, msg: Message) -> None:
+        self._pub.put(encode(msg))
+
+    @property
+    def listened(self) -> bool:
+        return self._pub.matching_status.matching
+
+
 class Node:
     """One process's presence on the bus."""
 
@@ -104,11 +119,11 @@ class Node:
 
         return read
 
-    def publisher(self, key: str) -> Callable[[Message], None]:
+    def publisher(self, key: str) -> Publication:
         """A put function for ``key`` that never blocks the caller (congestion: drop)."""
         pub = fast_publisher(self.session, key)
         self._declared.append(pub)
-        return lambda msg: pub.put(encode(msg))
+        return Publication(pub)
 
     def put(self, key: str, msg: Message) -> None:
         self.session.put(key, encode(msg))

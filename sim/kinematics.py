@@ -34,7 +34,10 @@ class PlanarChain:
         theta = np.cumsum(q, axis=-1)
         x = np.cos(theta) @ self.lengths + self.origin[0]
         y = np.sin(theta) @ self.lengths + self.origin[1]
-        return np.stack([x, y], axis=-1)
+        out = np.empty(np.shape(x) + (2,), dtype=np.result_type(x, y))  # np.stack costs a third of fk at B = 1
+        out[..., 0] = x
+        out[..., 1] = y
+        return out
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint and the end effector: shape ``(..., n + 1, 2)``."""

@@ -142,10 +142,14 @@ def run(args: argparse.Namespace) -> None:
                 goal = () if world.goal is None else tuple(world.goal.tolist())
                 since = world.goal_since
             now = time.time()
-            state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since))  # first: the agents wait on it
+            # The agents' feed first; then the contract keys, each built only if someone listens.
+            if state.listened:
+                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since))
+            if pose.listened:
+                pose(EePose(p=ee, tick=k, t=now, g=g))
             for j in range(arm.n):
-                board[j](Blackboard(q=enc[j], tick=k, t=now, g=g))
-            pose(EePose(p=ee, tick=k, t=now, g=g))
+                if board[j].listened:
+                    board[j](Blackboard(q=enc[j], tick=k, t=now, g=g))
 
             if args.lockstep:
                 # Live: a liveliness token, or an answer to the previous tick (so an agent whose

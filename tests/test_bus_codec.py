@@ -81,7 +81,10 @@ def test_round_trip(msg):
     data = encode(msg)
     assert isinstance(data, bytes)
     assert msgpack.unpackb(data)["v"] == 1
-    assert decode(type(msg), data) == msg
+    back = decode(type(msg), data)
+    assert back == msg and type(back) is type(msg) and repr(back) == repr(msg)
+    with pytest.raises(AttributeError):  # decode builds it without __init__: still frozen
+        back.tick = 0
 
 
 def test_wire_format_contract():
