@@ -84,9 +84,12 @@ def _publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
 
 
 def pingpong_sim(
-    endpoint: str, prefix: str, agents: int, seconds: float, stop: threading.Event, deadline: float = 0.05
+    endpoint: str, prefix: str, agents: int, seconds: float, stop: threading.Event, deadline: float = 0.05,
+    rate: float | None = None,
 ) -> None:
-    """Publish tick k, wait until every agent answered k, publish k+1; resend k after ``deadline`` (start-up)."""
+    """Publish tick k, wait until every agent answered k, publish k+1; resend k after ``deadline`` (start-up).
+    With ``rate``: once every agent answered, publish a tick every 1/rate s whoever answered, paced as
+    arph's simulator paces its ticks (an absolute schedule, no catching up after an overrun)."""
     session = zenoh.open(_zconfig("client", endpoint))
     answered = [-1] * agents
     cond = threading.Condition()
@@ -99,14 +102,24 @@ def pingpong_sim(
 
     sub = session.declare_subscriber(f"{prefix}/reply/*", on_reply)
     pub = _publisher(session, f"{prefix}/tick")
-    k, first, started = 0, 0, None
+    k, first, started, next_at = 0, 0, None, 0.0
     while not stop.is_set() and (started is None or time.perf_counter() - started < seconds):
         pub.put(TICK.pack(k, time.time()))
+        if started is not None and rate:
+            k += 1
+            next_at += 1.0 / rate
+            pause = next_at - time.perf_counter()
+            if pause > 0:
+                stop.wait(pause)
+            else:
+                next_at = time.perf_counter()
+            continue
         with cond:
             if not cond.wait_for(lambda k=k: min(answered) >= k, timeout=deadline):
                 continue
         if started is None:
             started, first = time.perf_counter(), k
+            next_at = started
         k += 1
     pub.put(TICK.pack(-1, time.time()))
     if started is not None:
@@ -146,13 +159,14 @@ def _main(argv: list[str] | None = None) -> None:
         q.add_argument("--prefix", required=True)
     sim.add_argument("--agents", type=int, required=True)
     sim.add_argument("--seconds", type=float, required=True)
+    sim.add_argument("--rate", type=float, default=None, help="fixed rate (Hz) instead of lockstep")
     agent.add_argument("--index", type=int, required=True)
     args = p.parse_args(argv)
     stop = threading.Event()  # SIGTERM/SIGINT: leave the loop and close the session (exiting with it open can hang)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     if args.role == "pingpong-sim":
-        pingpong_sim(args.connect, args.prefix, args.agents, args.seconds, stop)
+        pingpong_sim(args.connect, args.prefix, args.agents, args.seconds, stop, rate=args.rate)
     else:
         pingpong_agent(args.connect, args.prefix, args.index, stop)
 
@@ -373,15 +387,17 @@ def measure_swarm(arm: str, model: Arm, clock: list[str], seconds: float, period
     return figures
 
 
-def measure_raw(names: tuple[str, ...], seconds: float) -> dict:
-    """1 "simulator" + one process per name in lockstep ping-pong through a router in this process."""
+def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = None) -> dict:
+    """1 "simulator" + one process per name in lockstep ping-pong through a router in this process
+    (with ``rate``: ticks at that fixed rate, every agent answering each, for the jitter floor)."""
     endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
     router = zenoh.open(_zconfig("router", endpoint))
     observer = zenoh.open(_zconfig("client", endpoint))  # watches through the router, as it watches arph
     rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
     base = [sys.executable, "-m", "arph.cli.perf"]
     where = ["--connect", endpoint, "--prefix", prefix]
-    argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5)]}
+    argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
+                           *(["--rate", str(rate)] if rate else [])]}  # fmt: skip
     argvs |= {name: [*base, "pingpong-agent", *where, "--index", str(i)] for i, name in enumerate(names)}
     procs: dict[str, subprocess.Popen] = {}
     try:
@@ -409,7 +425,7 @@ def measure_raw(names: tuple[str, ...], seconds: float) -> dict:
                 p.wait()
         observer.close()
         router.close()
-    figures = loop_figures(ticks, replies, len(names))
+    figures = loop_figures(ticks, replies, len(names), 1.0 / rate if rate else None)
     figures["processes"] = usage
     figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
     return figures
@@ -444,9 +460,12 @@ def loop(
         clocks["lockstep"] = measure_swarm(arm, model, ["--lockstep"], seconds, None)
         console.print(f"raw zenoh ping-pong (1 + {model.n} processes): {seconds:g} s ...")
         raw = measure_raw(model.joints, seconds)  # right after lockstep: the ratio's two sides see the same load
+        raw_rates: dict[str, dict] = {}
         for r in rates:
             console.print(f"{r:g} Hz swarm: {seconds:g} s ...")
             clocks[f"rate_{r:g}"] = measure_swarm(arm, model, ["--rate", str(r)], seconds, 1.0 / r)
+            console.print(f"raw zenoh at {r:g} Hz (1 + {model.n} processes): {seconds:g} s ...")
+            raw_rates[f"rate_{r:g}"] = measure_raw(model.joints, seconds, r)  # the jitter this machine allows
     except RuntimeError as exc:
         raise fail(str(exc), code=1) from None
     lock = clocks["lockstep"]
@@ -455,11 +474,13 @@ def loop(
         "latency_median": _ratio(lock["latency_median_us"], raw["latency_median_us"]),
         "latency_p99": _ratio(lock["latency_p99_us"], raw["latency_p99_us"]),
     }
-    console.print(_loop_table(clocks, raw, ratio))
+    for name, f in raw_rates.items():
+        ratio[f"jitter_p99_{name}"] = _ratio(clocks[name]["jitter_p99_us"], f["jitter_p99_us"])
+    console.print(_loop_table(clocks, raw, ratio, raw_rates))
     console.print(_process_table(clocks, raw))
     if json_out is not None:
         result = {"arm": model.name, "agents": model.n, "seconds": seconds, "clocks": clocks, "raw": raw,
-                  "ratio_arph_over_raw": ratio}  # fmt: skip
+                  "raw_rates": raw_rates, "ratio_arph_over_raw": ratio}  # fmt: skip
         json_out.write_text(json.dumps(result, indent=1))
         console.print(f"wrote {json_out}")
 
@@ -468,11 +489,12 @@ def _n(x: float | None, fmt: str = "{:.0f}") -> str:
     return "-" if x is None else fmt.format(x)
 
 
-def _loop_table(clocks: dict, raw: dict, ratio: dict) -> Table:
+def _loop_table(clocks: dict, raw: dict, ratio: dict, raw_rates: dict | None = None) -> Table:
     table = Table(title="loop (µs): latency = publish -> all answers in; jitter = |interval - period|")
     for col in ("clock", "ticks/s", "answ.", "lat med", "lat p99", "jit med", "jit p99", "CPU%"):
         table.add_column(col, justify="right")
     rows = [(name.replace("rate_", "") + (" Hz" if name != "lockstep" else ""), f) for name, f in clocks.items()]
+    rows += [("raw " + name.replace("rate_", "") + " Hz", f) for name, f in (raw_rates or {}).items()]
     for label, f in [*rows, ("raw", raw)]:
         table.add_row(
             label, _n(f["ticks_per_s"], "{:.1f}"), f"{f['complete']:.1%}", _n(f["latency_median_us"]),
@@ -482,6 +504,9 @@ def _loop_table(clocks: dict, raw: dict, ratio: dict) -> Table:
         "arph/raw", _n(ratio["ticks_per_s"], "{:.3f}"), "", _n(ratio["latency_median"], "{:.2f}"),
         _n(ratio["latency_p99"], "{:.2f}"), "", "", "", style="bold",
     )  # fmt: skip
+    for name in raw_rates or {}:
+        label = name.replace("rate_", "") + " Hz arph/raw"
+        table.add_row(label, "", "", "", "", "", _n(ratio[f"jitter_p99_{name}"], "{:.2f}"), "", style="bold")
     return table
 
 

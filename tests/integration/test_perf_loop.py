@@ -23,6 +23,9 @@ def test_loop_reports_ticks_and_ratio(tmp_path):
     assert lock["latency_median_us"] > 0 and lock["latency_p99_us"] >= lock["latency_median_us"]
     assert data["clocks"]["rate_500"]["jitter_median_us"] is not None
     assert data["ratio_arph_over_raw"]["ticks_per_s"] > 0
+    paced = data["raw_rates"]["rate_500"]  # the jitter floor: bare zenoh paced like the simulator
+    assert paced["ticks_per_s"] > 0 and paced["jitter_p99_us"] is not None
+    assert data["ratio_arph_over_raw"]["jitter_p99_rate_500"] > 0
     assert {"supervisor", "simulator", "joint1", "joint5"} <= set(lock["processes"])
     assert all(p["rss_mb"] > 0 for p in lock["processes"].values())
     assert "arph/raw" in result.output
