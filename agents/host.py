@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> None:
         def answer() -> None:
             try:
                 while (got := read()) is not None:
-                    if not hung.is_set() and node.running():
+                    if not hung.is_set() and not node.stop.is_set():  # the loop watches the parent
                         answer_one(got[0])
             except Exception:
                 if not node.stop.is_set():  # not the session closing under a last answer: a bug
