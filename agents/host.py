@@ -15,6 +15,7 @@ import functools
 import queue
 import signal
 import threading
+import time
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from arph.bus.node import Node
 from arph.sim.arm import load_arm
 
 GOAL_QUERY_S = 0.5
+LOST_S = 1.0  # no tick for this long: the agent says it lost the simulator (the link, or the swarm, is down)
 
 
 class Tick:
@@ -65,7 +67,10 @@ def run(args: argparse.Namespace) -> None:
     ticks: queue.SimpleQueue[Tick] = queue.SimpleQueue()
     s = args.swarm
 
-    with Node(args.joint, "agent", s, connect=args.connect, security=access.bus_security(args)) as node:
+    security = access.bus_security(args)
+    with Node(
+        args.joint, "agent", s, connect=args.connect, security=security, watch_parent=not args.standalone
+    ) as node:
         if args.mode == "blind":
             node.subscribe(keys.ee(s), EePose, lambda m, _k: ticks.put(Tick(m.tick, m.g, ee=np.array(m.p))))
         else:
@@ -85,6 +90,7 @@ def run(args: argparse.Namespace) -> None:
         signal.signal(signal.SIGUSR1, lambda *_: hung.set())
         goal: Goal | None = None
         last_tick = -1
+        link = LinkWatch(args.joint)
         while node.running():
             if hung.is_set():
                 node.stop.wait(0.1)
@@ -92,8 +98,10 @@ def run(args: argparse.Namespace) -> None:
             try:
                 t = ticks.get(timeout=0.1)
             except queue.Empty:
+                link.quiet()
                 node.heartbeat(last_tick, "waiting", {"mode": args.mode})
                 continue
+            link.tick()
             while not ticks.empty():  # fell behind: answer only the newest tick
                 t = ticks.get_nowait()
             if t.g and (goal is None or goal.seq != t.g):
@@ -114,6 +122,25 @@ def run(args: argparse.Namespace) -> None:
             last_tick = t.tick
             node.heartbeat(t.tick, "running", functools.partial(telemetry, agent, args.mode, dq))
         node.heartbeat(last_tick, "stopped", {"mode": args.mode}, force=True)
+
+
+class LinkWatch:
+    """Says (on stdout) when ticks stop coming and when they come back: on another host than
+    the simulator, that is how the operator side reports a lost link."""
+
+    def __init__(self, name: str):
+        self.name, self.last, self.lost = name, time.monotonic(), False
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        if self.lost:
+            print(f"{self.name}: ticks back after {now - self.last:.1f} s", flush=True)
+        self.last, self.lost = now, False
+
+    def quiet(self) -> None:
+        if not self.lost and time.monotonic() - self.last > LOST_S:
+            self.lost = True
+            print(f"{self.name}: no tick for {LOST_S:g} s: lost the simulator (its deadman holds my joint)", flush=True)
 
 
 def fetch_goal(node: Node, seq: int) -> Goal | None:
@@ -144,6 +171,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--lockstep", action="store_true")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--standalone", action="store_true", help="started by hand (arph agent): outlive the parent")
     access.add_bus_flags(p)
     run(p.parse_args(argv))
 

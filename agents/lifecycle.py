@@ -29,7 +29,7 @@ ALLOWED = {
     State.RUNNING: {State.FROZEN, State.HUNG, State.DEAD, State.RESTARTING, State.GAVE_UP},
     State.FROZEN: {State.RUNNING, State.DEAD, State.RESTARTING, State.GAVE_UP, State.HUNG},
     State.HUNG: {State.RUNNING, State.DEAD, State.RESTARTING, State.GAVE_UP, State.FROZEN},
-    State.DEAD: {State.RESTARTING, State.GAVE_UP, State.STARTING},
+    State.DEAD: {State.RESTARTING, State.GAVE_UP, State.STARTING, State.EXTERNAL},
     State.RESTARTING: {State.STARTING, State.GAVE_UP},
     State.GAVE_UP: {State.STARTING},
     State.EXTERNAL: {State.EXTERNAL, State.DEAD},
@@ -96,6 +96,16 @@ class Watch:
         self.frozen_by_operator = False
         self.last_heartbeat = now  # give it a heartbeat period to speak again
         self._go(State.RUNNING, now)
+
+    def joined(self, now: float) -> None:
+        """An agent this supervisor did not start is on the bus (``arph agent`` on another host)."""
+        self.last_heartbeat = now
+        self._go(State.EXTERNAL, now)
+
+    def left(self, now: float) -> None:
+        """That external agent's liveliness token is gone: it stopped, or its link did."""
+        if self.state is State.EXTERNAL:
+            self._go(State.DEAD, now)
 
     def exited(self, now: float, code: int | None) -> None:
         """The process ended (code None: killed by a signal)."""

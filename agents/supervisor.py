@@ -62,18 +62,25 @@ class SwarmSpec:
 
 
 class Child:
-    """One supervised OS process."""
+    """One supervised OS process, or (``managed=False``) an agent started elsewhere with
+    ``arph agent``: watched through its liveliness token and heartbeat, never signalled."""
 
-    def __init__(self, name: str, role: str, argv: list[str], policy: RestartPolicy):
-        self.name, self.role, self.argv = name, role, argv
-        self.watch = Watch(name, policy)
+    def __init__(self, name: str, role: str, argv: list[str], policy: RestartPolicy, managed: bool = True):
+        self.name, self.role, self.argv, self.managed = name, role, argv, managed
+        self.watch = Watch(name, policy) if managed else Watch(name, policy, state=State.DEAD)
         self.proc: subprocess.Popen | None = None
+        self.external_pid: int | None = None  # what an external agent's heartbeat says (on its own host)
         self.info: dict = {}
         self.env: dict[str, str] | None = None  # the bus credentials travel here, never in argv
 
     @property
     def pid(self) -> int | None:
-        return None if self.proc is None else self.proc.pid
+        return self.external_pid if not self.managed else None if self.proc is None else self.proc.pid
+
+    def detail(self) -> str:
+        if self.managed or self.watch.state is State.EXTERNAL:
+            return self.watch.state.value
+        return "left" if self.watch.events else "absent"
 
     def start(self, now: float, extra: list[str] | None = None) -> None:
         self.proc = subprocess.Popen(
@@ -131,8 +138,12 @@ class Supervisor:
             common += ["--connect", ep]
         self._add(Child("simulator", "simulator", [*base, "arph.sim.simulator", *common, *spec.simulator_args()],
                         self.policy))  # fmt: skip
+        unknown = sorted(set(spec.exclude) - set(self.arm.joints))
+        if unknown:
+            raise ValueError(f"cannot leave out {', '.join(unknown)}: {self.arm.name} has {', '.join(self.arm.joints)}")
         for joint in self.arm.joints:
-            if joint in spec.exclude:
+            if joint in spec.exclude:  # to be run elsewhere (`arph agent`): watched, not started
+                self._add(Child(joint, "agent", [], self.policy, managed=False))
                 continue
             argv = [*base, "arph.agents.host", joint, *common, "--mode", spec.mode, "--seed", str(spec.seed)]
             self._add(Child(joint, "agent", argv, self.policy))
@@ -165,9 +176,11 @@ class Supervisor:
             for verb in keys.VERBS:
                 node.declare(node.session.declare_queryable(keys.control(s, verb), self._handler(verb)))
             now = time.monotonic()
-            for child in self.children.values():
+            for child in self._managed():
                 child.start(now)
                 self.log(f"started {child.name} pid {child.pid}")
+            if self.spec.exclude:
+                self.log(f"waiting for {', '.join(self.spec.exclude)} to join (`arph agent NAME --connect ...`)")
             clock = "lockstep" if self.spec.lockstep else f"{self.spec.rate:g} Hz"
             where = (
                 f"joined {','.join(self.spec.connect)}"
@@ -185,7 +198,7 @@ class Supervisor:
         if self.node.stop.is_set():
             return  # shutting down: an exit now is ours, not a fault to restart
         with self.lock:
-            for child in self.children.values():
+            for child in self._managed():
                 before = child.watch.state
                 code = child.poll()
                 if code is not False and child.watch.state not in (State.DEAD, State.RESTARTING, State.GAVE_UP):
@@ -201,6 +214,9 @@ class Supervisor:
                 if child.watch.state is not before:
                     self.log(f"{child.name}: {before.value} -> {child.watch.state.value}")
 
+    def _managed(self) -> list[Child]:
+        return [c for c in self.children.values() if c.managed]
+
     def _restore_args(self) -> list[str]:
         state = {
             "q": self.q,
@@ -213,7 +229,7 @@ class Supervisor:
 
     def _shutdown(self) -> None:
         """SIGCONT the frozen (a stopped process cannot act on SIGTERM), SIGTERM all, wait, SIGKILL the rest."""
-        for child in self.children.values():
+        for child in self._managed():
             child.signal(signal.SIGCONT)
             child.signal(signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
@@ -232,6 +248,10 @@ class Supervisor:
     def _on_status(self, st: Status, key: str) -> None:
         with self.lock:
             child = self.children.get(st.name)
+            if child is not None and not child.managed and st.state != "stopped":
+                if child.watch.state is not State.EXTERNAL:  # its first heartbeat, or one after its link came back
+                    self._joined(child, st.pid)
+                child.external_pid = st.pid
             if child is not None and child.pid == st.pid:
                 child.watch.heartbeat(time.monotonic())
                 child.info = dict(st.info)
@@ -246,8 +266,24 @@ class Supervisor:
         self.goal = list(g.p)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.DELETE and keys.last(sample.key_expr) in self.children:
-            self._supervise(time.monotonic())  # a killed process: notice now, not at the next poll
+        child = self.children.get(keys.last(sample.key_expr))
+        if child is None:
+            return
+        if child.managed:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._supervise(time.monotonic())  # a killed process: notice now, not at the next poll
+            return
+        with self.lock:
+            if sample.kind == zenoh.SampleKind.DELETE and child.watch.state is State.EXTERNAL:
+                child.watch.left(time.monotonic())
+                self.log(f"{child.name} left (external, pid {child.pid}): its process ended or its link is down")
+            elif sample.kind == zenoh.SampleKind.PUT and child.watch.state is not State.EXTERNAL:
+                self._joined(child, child.external_pid)
+
+    def _joined(self, child: Child, pid: int | None) -> None:
+        child.external_pid = pid or child.external_pid
+        child.watch.joined(time.monotonic())
+        self.log(f"{child.name} joined (external): watched, not managed by this supervisor")
 
     # --- control verbs -------------------------------------------------------------------------------------------
 
@@ -263,11 +299,15 @@ class Supervisor:
 
         return handle
 
-    def _agent(self, args: dict) -> Child:
+    def _agent(self, args: dict, verb: str) -> Child:
         name = str(args.get("agent", ""))
         if name not in self.children:
             raise ValueError(f"unknown agent {name!r}; valid: {', '.join(self.children)}")
-        return self.children[name]
+        child = self.children[name]
+        if not child.managed:
+            raise ValueError(f"{name} runs outside this supervisor (`arph agent`, pid {child.pid} on its host): "
+                             f"{verb} it where it runs")  # fmt: skip
+        return child
 
     def _joint(self, args: dict) -> str:
         name = str(args.get("joint", ""))
@@ -306,7 +346,7 @@ class Supervisor:
         return {"joint": joint}
 
     def verb_freeze(self, args: dict) -> dict:
-        child = self._agent(args)
+        child = self._agent(args, "freeze")
         with self.lock:
             child.signal(signal.SIGSTOP)
             child.watch.frozen(time.monotonic())
@@ -314,7 +354,7 @@ class Supervisor:
         return {"agent": child.name, "pid": child.pid}
 
     def verb_thaw(self, args: dict) -> dict:
-        child = self._agent(args)
+        child = self._agent(args, "thaw")
         with self.lock:
             child.signal(signal.SIGCONT)
             child.watch.thawed(time.monotonic())
@@ -322,7 +362,7 @@ class Supervisor:
         return {"agent": child.name, "pid": child.pid}
 
     def verb_kill(self, args: dict) -> dict:
-        child = self._agent(args)
+        child = self._agent(args, "kill")
         pid = child.pid
         child.signal(signal.SIGCONT)
         child.signal(signal.SIGKILL)
@@ -331,7 +371,7 @@ class Supervisor:
 
     def verb_hang(self, args: dict) -> dict:
         """Fault injection: the agent's loop stops (SIGUSR1) while its process lives on."""
-        child = self._agent(args)
+        child = self._agent(args, "hang")
         if child.role != "agent":
             raise ValueError(f"only an agent can be hung, not the {child.role}")
         child.signal(signal.SIGUSR1)
@@ -361,7 +401,7 @@ class Supervisor:
                 hb = c.watch.last_heartbeat
                 agents.append({
                     "name": c.name, "role": c.role, "pid": c.pid, "state": _public_state(c.watch.state),
-                    "detail": c.watch.state.value, "restarts": c.watch.restarts,
+                    "detail": c.detail(), "managed": c.managed, "restarts": c.watch.restarts,
                     "heartbeat_age_s": None if hb is None else round(now - hb, 3), "rss": c.rss(),
                     "info": {k: v for k, v in c.info.items() if k not in ("q", "ee", "faults")},
                 })  # fmt: skip
@@ -371,6 +411,7 @@ class Supervisor:
             return {
                 "swarm": self.spec.swarm, "arm": self.arm.name, "mode": self.spec.mode,
                 "clock": "lockstep" if self.spec.lockstep else f"{self.spec.rate:g} Hz",
+                "lockstep": self.spec.lockstep, "rate": self.spec.rate, "seed": self.spec.seed,
                 "tick": self.tick, "rate_hz": self.sim_info.get("rate_hz"), "goal": goal, "ee": ee,
                 "distance": dist, "q": self.sim_info.get("q") or self.q, "joints": list(self.arm.joints),
                 "agents": agents,

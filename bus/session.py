@@ -21,6 +21,9 @@ import zenoh
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 PEER_LISTEN = "tcp/127.0.0.1:0"  # zenoh's own peer default would listen on every interface
 MODES = ("router", "peer", "client")
+# A router (or peer) retries a lost --connect link every second at most (zenoh's default backs off to 4 s):
+# after a cut, the mesh is whole again about a second after the link is.
+RECONNECT = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
 
 _log_lock = threading.Lock()
 _log_done = False
@@ -81,6 +84,7 @@ def config(
         "listen/endpoints": listen,
         "connect/endpoints": connect,
         "transport/link/tx/lease": lease_ms,
+        "connect/retry": RECONNECT,
     }
     if mode == "client":
         settings["scouting/gossip/enabled"] = False
@@ -99,6 +103,22 @@ def config(
     conf = zenoh.Config()
     for key, value in settings.items():
         conf.insert_json5(key, json.dumps(value))
+    return conf
+
+
+def router_config(listen: Sequence[str], connect: Sequence[str], file: str | None = None) -> zenoh.Config:
+    """A standalone router's configuration (``arph router``): a zenohd JSON5 file taken as written,
+    its endpoints replaced by ``listen``/``connect`` when given; without a file, arph's defaults."""
+    if file is None:
+        return config("router", listen=listen, connect=connect)
+    try:
+        conf = zenoh.Config.from_file(file)
+    except Exception as exc:
+        lines = (line.strip(" |=^-") for line in str(exc).split(" at /")[0].splitlines())
+        raise ValueError(f"{file}: not a zenoh configuration: {' '.join(line for line in lines if line)}") from None
+    for key, endpoints in (("listen/endpoints", listen), ("connect/endpoints", connect)):
+        if endpoints:
+            conf.insert_json5(key, json.dumps(_endpoints(key.split("/")[0], endpoints)))
     return conf
 
 

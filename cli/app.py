@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from arph.cli import bench, chaos, dashboard, paper, recording, swarm, track
+from arph.cli import agent, bench, chaos, dashboard, paper, recording, router, swarm, track
 
 app = typer.Typer(
     help="arph: a fault-tolerant MSMA controller for a mobile manipulator, a swarm of agent processes over zenoh.",
@@ -18,6 +18,8 @@ swarm.register(app)
 dashboard.register(app)
 recording.register(app)
 app.command()(chaos.chaos)
+app.command()(agent.agent)
+app.command()(router.router)
 
 
 @app.callback()

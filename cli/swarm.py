@@ -66,10 +66,17 @@ def register(app: typer.Typer) -> None:
         tls_key: Annotated[str | None, typer.Option(help="Its private key (PEM).")] = None,
         tls_ca: TlsCa = None,
         record: Annotated[Path | None, typer.Option(help="Record the swarm's bus traffic to this MCAP file.")] = None,
+        leave_out: Annotated[
+            list[str] | None,
+            typer.Option("--except", help="Start every agent but this one (repeat); run it elsewhere: `arph agent`."),
+        ] = None,
     ) -> None:
         """Launch the swarm (router, simulator, one process per agent) in the foreground until Ctrl-C or `arph down`."""
         try:
-            load_arm(arm)
+            joints = load_arm(arm).joints
+            leave_out = list(dict.fromkeys(leave_out or []))
+            if unknown := [j for j in leave_out if j not in joints]:
+                raise ValueError(f"--except {', '.join(unknown)}: not an agent of {arm}; valid: {', '.join(joints)}")
             if mode not in AGENTS:
                 raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(sorted(AGENTS))}")
             if not (math.isfinite(rate) and 1 <= rate <= 5000):
@@ -92,7 +99,7 @@ def register(app: typer.Typer) -> None:
             raise fail(str(exc)) from None
         spec = SwarmSpec(arm=arm, mode=mode, rate=rate, lockstep=lockstep, swarm=swarm, listen=[listen],
                          connect=[connect] if connect else [], seed=seed, deadline=deadline, users=users,
-                         tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key)  # fmt: skip
+                         tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key, exclude=leave_out)  # fmt: skip
         # In a terminal: the live dashboard (on a thread: the supervisor keeps the main thread,
         # where its signal handlers live); log lines are kept and printed when it ends.
         live = sys.stdout.isatty() and not headless and users is None

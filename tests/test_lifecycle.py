@@ -92,3 +92,15 @@ def test_illegal_transition_is_a_bug():
     w = Watch("joint1")
     with pytest.raises(AssertionError):
         w._go(State.EXTERNAL, 0.0)
+
+
+def test_external_agent_joins_leaves_and_rejoins_without_restarts():
+    w = Watch("joint5", state=State.DEAD)
+    w.joined(1.0)
+    assert w.state is State.EXTERNAL and w.last_heartbeat == 1.0
+    assert w.due(100.0) is None  # never restarted, never called hung: not ours to manage
+    w.left(101.0)
+    assert w.state is State.DEAD and w.due(200.0) is None and w.restarts == 0
+    w.joined(201.0)
+    assert w.state is State.EXTERNAL
+    assert [e for _, e in w.events] == ["external", "dead", "external"]

@@ -1,0 +1,70 @@
+"""``arph agent NAME``: one joint agent as its own command, on any host, joining a running swarm.
+
+The swarm (``arph up --except NAME``) watches it join and leave through its liveliness
+token and shows it in status as external: it cannot restart a process it did not start,
+so a service manager (``deploy/systemd/arph-agent@.service``) should. The arm, sensing
+mode, clock and seed are the swarm's own unless given, so the agent matches the others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Annotated
+
+import typer
+
+from arph.agents import host
+from arph.agents.msma import AGENTS
+from arph.bus import access
+from arph.bus.session import DEFAULT_ENDPOINT
+from arph.cli.client import SwarmError, call
+from arph.cli.errors import fail
+from arph.cli.options import Connect, Password, Swarm, TlsCa, User
+from arph.sim.arm import ArmError, load_arm
+
+
+def agent(
+    name: Annotated[str, typer.Argument(help="The joint whose agent this is: joint1 ... jointN.")],
+    arm: Annotated[str | None, typer.Option(help="Arm model (default: the swarm's).")] = None,
+    mode: Annotated[str | None, typer.Option(help="Sensing mode model | blind (default: the swarm's).")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed of its random choices (default: the swarm's).")] = None,
+    connect: Connect = DEFAULT_ENDPOINT,
+    swarm: Swarm = "default",
+    user: User = None,
+    password: Password = None,
+    tls_ca: TlsCa = None,
+) -> None:
+    """Run one joint agent in the foreground, joining a swarm started with `arph up --except NAME`."""
+    try:
+        status = call("status", {}, connect, swarm, user=user, password=password, tls_ca=tls_ca)
+    except (SwarmError, ValueError) as exc:
+        raise fail(str(exc), code=1) from None
+    try:
+        arm = arm or status["arm"]
+        model = load_arm(arm)
+        if model.name != status["arm"]:
+            raise ValueError(f"swarm {swarm!r} runs {status['arm']}, not {model.name}")
+        joints = model.joints
+        if name not in joints:
+            raise ValueError(f"unknown agent {name!r}; valid: {', '.join(joints)}")
+        mode = mode or status["mode"]
+        if mode not in AGENTS:
+            raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(sorted(AGENTS))}")
+        present = next((a for a in status["agents"] if a["name"] == name), None)
+        if present is not None and present["state"] != "dead":
+            where = "under its supervisor" if present.get("managed", True) else "already (external)"
+            hint = "" if not present.get("managed", True) else f"; start the swarm with `arph up --except {name}`"
+            raise ValueError(f"{name} runs {where}, pid {present['pid']}: one agent per joint{hint}")
+    except (ArmError, ValueError) as exc:
+        raise fail(str(exc)) from None
+    if password is not None:
+        os.environ[access.PASSWORD_ENV] = password  # the host reads it from the environment, never argv
+    args = argparse.Namespace(
+        joint=name, swarm=swarm, connect=[connect], arm=arm, mode=mode, rate=float(status.get("rate", 100.0)),
+        lockstep=bool(status.get("lockstep", False)), seed=status.get("seed", 0) if seed is None else seed,
+        standalone=True, user=user, tls_ca=tls_ca,
+    )  # fmt: skip
+    typer.echo(f"{name}: joining swarm {swarm!r} at {connect} ({arm}, {mode}); Ctrl-C to stop")
+    host.run(args)
+    typer.echo(f"{name}: stopped")

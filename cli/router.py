@@ -1,0 +1,60 @@
+"""``arph router``: a zenoh router for one host of a mesh, where no zenohd is installed.
+
+It does zenohd's job with the same JSON5 configuration files (``deploy/zenohd/``), so a
+robot can run either: the robot-side router serves the simulator and the supervisor, an
+operator-side router connects to it (router-to-router), and agents or CLI commands on
+each host use their own host's router. A lost link is retried every second at most.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, open_session, router_config
+from arph.cli.errors import fail
+
+
+def router(
+    listen: Annotated[
+        list[str] | None, typer.Option(help=f"Endpoint to listen on (repeat) [default: {DEFAULT_ENDPOINT}].")
+    ] = None,
+    connect: Annotated[list[str] | None, typer.Option(help="Another router to mesh with (repeat).")] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="A zenohd JSON5 configuration (auth, TLS...), taken as written.")
+    ] = None,
+    insecure: Annotated[
+        bool, typer.Option(help="Allow listening beyond loopback without a configuration file.")
+    ] = False,
+) -> None:
+    """Run a zenoh router (what zenohd does) until Ctrl-C: one per host of a router mesh."""
+    listen, connect = list(listen or []), list(connect or [])
+    try:
+        if config is None:
+            listen = listen or [DEFAULT_ENDPOINT]
+            if not insecure and (wide := [ep for ep in listen if not is_loopback(ep, ("tcp", "udp", "tls"))]):
+                raise ValueError(
+                    f"refusing to listen on {', '.join(wide)} beyond loopback without --insecure "
+                    "(or a --config with authentication, see deploy/)"
+                )
+        elif not config.is_file():
+            raise ValueError(f"--config {config}: no such file")
+        conf = router_config(listen, connect, None if config is None else str(config))
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        session = open_session(conf)
+    except Exception as exc:  # a port taken, an address not on this host, a bad certificate
+        raise fail(f"cannot start the router: {str(exc).splitlines()[0]}", code=1) from None
+    with session:
+        where = ", ".join(listen) if listen else f"the endpoints of {config}"
+        typer.echo(f"router {session.zid()} on {where}" + (f", meshed with {', '.join(connect)}" if connect else ""))
+        stop.wait()
+    typer.echo("router down")
