@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from arph.cli import agent, bench, chaos, dashboard, paper, recording, router, swarm, track
+from arph.cli import agent, bench, chaos, dashboard, lag, paper, recording, router, swarm, track
 
 app = typer.Typer(
     help="arph: a fault-tolerant MSMA controller for a mobile manipulator, a swarm of agent processes over zenoh.",
@@ -13,6 +13,7 @@ app = typer.Typer(
 )
 bench.app.command("track")(track.track)
 bench.app.command("paper")(paper.paper)
+bench.app.command("lag")(lag.lag)
 app.add_typer(bench.app, name="bench")
 swarm.register(app)
 dashboard.register(app)
