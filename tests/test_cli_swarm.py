@@ -22,6 +22,7 @@ NOWHERE = ["--connect", "tcp/127.0.0.1:1"]
         ["kill", "joint2"],
         ["status", "--json"],
         ["down"],
+        ["agent", "joint5"],
     ],
 )
 def test_client_commands_parse_and_say_no_swarm(args):
@@ -42,6 +43,11 @@ def test_client_commands_parse_and_say_no_swarm(args):
         (["goal", "nan", "0", *NOWHERE], "finite"),
         (["break", "joint1", "inf", *NOWHERE], "finite"),
         (["status", "--swarm", "a/b", *NOWHERE], "invalid name"),
+        (["up", "--except", "joint9"], "not an agent of planar5; valid: joint1, joint2, joint3, joint4, joint5"),
+        (["router", "--listen", "tcp/192.0.2.1:7447"], "beyond loopback without --insecure"),
+        (["router", "--config", "/nonexistent.json5"], "no such file"),
+        (["bench", "lag", "--seconds", "-1", *NOWHERE], "--seconds"),
+        (["bench", "lag", *NOWHERE], "no swarm answering"),
     ],
 )
 def test_bad_arguments_are_refused_clearly(args, message):

@@ -19,14 +19,19 @@ from arph.cli.client import SwarmError, call
 
 
 class Swarm:
-    def __init__(self, *args: str):
-        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+    """``arph up ARGS``; with ``endpoint``, the swarm joins (``--connect``) and is asked there instead."""
+
+    def __init__(self, *args: str, endpoint: str | None = None):
+        self.endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
         self.name = f"t{uuid.uuid4().hex[:8]}"
-        argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", "--listen", self.endpoint,
-                "--swarm", self.name, *args]  # fmt: skip
+        where = [] if endpoint else ["--listen", self.endpoint]
+        argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", *where, "--swarm", self.name, *args]
         out = None if os.environ.get("ARPH_TEST_LOG") else subprocess.DEVNULL  # ARPH_TEST_LOG=1 shows the swarm's log
         self.proc = subprocess.Popen(argv, stdout=out, stderr=out)
-        self.wait_until(lambda s: all(a["state"] == "running" for a in s["agents"]), timeout=30, what="all running")
+        self.wait_until(
+            lambda s: all(a["state"] == "running" for a in s["agents"] if a.get("managed", True)),
+            timeout=30, what="every process it started running",
+        )  # fmt: skip
 
     def call(self, verb: str, **args) -> dict:
         return call(verb, args, self.endpoint, self.name)

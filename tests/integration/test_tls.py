@@ -1,4 +1,4 @@
-"""TLS between hosts: a swarm on a tls/ endpoint, and the standalone router of deploy/router-tls.json5.
+"""TLS between hosts: a swarm on a tls/ endpoint, and the standalone router of deploy/zenohd/robot-tls.json5.
 
 Each test makes a throw-away CA and a server certificate for 127.0.0.1/localhost in tmp_path, so
 nothing depends on the machine's trust store. A client that does not speak TLS, or that does not
@@ -31,7 +31,7 @@ from arph.cli.client import SwarmError, call
 from .conftest import Swarm
 
 pytestmark = pytest.mark.integration
-DEPLOY = Path(__file__).parents[2] / "deploy" / "router-tls.json5"
+DEPLOY = Path(__file__).parents[2] / "deploy" / "zenohd" / "robot-tls.json5"
 
 
 def _name(cn: str) -> x509.Name:
@@ -137,7 +137,7 @@ def test_deploy_config_has_arphs_rules():
 
 @pytest.fixture
 def deploy_router(tmp_path):
-    """deploy/router-tls.json5 as a router on a free port, its files swapped for throw-away ones."""
+    """deploy/zenohd/robot-tls.json5 as a router on a free port, its files swapped for throw-away ones."""
     conf = zenoh.Config.from_file(str(DEPLOY))
     pki = make_pki(tmp_path)
     endpoint = f"tls/127.0.0.1:{free_port()}"
