@@ -212,3 +212,41 @@ def _arrives(got: queue.SimpleQueue, payload: bytes, within: float) -> bool:
         except queue.Empty:
             break
     return False
+
+
+@pytest.mark.parametrize("user, password, may_command", [("alice", "a-secret", True), ("bob", "b-secret", False)])
+def test_operator_router_meshes_over_tls_as_its_user(deploy_router, tmp_path, user, password, may_command):
+    """deploy/zenohd/operator-tls.json5 dials the robot's TLS router and logs in as its user: the
+    operator host's own processes (its own users, on loopback) read through it, and command only
+    when that login is an operator: the robot's router enforces it."""
+    router, endpoint, ca = deploy_router
+    conf = zenoh.Config.from_file(str(DEPLOY.parent / "operator-tls.json5"))
+    local = f"tcp/127.0.0.1:{free_port()}"
+    carol = access.User("carol", "c-secret", "operator")  # a user of the operator host's own router
+    dictionary = tmp_path / "local-users.txt"
+    dictionary.write_text(f"{carol.name}:{carol.password}\n")
+    for key, value in {
+        "listen/endpoints": [local], "connect/endpoints": [endpoint], "transport/link/tls/root_ca_certificate": ca,
+        "transport/auth/usrpwd/user": user, "transport/auth/usrpwd/password": password,
+        "transport/auth/usrpwd/dictionary_file": str(dictionary),
+    }.items():  # fmt: skip
+        conf.insert_json5(key, json.dumps(value))
+    at_robot, at_operator = queue.SimpleQueue(), queue.SimpleQueue()
+    router.declare_subscriber(keys.goal("default"), lambda s: at_robot.put(s.payload.to_bytes()))
+    operator = open_session(conf)
+    try:
+        client = open_session(config("client", connect=[local], user=carol.name, password=carol.password))
+        try:
+            client.declare_subscriber(keys.goal("default"), lambda s: at_operator.put(s.payload.to_bytes()))
+            from_robot = encode(Goal(p=(0.5, 0.5)))
+            deadline = time.monotonic() + 10
+            while not _arrives(at_operator, from_robot, within=0.2):  # the mesh is up once the robot's data arrives
+                assert time.monotonic() < deadline, "the operator's router never meshed with the robot's"
+                router.put(keys.goal("default"), from_robot)
+            from_operator = encode(Goal(p=(0.1, 0.2)))
+            client.put(keys.goal("default"), from_operator)
+            assert _arrives(at_robot, from_operator, within=1.0 if may_command else 0.5) is may_command
+        finally:
+            client.close()
+    finally:
+        operator.close()
