@@ -255,11 +255,14 @@ def render_status(data: dict):
         info = a.get("info", {})
         age = a.get("heartbeat_age_s")
         table.add_row(
-            a["name"], str(a["pid"]), a["detail"], str(a["restarts"]), "-" if age is None else f"{age:.2f} s",
+            a["name"], str(a["pid"]), a["detail"] + ("" if a.get("managed", True) else " *"), str(a["restarts"]),
+            "-" if age is None else f"{age:.2f} s",
             f"{info['dq']:+.4f}" if isinstance(info.get("dq"), float) else "", str(info.get("dropped", 0)),
         )  # fmt: skip
     d = data.get("distance")
     table.caption = f"goal {data['goal']}  ee {_fmt(data['ee'])}  distance {'-' if d is None else f'{d * 1000:.2f} mm'}"
+    if not all(a.get("managed", True) for a in data["agents"]):
+        table.caption += "\n* runs elsewhere (`arph agent`): watched, never restarted by this supervisor"
     if data["faults"]:
         table.caption += "  faults " + ", ".join(f"{j}: {f['kind']}" for j, f in data["faults"].items())
     return table

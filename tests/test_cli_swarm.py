@@ -55,3 +55,22 @@ def test_bad_arguments_are_refused_clearly(args, message):
     assert result.exit_code != 0
     assert message in result.output
     assert "Traceback" not in result.output
+
+
+def test_status_table_marks_agents_run_elsewhere():
+    from rich.console import Console
+
+    from arph.cli.swarm import render_status
+
+    agent = {"pid": 7, "state": "running", "restarts": 0, "heartbeat_age_s": 0.05, "info": {"dq": 0.001}}
+    data = {
+        "swarm": "s", "arm": "planar5", "mode": "model", "clock": "100 Hz", "tick": 5, "goal": None, "ee": None,
+        "distance": None, "faults": {},
+        "agents": [agent | {"name": "joint1", "detail": "running", "managed": True},
+                   agent | {"name": "joint5", "detail": "external", "managed": False}],
+    }  # fmt: skip
+    console = Console(record=True, width=100)
+    console.print(render_status(data))
+    text = console.export_text()
+    assert "external *" in text and "runs elsewhere" in text
+    assert "running *" not in text
