@@ -1,6 +1,7 @@
 """Robot arms as data: a kinematic chain plus joint names, position limits and speed limits.
 
-Built-in arms live in ``sim/models/*.toml`` and are loaded by name with ``load_arm``.
+Built-in arms live in ``sim/models/*.toml`` and are loaded by name with ``load_arm``;
+it also reads a ``.toml`` model file or a ``.urdf`` file (``sim/urdf.py``) by path.
 Angles are radians inside; the model files say degrees because people write them.
 """
 
@@ -72,8 +73,12 @@ def builtin_arms() -> list[str]:
 
 
 def load_arm(name: str) -> Arm:
-    """A built-in arm by name (``planar5``, ...) or a model file by path."""
+    """A built-in arm by name (``planar5``, ...) or a model file (``.toml``, ``.urdf``) by path."""
     path = Path(name)
+    if path.suffix.lower() == ".urdf":
+        from arph.sim.urdf import arm_from_urdf  # lazily: yourdfpy is an optional extra
+
+        return arm_from_urdf(path)
     if path.suffix == ".toml" and path.exists():
         return arm_from_toml(path.read_text(), path.stem)
     if name not in builtin_arms():

@@ -1,0 +1,162 @@
+"""Any serial arm from a URDF file, read with yourdfpy (never our own XML parsing).
+
+The chain is the root-to-leaf path with the most revolute/continuous joints (mimic
+joints do not count: they are not independent).  Paths that tie with the same joints
+(a gripper's fingers, a TCP frame) end where they part; ties with different joints
+are refused as ambiguous.  Joints off the chain are ignored.  Fixed joints fold into
+the next joint's offset (or, after the last revolute, into the tool transform).
+Prismatic, planar, floating and mimic joints on the chain are refused: arph's agents
+step angles, one independent joint each.
+
+Defaults: a continuous joint gets ±180° (every orientation); a joint without a
+``velocity`` (or with ``velocity="0"``, as CAD exporters write when unknown) gets
+``DEFAULT_SPEED`` rad/s.  Every joint places the end effector (``position_joints``
+empty).  Meshes are never loaded, so a URDF whose mesh files are missing still loads.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from arph.sim.arm import Arm, ArmError
+from arph.sim.kinematics import SpatialChain
+
+DEFAULT_SPEED = 1.0  # rad/s, for a joint whose <limit> gives no velocity
+TURNING = ("revolute", "continuous")
+REFUSED = ("prismatic", "planar", "floating")
+
+
+def arm_from_urdf(path: str | Path) -> Arm:
+    """The serial arm in a URDF file; ``ArmError`` names what makes it unusable."""
+    path = Path(path)
+    robot = _read(path)
+    name = robot.name
+    joints = robot.joints
+    for j in joints:
+        if j.type not in TURNING + REFUSED + ("fixed",):
+            kind = "no type" if j.type is None else f"type {j.type!r}"
+            raise ArmError(f"{path}: joint {j.name!r} has {kind}; URDF's are revolute, continuous, prismatic, fixed, floating, planar")
+    chain = _chain(path, robot)
+    offsets, axes, lower, upper, speed = [], [], [], [], []
+    pending = np.eye(4)  # fixed transforms since the last joint frame
+    for j in chain:
+        pending = pending @ (np.eye(4) if j.origin is None else np.asarray(j.origin, float))
+        if j.type == "fixed":
+            continue
+        if j.type in REFUSED:
+            raise ArmError(f"{path}: joint {j.name!r} is {j.type}; arph drives revolute and continuous joints only")
+        if j.mimic is not None:
+            raise ArmError(f"{path}: joint {j.name!r} mimics {j.mimic.joint!r}; arph's joints move independently")
+        axis = np.asarray(j.axis, float)
+        if not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-12:
+            raise ArmError(f"{path}: joint {j.name!r} has no usable axis ({axis.tolist()})")
+        lo, hi, v = _limits(path, j)
+        offsets.append(pending)
+        axes.append(axis / np.linalg.norm(axis))
+        lower.append(lo)
+        upper.append(hi)
+        speed.append(v)
+        pending = np.eye(4)
+    names = tuple(j.name for j in chain if j.type in TURNING)
+    if len(set(names)) < len(names):
+        raise ArmError(f"{path}: two joints of the chain share a name: {', '.join(names)}")
+    return Arm(
+        name, names, SpatialChain(np.stack(offsets), np.array(axes), pending), np.array(lower), np.array(upper), np.array(speed)
+    )
+
+
+def _read(path: Path):
+    """The parsed robot; a malformed file fails here, with the parser's own message."""
+    try:
+        from lxml import etree
+        from yourdfpy import URDF
+    except ImportError:
+        raise ArmError("URDF arms need yourdfpy: pip install 'arph[urdf]'") from None
+    if not path.is_file():
+        raise ArmError(f"{path}: no such file")
+    # yourdfpy silently recovers from broken XML (keeping what parsed); a truncated file
+    # must be refused instead, so the XML is checked strictly first.
+    try:
+        root = etree.parse(str(path)).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise ArmError(f"{path}: not valid XML: {_short(str(exc))}") from None
+    if root.tag != "robot":
+        raise ArmError(f"{path}: the root element is <{root.tag}>, not <robot>: not a URDF")
+    try:
+        urdf = URDF.load(str(path), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False)
+    except Exception as exc:  # yourdfpy raises whatever its parsing hits (KeyError, ValueError, ...)
+        raise ArmError(f"{path}: yourdfpy cannot read it: {type(exc).__name__}: {_short(str(exc))}") from None
+    return urdf.robot
+
+
+def _chain(path: Path, robot) -> list:
+    """The joints from the root link to the end of the longest revolute chain (module docstring)."""
+    links = {link.name for link in robot.links}
+    children: dict[str, list] = {}
+    parent_of: dict[str, str] = {}
+    for j in robot.joints:
+        for end in (j.parent, j.child):
+            if end not in links:
+                raise ArmError(f"{path}: joint {j.name!r} names link {end!r}, which is not defined")
+        if j.child in parent_of:
+            raise ArmError(f"{path}: link {j.child!r} is the child of two joints ({parent_of[j.child]!r}, {j.name!r})")
+        parent_of[j.child] = j.name
+        children.setdefault(j.parent, []).append(j)
+    roots = sorted(links - set(parent_of))
+    if len(roots) != 1:
+        what = ", ".join(roots) if roots else "none (the joints form a loop)"
+        raise ArmError(f"{path}: a URDF tree has one root link; found {what}")
+
+    paths: list[list] = []
+    stack: list[tuple[str, list]] = [(roots[0], [])]
+    while stack:
+        link, so_far = stack.pop()
+        below = children.get(link, [])
+        if not below:
+            paths.append(so_far)
+        stack.extend((j.child, so_far + [j]) for j in below)
+
+    def driven(p: list) -> tuple[str, ...]:
+        return tuple(j.name for j in p if j.type in TURNING and j.mimic is None)
+
+    best = max(len(driven(p)) for p in paths)
+    if best == 0:
+        others = [f"{j.name} ({j.type})" for j in robot.joints if j.type != "fixed"]
+        detail = f"; its movable joints: {', '.join(others)}" if others else ""
+        raise ArmError(f"{path}: robot {robot.name!r} has no revolute chain (no revolute or continuous joint){detail}")
+    longest = [p for p in paths if len(driven(p)) == best]
+    if len({driven(p) for p in longest}) > 1:
+        ends = ", ".join(sorted(p[-1].child for p in longest))
+        raise ArmError(
+            f"{path}: branching tree with no unique longest chain: {len(longest)} chains of {best} revolute joints (ending at {ends}); arph drives one serial chain"
+        )
+    shared = longest[0]
+    for p in longest[1:]:
+        n = next((i for i, (a, b) in enumerate(zip(shared, p, strict=False)) if a is not b), min(len(shared), len(p)))
+        shared = shared[:n]
+    return shared
+
+
+def _limits(path: Path, j) -> tuple[float, float, float]:
+    """(lower, upper, max speed) in rad and rad/s, with the module's defaults."""
+    limit = j.limit
+    velocity = None if limit is None else limit.velocity
+    if velocity is not None and velocity < 0:
+        raise ArmError(f"{path}: joint {j.name!r} has a negative velocity limit {velocity}")
+    speed = float(velocity) if velocity else DEFAULT_SPEED
+    if j.type == "continuous":
+        return -np.pi, np.pi, speed
+    if limit is None:
+        raise ArmError(f"{path}: revolute joint {j.name!r} has no <limit> (URDF requires lower and upper)")
+    lo = 0.0 if limit.lower is None else float(limit.lower)  # URDF's default
+    hi = 0.0 if limit.upper is None else float(limit.upper)
+    if not lo < hi:
+        raise ArmError(f"{path}: joint {j.name!r} cannot move: lower limit {lo} is not below upper {hi} (rad)")
+    return lo, hi, speed
+
+
+def _short(message: str, width: int = 160) -> str:
+    line = message.strip().splitlines()[0] if message.strip() else "(no message)"
+    return line if len(line) <= width else line[: width - 1] + "…"
