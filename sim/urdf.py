@@ -12,10 +12,19 @@ Defaults: a continuous joint gets ±180° (every orientation); a joint without a
 ``velocity`` (or with ``velocity="0"``, as CAD exporters write when unknown) gets
 ``DEFAULT_SPEED`` rad/s.  Every joint places the end effector (``position_joints``
 empty).  Meshes are never loaded, so a URDF whose mesh files are missing still loads.
+
+A file is parsed once per content: the result is cached as exact JSON (keyed by the
+file's SHA-256), because importing yourdfpy (it pulls in trimesh and scipy) costs
+every process about a second of CPU, and ``arph up`` starts one per joint at once: on
+two cores they missed the supervisor's start-up heartbeat and were killed as hung.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,18 +35,59 @@ from arph.sim.kinematics import SpatialChain
 DEFAULT_SPEED = 1.0  # rad/s, for a joint whose <limit> gives no velocity
 TURNING = ("revolute", "continuous")
 REFUSED = ("prismatic", "planar", "floating")
+CACHE_FORMAT = b"arph-urdf-1\n"  # change it when the conversion changes: old entries then miss
 
 
 def arm_from_urdf(path: str | Path) -> Arm:
     """The serial arm in a URDF file; ``ArmError`` names what makes it unusable."""
     path = Path(path)
+    if not path.is_file():
+        raise ArmError(f"{path}: no such file")
+    cached = cache_dir() / f"{hashlib.sha256(CACHE_FORMAT + path.read_bytes()).hexdigest()}.json"
+    try:
+        return _from_json(json.loads(cached.read_text()))
+    except (OSError, ValueError, KeyError, TypeError):
+        pass  # not cached yet (or unreadable): parse
+    arm = _convert(path)
+    try:  # atomically: the swarm's processes may read it while it is written
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=cached.parent, suffix=".tmp", delete=False) as f:
+            json.dump(_to_json(arm), f)
+        os.replace(f.name, cached)
+    except OSError:
+        pass  # a read-only home only costs the parse next time
+    return arm
+
+
+def cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/arph/urdf`` (default ``~/.cache``)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "arph" / "urdf"
+
+
+def _to_json(arm: Arm) -> dict:
+    c = arm.chain
+    return {"name": arm.name, "joints": list(arm.joints), "offsets": c.offsets.tolist(), "axes": c.axes.tolist(),
+            "tool": c.tool.tolist(), "lower": arm.lower.tolist(), "upper": arm.upper.tolist(),
+            "max_speed": arm.max_speed.tolist()}  # fmt: skip
+
+
+def _from_json(d: dict) -> Arm:
+    chain = SpatialChain(np.array(d["offsets"], float), np.array(d["axes"], float), np.array(d["tool"], float))
+    limits = (np.array(d[k], float) for k in ("lower", "upper", "max_speed"))
+    return Arm(d["name"], tuple(d["joints"]), chain, *limits)
+
+
+def _convert(path: Path) -> Arm:
+    """Parse and convert, no cache."""
     robot = _read(path)
     name = robot.name
     joints = robot.joints
     for j in joints:
         if j.type not in TURNING + REFUSED + ("fixed",):
             kind = "no type" if j.type is None else f"type {j.type!r}"
-            raise ArmError(f"{path}: joint {j.name!r} has {kind}; URDF's are revolute, continuous, prismatic, fixed, floating, planar")
+            raise ArmError(
+                f"{path}: joint {j.name!r} has {kind}; URDF's are revolute, continuous, prismatic, fixed, floating, planar"
+            )
     chain = _chain(path, robot)
     offsets, axes, lower, upper, speed = [], [], [], [], []
     pending = np.eye(4)  # fixed transforms since the last joint frame
@@ -63,7 +113,12 @@ def arm_from_urdf(path: str | Path) -> Arm:
     if len(set(names)) < len(names):
         raise ArmError(f"{path}: two joints of the chain share a name: {', '.join(names)}")
     return Arm(
-        name, names, SpatialChain(np.stack(offsets), np.array(axes), pending), np.array(lower), np.array(upper), np.array(speed)
+        name,
+        names,
+        SpatialChain(np.stack(offsets), np.array(axes), pending),
+        np.array(lower),
+        np.array(upper),
+        np.array(speed),
     )
 
 
@@ -74,8 +129,6 @@ def _read(path: Path):
         from yourdfpy import URDF
     except ImportError:
         raise ArmError("URDF arms need yourdfpy: pip install 'arph[urdf]'") from None
-    if not path.is_file():
-        raise ArmError(f"{path}: no such file")
     # yourdfpy silently recovers from broken XML (keeping what parsed); a truncated file
     # must be refused instead, so the XML is checked strictly first.
     try:
