@@ -86,7 +86,7 @@ def _convert(path: Path) -> Arm:
         if j.type not in TURNING + REFUSED + ("fixed",):
             kind = "no type" if j.type is None else f"type {j.type!r}"
             raise ArmError(
-                f"{path}: joint {j.name!r} has {kind}; URDF's are revolute, continuous, prismatic, fixed, floating, planar"
+                f"{path}: joint {j.name!r} has {kind}; URDF types are revolute, continuous, prismatic, fixed, floating, planar"
             )
     chain = _chain(path, robot)
     offsets, axes, lower, upper, speed = [], [], [], [], []
@@ -205,8 +205,8 @@ def _limits(path: Path, j) -> tuple[float, float, float]:
         raise ArmError(f"{path}: revolute joint {j.name!r} has no <limit> (URDF requires lower and upper)")
     lo = 0.0 if limit.lower is None else float(limit.lower)  # URDF's default
     hi = 0.0 if limit.upper is None else float(limit.upper)
-    if not lo < hi:
-        raise ArmError(f"{path}: joint {j.name!r} cannot move: lower limit {lo} is not below upper {hi} (rad)")
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ArmError(f"{path}: joint {j.name!r} cannot move: limits {lo}..{hi} rad are not finite with lower < upper")
     return lo, hi, speed
 
 

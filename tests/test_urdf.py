@@ -213,6 +213,7 @@ AFTER = joint("j1", "revolute", "l0", "l1", axis="0 0 1", limit=REV)  # on the c
         (robot("r", [joint("j1", "revolut", "a", "b", limit=REV)]), "joint 'j1' has type 'revolut'"),
         (robot("r", [joint("j1", "revolute", "a", "b")]), "revolute joint 'j1' has no <limit>"),
         (robot("r", [joint("j1", "revolute", "a", "b", limit={"lower": 0, "upper": 0})]), "joint 'j1' cannot move"),
+        (robot("r", [joint("j1", "revolute", "a", "b", limit={"lower": "-inf", "upper": 1})]), "are not finite"),
         (robot("r", [joint("j1", "revolute", "a", "b", axis="0 0 0", limit=REV)]), "joint 'j1' has no usable axis"),
         (robot("r", [J1], links=["stray"]), "one root link; found base, stray"),
         (robot("r", [J1]).replace('<link name="l1"/>', ""), "names link 'l1', which is not defined"),
