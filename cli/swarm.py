@@ -74,6 +74,8 @@ def register(app: typer.Typer) -> None:
         """Launch the swarm (router, simulator, one process per agent) in the foreground until Ctrl-C or `arph down`."""
         try:
             joints = load_arm(arm).joints
+            if Path(arm).is_file():  # a model file: its processes (and a restarted one) find it from anywhere
+                arm = str(Path(arm).resolve())
             leave_out = list(dict.fromkeys(leave_out or []))
             if unknown := [j for j in leave_out if j not in joints]:
                 raise ValueError(f"--except {', '.join(unknown)}: not an agent of {arm}; valid: {', '.join(joints)}")
