@@ -100,10 +100,11 @@ def test_split_swarm_survives_a_cut_link(tmp_path):
               f"extra per hop {extra:.2f} ms")  # fmt: skip
 
         # 2. Cut the link while the far joints move toward a new goal.
-        trace = tmp_path / "robot-trace.jsonl"
-        robot.start("trace", "bench", "lag", "--seconds", "0", "--trace", str(trace), "--connect", r_ep,
-                    "--swarm", swarm)  # fmt: skip
-        time.sleep(2.5)  # the tracer is listening
+        trace, far_trace = tmp_path / "robot-trace.jsonl", tmp_path / "operator-trace.jsonl"
+        for host, ep, out in ((robot, r_ep, trace), (operator, o_ep, far_trace)):
+            host.start(f"trace-{host.ns}", "bench", "lag", "--seconds", "0", "--trace", str(out), "--connect", ep,
+                       "--swarm", swarm)  # fmt: skip
+        time.sleep(2.5)  # the tracers are listening
         goal_b = [-0.5, 0.4]
         assert operator.run("goal", *map(str, goal_b), "--connect", o_ep, "--swarm", swarm).returncode == 0
         time.sleep(0.25)
@@ -134,10 +135,14 @@ def test_split_swarm_survives_a_cut_link(tmp_path):
         stopped_after = max((s - t_cut for s in stops if s is not None), default=0.0)
         resumed = [first_move(rows, j, t_up) for j in FAR]
         assert any(r is not None for r in resumed), "the far joints move again once the link is back"
-        resumed_after = min(r - t_up for r in resumed if r is not None)
+        moving_after = min(r - t_up for r in resumed if r is not None)
+        back_rows = [r["recv"] for r in read_trace(far_trace) if r["recv"] > t_up]
+        assert back_rows, "the operator's host receives the swarm's data again"
+        data_back = back_rows[0] - t_up
         print(f"cut: far joints stopped {stopped_after * 1e3:.0f} ms after the cut, robot side saw them leave "
-              f"{t_left - t_cut:.2f} s after; link back: status {t_back - t_up:.2f} s, joints moving "
-              f"{resumed_after:.2f} s after")  # fmt: skip
+              f"{t_left - t_cut:.2f} s after; link back: data at the operator's host {data_back:.2f} s after, "
+              f"far agents in status {t_back - t_up:.2f} s, far joints moving {moving_after:.2f} s (next goal set "
+              "first)")  # fmt: skip
         assert stopped_after < 0.1, f"the deadman held the far joints only {stopped_after:.3f} s after the cut"
         for j in FAR:
             log = (tmp_path / f"{j}.log").read_text()
