@@ -1,21 +1,28 @@
 """The base agent: a hybrid agent driving the differential-drive platform with (v, w).
 
 Reactive core, the same rule as the joint agents': try a little more or less forward
-speed and turn rate, predict where the end effector would be with its own model of the
-platform (the arm held as the blackboard says), and take what brings it closer.
+speed and turn rate, predict with its own model of the platform (the arm held as the
+blackboard says) how fast that carries the end effector, and take what comes closest to
+the velocity the gripper needs.  That velocity is the goal's own, as the base has seen the
+goal move (feed-forward), plus the position error taken up slowly (over ``horizon_s``,
+and an error that lasts over ``integral_s`` more): the base carries the gripper along
+with the goal and leaves the quick corrections to the arm's agents, instead of both
+correcting the same error at once.  An error the arm cannot take up (a broken joint,
+which nobody is told about) lasts, and so the base takes it up.
 Ranked behaviours on top (paper, sections 4.1 and 5), each only choosing among what the
 ones above it leave equal:
 
-1. *reach the goal*: candidates whose predicted distance is within ``band_m`` of the best;
+1. *reach the goal*: candidates within ``band_m`` (over one horizon) of the best;
 2. *move forward*: never backwards (its obstacle sensors face the front), and among the
    remaining candidates keep the goal within a comfortable reach of the shoulder, as a
    person walks toward a book rather than stretching the arm;
-3. *align*: turn the platform toward the arm's direction (joint1 toward 0).
+3. *align*: turn the platform toward the arm's direction (joint1 toward 0 within a horizon).
 
 Deadlock: when the platform and the shoulder (joint1) turn against each other, so the
-gripper's direction does not change, and the distance makes no progress for
-``patience`` ticks, the agent waits ``wait`` ticks (stops, leaving the arm priority),
-then tries again.  It is never told about faults.
+gripper's direction does not change, and the gripper, away from the goal, makes no
+progress for ``patience`` ticks, the agent stops turning for ``wait`` ticks (leaving the
+arm priority; it keeps its forward speed, as braking would throw the gripper off a moving
+goal), then tries again.
 """
 
 from __future__ import annotations
@@ -30,19 +37,25 @@ from arph.sim.mobile import MobileArm
 
 @dataclass(frozen=True)
 class BaseParams:
-    band_m: float = 0.0005
+    horizon_s: float = 1.0  # the base takes up a position error over this time (the arm, within a tick or two)
+    band_m: float = 0.002  # velocity misses within this much over one horizon count as reaching the goal
     comfort_m: float = 0.45  # horizontal shoulder-to-goal distance the arm is comfortable with
+    integral_s: float = 1.0  # an error that lasts (the arm cannot take it up) is taken up over this
+    smooth: float = 0.5  # share of each new sighting in the estimate of the goal's velocity
+    jump_m: float = 0.05  # a goal that moved more than this in one tick was set anew, it is not moving
     patience: int = 5
     wait: int = 3
     progress_m: float = 0.0002
+    reached_m: float = 0.001  # a gripper this close to the goal is tracking it, not deadlocked
 
 
-STEPS = (-1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0)  # shares of the acceleration limit tried each tick
-KEEP = len(STEPS) ** 2 // 2  # the candidate that keeps (v, w) as they are
+# Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
+# change its speed quickly and hold it finely (a coarse step would shake the gripper every tick).
+STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
 
 
 class BaseAgent(StateArrays):
-    _fields = ("v", "w", "prev_q1", "last_d", "against", "waiting")
+    _fields = ("v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held")
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -55,26 +68,54 @@ class BaseAgent(StateArrays):
         self.last_d = np.full(batch, np.inf)
         self.against = np.zeros(batch, dtype=int)
         self.waiting = np.zeros(batch, dtype=int)
+        self.seen = np.zeros((batch, 0))  # the goal last tick
+        self.goal_v = np.zeros((batch, 0))  # the goal's velocity as the base has seen it move
+        self.held = np.zeros((batch, 0))  # the speed a lasting error has called for
+
+    def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
+        """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
+        p = self.params
+        if self.seen.shape != goal.shape:
+            self.seen, self.goal_v = goal.copy(), np.zeros_like(goal)
+        moved = goal - self.seen
+        jumped = np.linalg.norm(moved, axis=-1, keepdims=True) > p.jump_m
+        self.goal_v = np.where(jumped, 0.0, (1 - p.smooth) * self.goal_v + p.smooth * moved / self.dt)
+        self.seen = goal.copy()
+        return self.goal_v
 
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
         p, body, dt = self.params, self.body, self.dt
         lim = body.limits
+        # The gripper against the goal it was last sent toward (the goal may have moved on since).
+        aimed = self.seen if self.seen.shape == obs.goal.shape else obs.goal
+        ee = body.fk(obs.q, obs.base)
+        d_now = np.linalg.norm(ee - aimed, axis=-1)
         dv, dw = lim.max_dv * dt, lim.max_dw * dt
-        steps = np.array([(a, b) for a in STEPS for b in STEPS])  # (49, 2) changes of (v, w)
-        v = np.clip(self.v[:, None] + steps[:, 0] * dv, 0.0, lim.max_v)  # (B, 9): never backwards
+        steps = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (v, w)
+        v = np.clip(self.v[:, None] + steps[:, 0] * dv, 0.0, lim.max_v)  # (B, C): never backwards
         w = np.clip(self.w[:, None] + steps[:, 1] * dw, -lim.max_w, lim.max_w)
-        base = body.drive(obs.base[:, None, :], v, w, dt)  # (B, 9, 3)
+        # Reach: the velocity at which the platform should carry the gripper (arm held) is the goal's
+        # plus the position error taken up over one horizon (and a lasting one over integral_s more).
+        # The platform moves the gripper only in the floor's plane, so only that part counts.
+        err = (aimed - ee) * [1.0, 1.0, 0.0]
+        if self.held.shape != err.shape:
+            self.held = np.zeros_like(err)
+        self.held = self.held + err * dt / (p.horizon_s * p.integral_s)  # what a lasting error calls for
+        want = self._goal_velocity(obs.goal) + err / p.horizon_s + self.held
         q = obs.q[:, None, :]
-        d = np.linalg.norm(body.fk(q, base) - obs.goal[:, None, :], axis=-1)
+        carried = (body.fk(q, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
+        d = np.linalg.norm((carried - want[:, None, :])[..., :2], axis=-1) * p.horizon_s  # m at the horizon
+        base = body.drive(obs.base[:, None, :], v, w, p.horizon_s)  # (B, C, 3)
+        goal = (obs.goal + self.goal_v * p.horizon_s)[:, None, :]
 
         # 1. goal, 2. comfortable reach (forward), 3. alignment: lexicographic within bands.
         good = d <= d.min(axis=1, keepdims=True) + p.band_m
-        shoulder = body.points(q, base)[..., 2, :2]  # world x, y of the shoulder after the move
-        excess = np.maximum(np.linalg.norm(obs.goal[:, None, :2] - shoulder, axis=-1) - p.comfort_m, 0.0)
+        shoulder = body.points(q, base)[..., 2, :2]  # world x, y of the shoulder at the horizon
+        excess = np.maximum(np.linalg.norm(goal[..., :2] - shoulder, axis=-1) - p.comfort_m, 0.0)
         excess = np.where(good, excess, np.inf)
         comfy = excess <= excess.min(axis=1, keepdims=True) + p.band_m
-        misalign = np.abs(obs.q[:, None, 0] - w * dt)
+        misalign = np.abs(obs.q[:, None, 0] - w * p.horizon_s)  # turning so the arm comes round to the front
         choice = np.argmin(np.where(comfy, misalign, np.inf), axis=1)
         rows = np.arange(len(choice))
         v, w = v[rows, choice], w[rows, choice]
@@ -83,13 +124,12 @@ class BaseAgent(StateArrays):
         q1 = obs.q[:, 0]
         dq1 = np.nan_to_num(q1 - self.prev_q1)
         opposed = (np.sign(self.w) * np.sign(dq1) < 0) & (np.abs(self.w * dt + dq1) < 0.25 * np.abs(dq1) + 1e-9)
-        d_now = d[rows, KEEP]
-        stalled = d_now > self.last_d - p.progress_m
+        stalled = (d_now > self.last_d - p.progress_m) & (d_now > p.reached_m)
         self.against = np.where(opposed & stalled, self.against + 1, 0)
         start = (self.against >= p.patience) & (self.waiting == 0)
         self.waiting = np.where(start, p.wait, self.waiting)
         hold = self.waiting > 0
-        v = np.where(hold, np.maximum(self.v - dv, 0.0), v)
+        v = np.where(hold, self.v, v)
         w = np.where(hold, 0.0, w)
         self.waiting = np.maximum(self.waiting - 1, 0)
         self.against = np.where(start, 0, self.against)

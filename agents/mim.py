@@ -5,7 +5,7 @@ The base's unicycle inputs (v, w) are stacked with the arm's position joints thr
 J_bar = [J_v  J_w  J_arm], where J_v, J_w map (v, w) to end-effector velocity through
 the platform's pose (the unicycle map S(theta)).  Then
 u = J_bar^+ x_dot + k (I - J_bar^+ J_bar) grad w,  w = sqrt(det(J_bar J_bar^T)),
-with x_dot the target's velocity plus a proportional correction.  It knows the model
+with x_dot the target's velocity plus a proportional correction of the error now.  It knows the model
 and every joint; it is not fault tolerant (a locked joint's share is simply lost).
 """
 
@@ -51,7 +51,10 @@ class MimController:
         p = self.params
         j = self.jbar(q, base)
         pinv = np.linalg.pinv(j)
-        xdot = target_velocity + p.k_p * (target - self.body.fk(q, base))
+        # ``target`` is where the gripper should be at the end of this tick; the error to correct is
+        # against where the target is now (one tick earlier), or the feed-forward counts a tick twice.
+        now = target - target_velocity * self.dt
+        xdot = target_velocity + p.k_p * (now - self.body.fk(q, base))
         grad = np.zeros(j.shape[1])
         w0 = self.manipulability(q, base)
         for i, col in enumerate(self.cols):

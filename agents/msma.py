@@ -120,7 +120,9 @@ class _Agent(StateArrays):
 class ModelJointAgent(_Agent):
     """Reads the blackboard, tries its own joint at +-step with the forward model."""
 
-    _fields = ("step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev")
+    _fields = (
+        "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
+    )  # fmt: skip
 
     def reset(self, batch: int) -> None:
         self.step = np.full(batch, self.params.step0 * self.max_step)
@@ -134,6 +136,7 @@ class ModelJointAgent(_Agent):
         self.best_q = np.zeros(batch)
         self.seen = np.zeros((batch, 0))
         self.base_prev = np.zeros((batch, 0))
+        self.q_prev = np.zeros((batch, 0))
 
     def _distance(self, q: np.ndarray, obs: Observation, base: np.ndarray | None = None) -> np.ndarray:
         ee = self.arm.fk(q) if base is None else self.body.fk(q, base)
@@ -147,6 +150,17 @@ class ModelJointAgent(_Agent):
         ahead = obs.base if self.base_prev.shape != obs.base.shape else 2 * obs.base - self.base_prev
         self.base_prev = obs.base.copy()
         return ahead
+
+    def _others_ahead(self, obs: Observation, moved: np.ndarray) -> np.ndarray:
+        """The blackboard next tick if every joint keeps its last motion, while the goal moves:
+        the others are tracking too, and my step is judged against where they are going
+        (against where they stand, I would also take on the part of the goal's motion they
+        carry).  Read from the blackboard's history only; a joint that does not move (held,
+        or broken) is simply expected to stay."""
+        q = obs.q
+        prev = q if self.q_prev.shape != q.shape else self.q_prev
+        self.q_prev = q.copy()
+        return np.where(moved[:, None], 2 * q - prev, q)
 
     def act(self, obs: Observation) -> np.ndarray:
         p, j = self.params, self.joint
@@ -162,7 +176,7 @@ class ModelJointAgent(_Agent):
         moved = self._goal_moved(obs)
         lo, hi = self.arm.lower[j], self.arm.upper[j]
         center = np.clip(qj + np.where(moved, self.velocity, 0.0), lo, hi)
-        trial = q.copy()
+        trial = self._others_ahead(obs, moved)
         trial[:, j] = center
         d_center = np.where(moved, self._distance(trial, obs, base), d0) if moved.any() else d0
         trial[:, j] = np.minimum(center + self.step, hi)
@@ -179,7 +193,10 @@ class ModelJointAgent(_Agent):
         )
         inside = np.clip(center + p.settle * vertex, lo, hi)
         move = np.clip(np.where(better, side, inside) - qj, -self.max_step, self.max_step)
-        direction = np.where(better, np.sign(move), 0.0)
+        # Rprop on my correction (the side I took relative to where keeping going would put me):
+        # the same side again means my speed is still off the same way, a longer step; a reversal
+        # or a hold, a shorter one.  For a goal that stands still the centre is where I am.
+        direction = np.where(better, np.sign(side - center), 0.0)
         kept = better & (direction == self.last)
         self.step = np.clip(np.where(kept, self.step * p.grow, self.step * p.shrink), p.min_step, self.max_step)
         self.last = direction

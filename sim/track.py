@@ -75,7 +75,7 @@ def start(body: MobileArm, locked: dict[int, float]) -> tuple[np.ndarray, np.nda
 
 def run_track(
     body: MobileArm, method: str = "msma", locked: dict[int, float] | None = None, mode: str = "model",
-    steps: int = STEPS, dt: float = DT, seed: int = 0,
+    steps: int = STEPS, dt: float = DT, seed: int = 0, shift: np.ndarray = SHIFT,
 ) -> TrackResult:  # fmt: skip
     locked = locked or {}
     arm = body.arm
@@ -95,7 +95,7 @@ def run_track(
         raise ValueError(f"unknown method {method!r}; valid: msma, mim")
     rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
     for k in range(1, steps + 1):
-        target = origin + k * SHIFT
+        target = origin + k * np.asarray(shift)
         if method == "msma":
             obs = Observation(
                 goal=target[None], episode=np.zeros(1, int), tick=np.array([k - 1]),
@@ -104,7 +104,7 @@ def run_track(
             dq = team.act(obs)[0]
             v, w = base_agent.act(obs)[0]
         else:
-            v, w, dq = mim.act(q, base, target, SHIFT / dt)
+            v, w, dq = mim.act(q, base, target, np.asarray(shift) / dt)
         v, w = body.limit(v, w, v_prev, w_prev, dt)
         q = advance(arm, q, dq, dt, lock_mask, lock_at)
         base = body.drive(base, np.float64(v), np.float64(w), dt)
