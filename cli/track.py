@@ -15,7 +15,7 @@ from arph.cli import parse
 from arph.cli.errors import fail
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_mobile
-from arph.sim.track import SCENARIOS, STEPS, run_track
+from arph.sim.track import SCENARIOS, SHIFT, STEPS, run_track
 
 console = Console()
 METHODS = ("msma", "mim")
@@ -38,6 +38,9 @@ def track(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write every sample and the summary here.")] = None,
     swarm: Annotated[bool, typer.Option(help="Run as real processes (not yet available: batch only).")] = False,
     seed: Annotated[int, typer.Option(help="Seed of the agents' random choices.")] = 0,
+    shift: Annotated[
+        str | None, typer.Option(help="Another line: the target's move per step, 'DX,DY,DZ' in cm (our frame, z up).")
+    ] = None,
 ) -> None:
     """Follow a straight line with the gripper for 400 steps of 60 ms, the platform free to move."""
     try:
@@ -49,9 +52,12 @@ def track(
             raise ValueError("--swarm is not implemented yet for the mobile manipulator; run without it (batch)")
         body = load_mobile("mobile-manus")
         locked = parse.broken(body.arm, broken or [])
+        step = SHIFT if shift is None else np.array([float(x) for x in shift.split(",")]) / 100
+        if step.shape != (3,) or not np.all(np.isfinite(step)):
+            raise ValueError(f"--shift wants three numbers DX,DY,DZ in cm, got {shift!r}")
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None
-    result = run_track(body, method, locked, seed=seed)
+    result = run_track(body, method, locked, seed=seed, shift=step)
     summary = result.summary()
     names = {body.joints[j]: round(float(np.degrees(a)), 3) for j, a in locked.items()}
     table = Table(title=f"track {scenario}: {method}, broken {names or 'none'}, {STEPS} steps of 60 ms")

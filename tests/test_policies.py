@@ -129,3 +129,24 @@ def test_method_mode_errors():
         controller("ik", ARM, "model", DT)
     with pytest.raises(MethodError, match="needs the model"):
         controller("md", ARM, "blind", DT)
+
+
+def test_model_agents_judge_their_step_against_the_others_continuing():
+    """Tracking a moving goal, a model agent expects the other joints to keep their last motion."""
+    arm = load_arm("planar5")
+    agent = ModelJointAgent(arm, 0, 0.01, MsmaParams())
+    agent.reset(1)
+    q0 = np.zeros((1, arm.n))
+    q1 = q0 + 0.01
+    moved = np.array([True])
+    agent._others_ahead(
+        Observation(goal=np.zeros((1, 2)), episode=np.zeros(1, int), tick=np.zeros(1, int), q=q0), moved
+    )
+    ahead = agent._others_ahead(
+        Observation(goal=np.zeros((1, 2)), episode=np.zeros(1, int), tick=np.ones(1, int), q=q1), moved
+    )
+    np.testing.assert_allclose(ahead, q0 + 0.02)
+    still = agent._others_ahead(
+        Observation(goal=np.zeros((1, 2)), episode=np.zeros(1, int), tick=np.ones(1, int), q=q1), ~moved
+    )
+    np.testing.assert_allclose(still, q1)  # a goal that stands still: the blackboard as it is

@@ -35,11 +35,39 @@ def test_msma_follows_the_line_forward_only_without_stretching(broken):
     assert s["base_backward_m"] == 0.0  # never backwards: the obstacle sensors face the front
     assert s["base_forward_m"] > 1.0
     assert s["j23_deg_min"] > 20.0  # the arm is never stretched
-    assert s["max_error_m"] < 0.05
+    assert s["max_error_m"] < 0.015  # issue 4 asks < 1 mm / < 3 mm; see README for where we stand
+    assert s["rms_error_m"] < 0.0025
     for j, angle in broken.items():
         assert np.all(r.q[:, j] == angle)
     if 0 not in broken:
         assert s["final_alignment_deg"] < 10.0  # the platform ends aligned with the arm
+
+
+def test_mim_tracks_without_a_one_tick_lead():
+    s = run_track(BODY, "mim").summary()
+    assert s["rms_error_m"] < 0.0005  # the target passed is the one for the end of the tick
+
+
+def test_base_agent_carries_a_held_arm_at_the_goals_velocity():
+    """Arm held still, goal moving straight ahead: the base alone matches its speed, never backwards."""
+    from arph.agents.base import BaseAgent
+    from arph.agents.policy import Observation
+
+    dt, speed = 0.06, 0.05
+    q, base = start(BODY, {})
+    agent = BaseAgent(BODY, dt)
+    agent.reset(1)
+    origin = BODY.fk(q, base)
+    v_prev = w_prev = 0.0
+    for k in range(1, 200):
+        goal = origin + [0.0, speed * dt * k, 0.0]  # +y: the platform's heading
+        obs = Observation(goal=goal[None], episode=np.zeros(1, int), tick=np.array([k]), q=q[None], base=base[None])
+        v, w = BODY.limit(*agent.act(obs)[0], v_prev, w_prev, dt)
+        assert v >= 0.0
+        base = BODY.drive(base, np.float64(v), np.float64(w), dt)
+        v_prev, w_prev = v, w
+    assert abs(v - speed) < 0.005
+    assert np.linalg.norm(BODY.fk(q, base) - goal) < 0.005
 
 
 def test_track_cli_json_contract(tmp_path):
