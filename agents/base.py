@@ -17,6 +17,13 @@ ones above it leave equal:
    remaining candidates keep the goal within a comfortable reach of the shoulder, as a
    person walks toward a book rather than stretching the arm;
 3. *align*: turn the platform toward the arm's direction (joint1 toward 0 within a horizon).
+   As a tie-break alone this has almost no authority: matching the gripper's velocity pins
+   both v and w, so the ties are a fraction of a degree per second, while the arm, taking up
+   what the base leaves (the backward pull of the elbow lifting the gripper, a lasting error
+   the base only takes up slowly), can swing joint1 by several degrees a second.  So the
+   align turn is also asked of the reach (``align_s``): the wanted gripper velocity includes
+   the swing of the turn that brings joint1 to 0, which the shoulder then turns back; only
+   while joint1 is seen to move (a broken shoulder never does, and could not turn back).
 
 Deadlock: when the platform and the shoulder (joint1) turn against each other, so the
 gripper's direction does not change, and the gripper, away from the goal, makes no
@@ -47,6 +54,7 @@ class BaseParams:
     wait: int = 3
     progress_m: float = 0.0002
     reached_m: float = 0.001  # a gripper this close to the goal is tracking it, not deadlocked
+    align_s: float = 2.0  # the platform turns the arm round to its front over this time, while the shoulder follows
 
 
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
@@ -83,6 +91,17 @@ class BaseAgent(StateArrays):
         self.seen = goal.copy()
         return self.goal_v
 
+    def _align_turn(self, obs: Observation, ee: np.ndarray) -> np.ndarray:
+        """The gripper velocity of the turn that brings the arm round to the platform's front
+        (joint1 toward 0 over ``align_s``), arm held: asking the reach for it makes the platform
+        turn toward the arm while the shoulder turns back (the arm keeps the gripper on the goal).
+        Only while the shoulder is seen to move on the blackboard: one that never moves (broken,
+        which nobody is told) cannot turn back, and the turn would only throw the gripper off."""
+        follows = np.abs(np.nan_to_num(obs.q[:, 0] - self.prev_q1)) > 0
+        rate = np.where(follows, obs.q[:, 0] / self.params.align_s, 0.0)
+        arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
+        return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
+
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
         p, body, dt = self.params, self.body, self.dt
@@ -103,6 +122,7 @@ class BaseAgent(StateArrays):
             self.held = np.zeros_like(err)
         self.held = self.held + err * dt / (p.horizon_s * p.integral_s)  # what a lasting error calls for
         want = self._goal_velocity(obs.goal) + err / p.horizon_s + self.held
+        want = want + self._align_turn(obs, ee)
         q = obs.q[:, None, :]
         carried = (body.fk(q, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
         d = np.linalg.norm((carried - want[:, None, :])[..., :2], axis=-1) * p.horizon_s  # m at the horizon

@@ -90,3 +90,22 @@ def test_track_cli_json_contract(tmp_path):
 def test_track_bad_input(args, message):
     result = CliRunner().invoke(app, ["bench", "track", *args])
     assert result.exit_code != 0 and message in result.output
+
+
+def test_base_asks_an_align_turn_only_of_a_shoulder_that_moves():
+    from arph.agents.base import BaseAgent
+    from arph.agents.policy import Observation
+
+    q, base = start(BODY, {})
+    agent = BaseAgent(BODY, 0.06)
+    agent.reset(1)
+    q = q.copy()
+    q[0] = 0.3
+    ee = BODY.fk(q, base)[None]
+    obs = Observation(goal=ee, episode=np.zeros(1, int), tick=np.zeros(1, int), q=q[None], base=base[None])
+    agent.prev_q1 = np.array([0.3])  # the shoulder stood still: nothing asked
+    np.testing.assert_allclose(agent._align_turn(obs, ee), 0.0)
+    agent.prev_q1 = np.array([0.29])  # it moves: a turn to the left (joint1 > 0), swinging the gripper
+    swing = agent._align_turn(obs, ee)[0]
+    rel = ee[0] - base
+    np.testing.assert_allclose(swing, 0.3 / agent.params.align_s * np.array([-rel[1], rel[0], 0.0]))
