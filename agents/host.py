@@ -104,6 +104,23 @@ def goal_of(m: State) -> Goal | None:
 
 
 STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat falls silent
+LOST_S = 1.0  # no tick for this long: the agent says it lost the simulator (the link, or the swarm, is down)
+
+
+class LinkWatch:
+    """Says (on stdout) when ticks stop coming and when they come back: on another host than
+    the simulator, that is how the operator side reports a lost link."""
+
+    def __init__(self, name: str):
+        self.name, self.silent_from = name, None
+
+    def check(self, now: float, last_tick_at: float) -> None:
+        if self.silent_from is None and now - last_tick_at > LOST_S:
+            self.silent_from = last_tick_at
+            print(f"{self.name}: no tick for {LOST_S:g} s: lost the simulator (its deadman holds my joint)", flush=True)
+        elif self.silent_from is not None and last_tick_at > self.silent_from:
+            print(f"{self.name}: ticks back after {last_tick_at - self.silent_from:.1f} s", flush=True)
+            self.silent_from = None
 
 
 def run(args: argparse.Namespace) -> None:
@@ -119,7 +136,11 @@ def run(args: argparse.Namespace) -> None:
     busy = [0.0]  # monotonic time the answer in progress started, 0 when none
     last = [-1, time.monotonic()]  # the last tick answered, and when
 
-    with Node(args.joint, "agent", s, connect=args.connect, security=access.bus_security(args)) as node:
+    security = access.bus_security(args)
+    link = LinkWatch(args.joint)
+    with Node(
+        args.joint, "agent", s, connect=args.connect, security=security, watch_parent=not args.standalone
+    ) as node:
         send = node.publisher(keys.cmd(s, args.joint))
         read = node.newest(keys.ee(s), EePose) if args.mode == "blind" else node.newest(keys.state(s), State)
 
@@ -150,6 +171,8 @@ def run(args: argparse.Namespace) -> None:
             if not answering.is_alive():  # it raised (its traceback is on stderr): end, to be restarted
                 raise RuntimeError(f"{args.joint}: the answering thread died")
             now = time.monotonic()
+            if last[0] >= 0:
+                link.check(now, last[1])
             stuck = busy[0] and now - busy[0] > STUCK_S
             if not hung.is_set() and not stuck and now - last[1] >= node.status_period:
                 node.heartbeat(last[0], "waiting", {"mode": args.mode})
@@ -185,6 +208,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--lockstep", action="store_true")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--standalone", action="store_true", help="started by hand (arph agent): outlive the parent")
     access.add_bus_flags(p)
     run(p.parse_args(argv))
 

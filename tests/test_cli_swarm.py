@@ -22,6 +22,7 @@ NOWHERE = ["--connect", "tcp/127.0.0.1:1"]
         ["kill", "joint2"],
         ["status", "--json"],
         ["down"],
+        ["agent", "joint5"],
     ],
 )
 def test_client_commands_parse_and_say_no_swarm(args):
@@ -42,6 +43,11 @@ def test_client_commands_parse_and_say_no_swarm(args):
         (["goal", "nan", "0", *NOWHERE], "finite"),
         (["break", "joint1", "inf", *NOWHERE], "finite"),
         (["status", "--swarm", "a/b", *NOWHERE], "invalid name"),
+        (["up", "--except", "joint9"], "not an agent of planar5; valid: joint1, joint2, joint3, joint4, joint5"),
+        (["router", "--listen", "tcp/192.0.2.1:7447"], "beyond loopback without --insecure"),
+        (["router", "--config", "/nonexistent.json5"], "no such file"),
+        (["bench", "lag", "--seconds", "-1", *NOWHERE], "--seconds"),
+        (["bench", "lag", *NOWHERE], "no swarm answering"),
     ],
 )
 def test_bad_arguments_are_refused_clearly(args, message):
@@ -49,3 +55,22 @@ def test_bad_arguments_are_refused_clearly(args, message):
     assert result.exit_code != 0
     assert message in result.output
     assert "Traceback" not in result.output
+
+
+def test_status_table_marks_agents_run_elsewhere():
+    from rich.console import Console
+
+    from arph.cli.swarm import render_status
+
+    agent = {"pid": 7, "state": "running", "restarts": 0, "heartbeat_age_s": 0.05, "info": {"dq": 0.001}}
+    data = {
+        "swarm": "s", "arm": "planar5", "mode": "model", "clock": "100 Hz", "tick": 5, "goal": None, "ee": None,
+        "distance": None, "faults": {},
+        "agents": [agent | {"name": "joint1", "detail": "running", "managed": True},
+                   agent | {"name": "joint5", "detail": "external", "managed": False}],
+    }  # fmt: skip
+    console = Console(record=True, width=100)
+    console.print(render_status(data))
+    text = console.export_text()
+    assert "external *" in text and "runs elsewhere" in text
+    assert "running *" not in text
