@@ -60,6 +60,7 @@ class ScalarModelAgent:
         self.best = INF
         self.best_q = 0.0
         self.seen: tuple[float, ...] | None = None
+        self.q_prev: np.ndarray | None = None
 
     def _distance(self, row: np.ndarray, goal: Sequence[float]) -> float:
         # np.linalg.norm(ee - goal, axis=-1) for one row: the squares summed in order, then the root
@@ -69,7 +70,7 @@ class ScalarModelAgent:
         return math.sqrt(total)
 
     def _trial(self, row: np.ndarray, goal: Sequence[float], value: float) -> float:
-        """The distance with my joint at ``value`` and the others held."""
+        """The distance with my joint at ``value`` and the others as in ``row``."""
         trial = row.copy()
         trial[0, self.joint] = value
         return self._distance(trial, goal)
@@ -88,18 +89,22 @@ class ScalarModelAgent:
         moved = self.seen is not None and goal != self.seen
         self.seen = goal
         center = _clip(qj + (self.velocity if moved else 0.0), lo, hi)
-        d_center = self._trial(row, goal, center) if moved else d0
+        # the others ahead (ModelJointAgent._others_ahead): their last motion kept while the goal moves
+        prev = row if self.q_prev is None or self.q_prev.shape != row.shape else self.q_prev
+        self.q_prev = row.copy()
+        others = 2 * row - prev if moved else row
+        d_center = self._trial(others, goal, center) if moved else d0
         step = self.step
         up, down = min(center + step, hi), max(center - step, lo)
-        d_plus = self._trial(row, goal, up)
-        d_minus = self._trial(row, goal, down)
+        d_plus = self._trial(others, goal, up)
+        d_minus = self._trial(others, goal, down)
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center
         curve = d_plus - 2 * d_center + d_minus
         vertex = _clip(0.5 * step * (d_minus - d_plus) / (curve if curve > 0 else INF), -step, step)
         inside = _clip(center + p.settle * vertex, lo, hi)
         move = _clip((side if better else inside) - qj, -ms, ms)
-        direction = _sign(move) if better else 0.0
+        direction = _sign(side - center) if better else 0.0
         kept = better and direction == self.last
         self.step = _clip(step * p.grow if kept else step * p.shrink, p.min_step, ms)
         self.last = direction
