@@ -55,6 +55,7 @@ class BaseParams:
     progress_m: float = 0.0002
     reached_m: float = 0.001  # a gripper this close to the goal is tracking it, not deadlocked
     align_s: float = 2.0  # the platform turns the arm round to its front over this time, while the shoulder follows
+    still_m_s: float = 0.001  # a goal seen moving slower than this stands still
 
 
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
@@ -120,9 +121,15 @@ class BaseAgent(StateArrays):
         err = (aimed - ee) * [1.0, 1.0, 0.0]
         if self.held.shape != err.shape:
             self.held = np.zeros_like(err)
-        self.held = self.held + err * dt / (p.horizon_s * p.integral_s)  # what a lasting error calls for
-        want = self._goal_velocity(obs.goal) + err / p.horizon_s + self.held
-        want = want + self._align_turn(obs, ee)
+        goal_v = self._goal_velocity(obs.goal)
+        # Engaged while the goal moves, or while it stands beyond the arm's comfortable reach; a goal
+        # that stands still within it is the arm's to reach: the platform stops (both correcting the
+        # same error at once would only make them overshoot each other) and forgets the lasting error.
+        column = body.points(obs.q, obs.base)[:, 0, :2]  # the arm's foot: where it stands, however it turns
+        far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
+        engaged = ((np.linalg.norm(goal_v, axis=-1) > p.still_m_s) | far)[:, None]
+        self.held = np.where(engaged, self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
+        want = np.where(engaged, goal_v + err / p.horizon_s + self.held + self._align_turn(obs, ee), 0.0)
         q = obs.q[:, None, :]
         carried = (body.fk(q, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
         d = np.linalg.norm((carried - want[:, None, :])[..., :2], axis=-1) * p.horizon_s  # m at the horizon
@@ -139,6 +146,9 @@ class BaseAgent(StateArrays):
         choice = np.argmin(np.where(comfy, misalign, np.inf), axis=1)
         rows = np.arange(len(choice))
         v, w = v[rows, choice], w[rows, choice]
+        still = ~engaged[:, 0]  # the arm's goal: stop, turning included (the platform's turn would move the gripper)
+        v = np.where(still, np.maximum(self.v - dv, 0.0), v)
+        w = np.where(still, self.w - np.clip(self.w, -dw, dw), w)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]

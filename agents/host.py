@@ -19,6 +19,7 @@ liveliness token; SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import signal
 import threading
@@ -27,19 +28,21 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from arph.agents.base import BaseAgent
 from arph.agents.msma import AGENTS, MsmaParams, agent_for
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
 from arph.bus import access, keys
-from arph.bus.messages import Command, EePose, Goal, State, decode_or_drop
+from arph.bus.messages import BaseCommand, Command, EePose, Goal, State, decode_or_drop
 from arph.bus.node import Node
-from arph.sim.arm import Arm, load_arm
+from arph.sim.arm import Arm, ArmError
+from arph.sim.mobile import MobileArm, load_robot
 
 GOAL_QUERY_S = 0.5
 
 
 class BatchOfOne:
-    """A batch policy (``agents/msma.py``) asked about one episode: blind mode, holding joints."""
+    """A batch policy asked about one episode: blind mode, holding joints, mobile arms, the base."""
 
     def __init__(self, agent):
         self.agent = agent
@@ -47,31 +50,42 @@ class BatchOfOne:
     def reset(self) -> None:
         self.agent.reset(1)
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None) -> float:
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None):
+        """A joint's step (float), or the base agent's (v, w)."""
         obs = Observation(
             goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
             ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
+            base=None if not base else np.array([base]),
         )  # fmt: skip
-        return float(self.agent.act(obs)[0])
+        out = self.agent.act(obs)[0]
+        return float(out) if np.ndim(out) == 0 else tuple(float(x) for x in out)
 
     def telemetry(self) -> dict:
-        if not len(self.agent.step):  # no state before the first goal
+        a = self.agent
+        if isinstance(a, BaseAgent):
+            return {"v": float(a.v[0]), "w": float(a.w[0])} if len(a.v) else {}
+        if not len(a.step):  # no state before the first goal
             return {}
-        return {"step": float(self.agent.step[0]), "explored": int(self.agent.explored[0])}
+        return {"step": float(a.step[0]), "explored": int(a.explored[0])}
 
 
 class Scalar(ScalarModelAgent):
     """The scalar model agent behind the same face as ``BatchOfOne``."""
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None) -> float:
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None) -> float:
         return super().act(goal, episode, tick, q)
 
     def telemetry(self) -> dict:
         return {"step": self.step, "explored": self.explored}
 
 
-def policy_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams):
-    agent = agent_for(arm, joint, mode, dt, params)
+def policy_for(arm: Arm, body: MobileArm | None, name: str, mode: str, dt: float, params: MsmaParams):
+    """The policy of agent ``name``: a joint's MSMA agent (its scalar twin where it has one), or the base's."""
+    if name == keys.BASE:
+        if body is None:
+            raise ArmError(f"{arm.name} has no mobile base: no agent {name!r}")
+        return BatchOfOne(BaseAgent(body, dt))
+    agent = agent_for(arm, arm.index(name), mode, dt, params, body)
     return Scalar(agent) if ScalarModelAgent.covers(agent) else BatchOfOne(agent)
 
 
@@ -88,14 +102,20 @@ class Episode:
             self.goal = goal
             self.policy.reset()
 
-    def answer(self, tick: int, g: int, q=None, ee=None) -> float:
-        """My step for a tick of goal ``g``: 0 without a goal of that tick, or with readings that do not fit my arm."""
+    def follow(self, g: int, p: Sequence[float]) -> None:
+        """The goal moved within its episode (a trajectory): the same policy state, the new point."""
+        if self.goal is not None and self.goal.seq == g and p and tuple(p) != self.goal.p:
+            self.goal = dataclasses.replace(self.goal, p=tuple(p))
+
+    def answer(self, tick: int, g: int, q=None, ee=None, base=None):
+        """My answer to a tick of goal ``g``; None (no motion) without a goal of that tick, or with readings
+        that do not fit my arm."""
         goal = self.goal
         if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim:
-            return 0.0
+            return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
-            return 0.0
-        return self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee)
+            return None
+        return self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base)
 
 
 def goal_of(m: State) -> Goal | None:
@@ -124,10 +144,10 @@ class LinkWatch:
 
 
 def run(args: argparse.Namespace) -> None:
-    arm = load_arm(args.arm)
-    j = arm.index(args.joint)
+    arm, body = load_robot(args.arm)
     dt = 0.01 if args.lockstep else 1.0 / args.rate
-    episode = Episode(arm, policy_for(arm, j, args.mode, dt, MsmaParams(seed=args.seed)))
+    episode = Episode(arm, policy_for(arm, body, args.joint, args.mode, dt, MsmaParams(seed=args.seed)))
+    is_base = args.joint == keys.BASE
     s = args.swarm
     # Fault injection (`arph hang`): SIGUSR1 makes the agent stop answering while the process
     # and its liveliness token live on, as a deadlocked controller would.
@@ -142,15 +162,26 @@ def run(args: argparse.Namespace) -> None:
         args.joint, "agent", s, connect=args.connect, security=security, watch_parent=not args.standalone
     ) as node:
         send = node.publisher(keys.cmd(s, args.joint))
-        read = node.newest(keys.ee(s), EePose) if args.mode == "blind" else node.newest(keys.state(s), State)
+        # blind joints see the end effector only; the base agent (hybrid) reads the whole tick, as model joints do
+        blind = args.mode == "blind" and not is_base
+        read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
 
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
             whole = isinstance(m, State)
             if m.g and (episode.goal is None or episode.goal.seq != m.g):
                 episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
-            dq = episode.answer(m.tick, m.g, q=m.q) if whole else episode.answer(m.tick, m.g, ee=m.p)
-            send(Command(dq=dq, tick=m.tick))
+            episode.follow(m.g, m.goal)
+            if not whole:
+                dq = episode.answer(m.tick, m.g, ee=m.p) or 0.0
+                send(Command(dq=dq, tick=m.tick))
+            elif is_base:
+                dq = 0.0  # (v, w), not a joint step: the telemetry shows them
+                v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
+                send(BaseCommand(lin=v, ang=w, tick=m.tick))
+            else:
+                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base) or 0.0
+                send(Command(dq=dq, tick=m.tick))
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
             busy[0] = 0.0

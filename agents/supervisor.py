@@ -28,7 +28,8 @@ from arph.agents.lifecycle import RestartPolicy, State, Watch
 from arph.bus import access, keys
 from arph.bus.messages import Fault, Goal, Reply, Request, Status, decode, encode
 from arph.bus.node import Node
-from arph.sim.arm import Arm, ArmError, load_arm
+from arph.sim.arm import ArmError
+from arph.sim.mobile import load_robot
 from arph.sim.world import FAULTS
 
 STOP_GRACE_S = 2.0
@@ -117,7 +118,9 @@ class Child:
 class Supervisor:
     def __init__(self, spec: SwarmSpec, log: Callable[[str], None] = print, policy: RestartPolicy | None = None):
         self.spec = spec
-        self.arm: Arm = load_arm(spec.arm)
+        self.arm, self.body = load_robot(spec.arm)  # the base, if it is a mobile manipulator
+        self.robot = self.body.name if self.body is not None else self.arm.name
+        self.base: list[float] | None = None if self.body is None else self.body.home()[1].tolist()
         self.log = log
         self.policy = policy or RestartPolicy()
         self.lock = threading.RLock()
@@ -138,10 +141,11 @@ class Supervisor:
             common += ["--connect", ep]
         self._add(Child("simulator", "simulator", [*base, "arph.sim.simulator", *common, *spec.simulator_args()],
                         self.policy))  # fmt: skip
-        unknown = sorted(set(spec.exclude) - set(self.arm.joints))
+        agents = self.arm.joints + ((keys.BASE,) if self.body is not None else ())
+        unknown = sorted(set(spec.exclude) - set(agents))
         if unknown:
-            raise ValueError(f"cannot leave out {', '.join(unknown)}: {self.arm.name} has {', '.join(self.arm.joints)}")
-        for joint in self.arm.joints:
+            raise ValueError(f"cannot leave out {', '.join(unknown)}: {self.robot} has {', '.join(agents)}")
+        for joint in agents:
             if joint in spec.exclude:  # to be run elsewhere (`arph agent`): watched, not started
                 self._add(Child(joint, "agent", [], self.policy, managed=False))
                 continue
@@ -223,6 +227,7 @@ class Supervisor:
             "tick": self.tick + 1,
             "goal": self.goal,
             "goal_seq": int(self.sim_info.get("goal_seq") or 1),
+            "base": self.sim_info.get("base") or self.base,
             "faults": {j: {"kind": f.kind, "q": f.q, "amp": f.amp} for j, f in self.faults.items()},
         }
         return ["--state", json.dumps(state)]
@@ -380,13 +385,20 @@ class Supervisor:
 
     def verb_goal(self, args: dict) -> dict:
         p = [float(x) for x in args.get("p", [])]
-        if len(p) != self.arm.dim or not all(np.isfinite(p)):
-            raise ValueError(f"a goal for {self.arm.name} is {self.arm.dim} finite coordinates, got {p}")
-        beyond = max(0.0, float(np.linalg.norm(p)) - self.arm.reach())
-        self.node.put(keys.goal(self.spec.swarm), Goal(p=p))
+        dim = self.arm.dim if self.body is None else self.body.dim
+        if len(p) != dim or not all(np.isfinite(p)):
+            raise ValueError(f"a goal for {self.robot} is {dim} finite coordinates, got {p}")
+        follow = bool(args.get("follow", False))  # a trajectory's next point: the same episode
+        if self.body is None:
+            beyond = max(0.0, float(np.linalg.norm(p)) - self.arm.reach())
+        else:  # from where the arm's foot is now: the base can close the gap
+            beyond = self.body.beyond_reach(np.array(self.q), np.array(self.sim_info.get("base") or self.base), p)
+        self.node.put(keys.goal(self.spec.swarm), Goal(p=p, follow=follow))
         self.goal = p
-        self.log(f"goal {p}" + (f" ({beyond:.3f} m out of reach)" if beyond else ""))
-        return {"p": p, "beyond_m": beyond}
+        if not follow:
+            where = " (out of the arm's reach: the base drives toward it)" if self.body is not None else " out of reach"
+            self.log(f"goal {p}" + (f" ({beyond:.3f} m{where})" if beyond else ""))
+        return {"p": p, "beyond_m": beyond, "mobile": self.body is not None}
 
     def verb_down(self, args: dict) -> dict:
         self.log("down requested")
@@ -409,7 +421,7 @@ class Supervisor:
             ee = self.sim_info.get("ee") or self.ee
             dist = None if goal is None or ee is None else float(np.linalg.norm(np.subtract(ee, goal)))
             return {
-                "swarm": self.spec.swarm, "arm": self.arm.name, "mode": self.spec.mode,
+                "swarm": self.spec.swarm, "arm": self.robot, "mode": self.spec.mode,
                 "clock": "lockstep" if self.spec.lockstep else f"{self.spec.rate:g} Hz",
                 "lockstep": self.spec.lockstep, "rate": self.spec.rate, "seed": self.spec.seed,
                 "tick": self.tick, "rate_hz": self.sim_info.get("rate_hz"), "goal": goal, "ee": ee,
@@ -419,7 +431,14 @@ class Supervisor:
                 "faults": {j: {"kind": f.kind, "q": f.q, "amp": f.amp} for j, f in self.faults.items()},
                 "dropped": {c.name: c.info.get("dropped", 0) for c in self.children.values()}
                 | {"supervisor": self.node.drops.total},
-            }  # fmt: skip
+            } | self._base_status()  # fmt: skip
+
+    def _base_status(self) -> dict:
+        """A mobile manipulator's base pose, and how far the goal is beyond the arm's reach now."""
+        if self.body is None:
+            return {}
+        beyond = self.sim_info.get("beyond_reach_m", 0.0)
+        return {"base": self.sim_info.get("base") or self.base, "beyond_reach_m": beyond, "out_of_reach": beyond > 0}
 
 
 def _public_state(state: State) -> str:

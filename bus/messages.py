@@ -244,6 +244,7 @@ class EePose(Message):
     tick: int = spec(integer)
     t: float = spec(real)
     g: int = spec(nonneg(integer), default=0)  # the simulator's goal sequence number in effect at this tick
+    goal: tuple[float, ...] = spec(vector(0, 2, 3), default=())  # that goal (it moves within an episode: follow)
 
 
 @dataclass(frozen=True)
@@ -258,6 +259,7 @@ class State(Message):
     g: int = spec(nonneg(integer), default=0)  # the goal sequence number in effect at this tick ...
     goal: tuple[float, ...] = spec(vector(0, 2, 3), default=())  # ... that goal (empty before the first) ...
     since: int = spec(nonneg(integer), default=0)  # ... and the tick from which it holds (as the goal queryable says)
+    base: tuple[float, ...] = spec(vector(0, 3), default=())  # mobile arms: the base pose x, y, heading
 
 
 @dataclass(frozen=True)
@@ -274,6 +276,7 @@ class Goal(Message):
     p: tuple[float, ...] = spec(vector(2, 3))
     seq: int = spec(nonneg(integer), default=0)  # set by the simulator when it answers a goal query ...
     since: int = spec(nonneg(integer), default=0)  # ... with the tick from which that goal holds
+    follow: bool = spec(boolean, default=False)  # put by a trajectory: move the goal, same episode (no new seq)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User
-from arph.sim.arm import ArmError, load_arm
+from arph.sim.arm import ArmError
+from arph.sim.mobile import load_robot
 
 
 def agent(
@@ -42,10 +43,11 @@ def agent(
         raise fail(str(exc), code=1) from None
     try:
         arm = arm or status["arm"]
-        model = load_arm(arm)
-        if model.name != status["arm"]:
-            raise ValueError(f"swarm {swarm!r} runs {status['arm']}, not {model.name}")
-        joints = model.joints
+        model, body = load_robot(arm)
+        name_of = body.name if body is not None else model.name
+        if name_of != status["arm"]:
+            raise ValueError(f"swarm {swarm!r} runs {status['arm']}, not {name_of}")
+        joints = model.joints + (("base",) if body is not None else ())
         if name not in joints:
             raise ValueError(f"unknown agent {name!r}; valid: {', '.join(joints)}")
         mode = mode or status["mode"]

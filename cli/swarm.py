@@ -22,7 +22,8 @@ from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User
 from arph.cli.recording import start_recording
-from arph.sim.arm import ArmError, load_arm
+from arph.sim.arm import ArmError
+from arph.sim.mobile import load_robot
 
 console = Console(highlight=False)
 NUMBERS = {"ignore_unknown_options": True}  # so `arph goal -0.4 0.2` reads -0.4 as a number
@@ -73,7 +74,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Launch the swarm (router, simulator, one process per agent) in the foreground until Ctrl-C or `arph down`."""
         try:
-            joints = load_arm(arm).joints
+            model, body = load_robot(arm)
+            joints = model.joints + (("base",) if body is not None else ())
             if Path(arm).is_file():  # a model file: its processes (and a restarted one) find it from anywhere
                 arm = str(Path(arm).resolve())
             leave_out = list(dict.fromkeys(leave_out or []))

@@ -31,6 +31,8 @@ class MobileArm:
     arm: Arm
     mount: np.ndarray  # (3,) arm foot in the platform frame
     limits: BaseLimits
+    home_q: np.ndarray | None = None  # (n,) rad: the start posture of a swarm (None: the arm's zero)
+    home_base: np.ndarray | None = None  # (3,) x, y, heading (rad)
 
     # The joint-facing interface is the arm's, so joint agents work unchanged.
     @property
@@ -59,6 +61,17 @@ class MobileArm:
         dx = np.where(small, v * dt * np.cos(th), v / w_safe * (np.sin(th2) - np.sin(th)))
         dy = np.where(small, v * dt * np.sin(th), -v / w_safe * (np.cos(th2) - np.cos(th)))
         return np.stack([x + dx, y + dy, th2], axis=-1)
+
+    def home(self) -> tuple[np.ndarray, np.ndarray]:
+        """Start posture and base pose (copies)."""
+        q = self.arm.zero() if self.home_q is None else self.arm.clip(self.home_q)
+        base = np.zeros(3) if self.home_base is None else self.home_base.copy()
+        return q, base
+
+    def beyond_reach(self, q: np.ndarray, base: np.ndarray, goal: np.ndarray) -> float:
+        """How far ``goal`` lies beyond the arm's reach from its foot on the deck, in metres (0: within reach)."""
+        foot = self.points(q, base)[..., 0, :]
+        return max(0.0, float(np.linalg.norm(np.asarray(goal) - foot)) - self.arm.reach())
 
     def limit(self, v, w, v_prev, w_prev, dt: float):
         """Commanded (v, w) clipped to the speed and acceleration limits."""
@@ -96,4 +109,21 @@ def load_mobile(name: str) -> MobileArm:
         max_dv=float(base["max_accel_m_s2"]),
         max_dw=float(np.radians(base["max_turn_accel_deg_s2"])),
     )
-    return MobileArm(data.get("name", name), load_arm(data["arm"]), np.array(base["mount"], float), limits)
+    home = data.get("home", {})
+    arm = load_arm(data["arm"])
+    home_q = np.radians(home["q_deg"]) if "q_deg" in home else None
+    if home_q is not None and len(home_q) != arm.n:
+        raise ArmError(f"{name}: [home] q_deg has {len(home_q)} values for {arm.n} joints")
+    home_base = None
+    if "base" in home:
+        x, y, heading = home["base"]
+        home_base = np.array([x, y, np.radians(heading)], float)
+    return MobileArm(data.get("name", name), arm, np.array(base["mount"], float), limits, home_q, home_base)
+
+
+def load_robot(name: str) -> tuple[Arm, MobileArm | None]:
+    """An arm by name or file, with its mobile base if it is a mobile manipulator: what a process runs."""
+    if is_mobile(name):
+        body = load_mobile(name)
+        return body.arm, body
+    return load_arm(name), None

@@ -29,25 +29,26 @@ import numpy as np
 import zenoh
 
 from arph.bus import access, keys
-from arph.bus.messages import Blackboard, Command, EePose, Fault, Goal, State, encode
+from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, State, encode
 from arph.bus.node import Node
-from arph.sim.arm import load_arm
+from arph.sim.mobile import load_robot
 from arph.sim.world import World
 
 STALE_TICKS = 3  # real time: a command answering a tick older than this is ignored (deadman)
 
 
 class Inbox:
-    """The latest command per joint, written by zenoh callbacks, taken by the tick loop."""
+    """The latest command per joint (and, last, of the base), written by zenoh callbacks, taken by the tick loop."""
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, base: bool = False):
+        self.n = n
         self.lock = threading.Condition()
-        self.commands: list[Command | None] = [None] * n
-        self.answered_at = [-1] * n  # last tick each joint answered
+        self.commands: list[Command | BaseCommand | None] = [None] * (n + base)
+        self.answered_at = [-1] * (n + base)  # last tick each joint (and the base) answered
         self._awaited: set[int] = set()  # wait_for: the joints that have not answered yet ...
         self._tick = 0  # ... the tick they are to answer
 
-    def put(self, j: int, cmd: Command) -> None:
+    def put(self, j: int, cmd: Command | BaseCommand) -> None:
         with self.lock:
             self.commands[j] = cmd
             self.answered_at[j] = max(self.answered_at[j], cmd.tick)
@@ -56,15 +57,19 @@ class Inbox:
                 if not self._awaited:  # wake the tick loop once, when the last one is in
                     self.lock.notify_all()
 
-    def take(self, tick: int, oldest: int) -> np.ndarray:
-        """Steps of the commands answering ticks in [oldest, tick]; each is consumed."""
+    def take(self, tick: int, oldest: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Joint steps, and the base's (v, w) (None: no fresh one), of the commands answering ticks
+        in [oldest, tick]; each is consumed."""
         with self.lock:
-            dq = np.zeros(len(self.commands))
+            dq, vw = np.zeros(self.n), None
             for j, cmd in enumerate(self.commands):
                 if cmd is not None and oldest <= cmd.tick <= tick:
-                    dq[j] = cmd.dq
+                    if j < self.n:
+                        dq[j] = cmd.dq
+                    else:
+                        vw = np.array([cmd.lin, cmd.ang])
                 self.commands[j] = None
-            return dq
+            return dq, vw
 
     def wait_for(self, joints: set[int], tick: int, deadline: float) -> set[int]:
         """Block until every joint in ``joints`` answered ``tick`` or the deadline passed; the late ones."""
@@ -78,23 +83,22 @@ class Inbox:
 
 
 def run(args: argparse.Namespace) -> None:
-    arm = load_arm(args.arm)
+    arm, body = load_robot(args.arm)
     dt = 0.01 if args.lockstep else 1.0 / args.rate
-    world = World(arm, dt, seed=args.seed)
+    world = World(arm, dt, seed=args.seed, body=body)
     if args.state:
         restore(world, json.loads(args.state))
-    inbox = Inbox(arm.n)
+    answering = arm.joints + ((keys.BASE,) if body is not None else ())  # who commands: the inbox's slots
+    inbox = Inbox(arm.n, base=body is not None)
     alive: set[int] = set()
-    pending_goal: list[np.ndarray] = []
+    pending_goal: list[tuple[np.ndarray, bool]] = []
     lock = threading.Lock()
 
     with Node("simulator", "simulator", args.swarm, connect=args.connect, security=access.bus_security(args)) as node:
         s = args.swarm
 
-        def on_cmd(cmd: Command, key: str) -> None:
-            name = keys.last(key)
-            if name in arm.joints:
-                inbox.put(arm.joints.index(name), cmd)
+        def on_cmd(cmd: Command | BaseCommand, key: str) -> None:
+            inbox.put(answering.index(keys.last(key)), cmd)
 
         def on_fault(f: Fault, key: str) -> None:
             name = keys.last(key)
@@ -103,16 +107,17 @@ def run(args: argparse.Namespace) -> None:
                     world.set_fault(arm.joints.index(name), f.kind, f.q, f.amp)
 
         def on_goal(g: Goal, key: str) -> None:
-            if len(g.p) == arm.dim:
+            dim = arm.dim if body is None else body.dim
+            if len(g.p) == dim:
                 with lock:
-                    pending_goal.append(np.array(g.p))
+                    pending_goal.append((np.array(g.p), g.follow))
             else:
-                node.drops.count(key, f"goal of dimension {len(g.p)} for a {arm.dim}-D arm")
+                node.drops.count(key, f"goal of dimension {len(g.p)} for a {dim}-D arm")
 
         def on_alive(sample: zenoh.Sample) -> None:
             name = keys.last(sample.key_expr)
-            if name in arm.joints:
-                (alive.add if sample.kind == zenoh.SampleKind.PUT else alive.discard)(arm.joints.index(name))
+            if name in answering:
+                (alive.add if sample.kind == zenoh.SampleKind.PUT else alive.discard)(answering.index(name))
 
         def on_goal_query(query: zenoh.Query) -> None:
             with lock:
@@ -120,7 +125,10 @@ def run(args: argparse.Namespace) -> None:
                     goal = Goal(p=world.goal.tolist(), seq=world.goal_seq, since=world.goal_since)
                     query.reply(keys.goal(s), encode(goal))
 
-        node.subscribe(keys.cmd(s), Command, on_cmd)
+        for name in arm.joints:  # one subscription per commander: a joint's Command, the base's BaseCommand
+            node.subscribe(keys.cmd(s, name), Command, on_cmd)
+        if body is not None:
+            node.subscribe(keys.cmd(s, keys.BASE), BaseCommand, on_cmd)
         node.subscribe(keys.fault(s), Fault, on_fault)
         node.subscribe(keys.goal(s), Goal, on_goal)
         node.declare(node.session.liveliness().declare_subscriber(keys.alive(s), on_alive, history=True))
@@ -128,25 +136,29 @@ def run(args: argparse.Namespace) -> None:
         state = node.publisher(keys.state(s))
         board = [node.publisher(keys.blackboard(s, j)) for j in arm.joints]
         pose = node.publisher(keys.ee(s))
+        base_pose = node.publisher(keys.base_pose(s)) if body is not None else None
 
-        waited: set[int] = set(range(arm.n))  # lockstep: who we still wait for
+        waited: set[int] = set(range(len(answering)))  # lockstep: who we still wait for
         period_start = time.monotonic()
         rate = RateMeter()
         while node.running():
             with lock:
-                if pending_goal:
-                    world.set_goal(pending_goal.pop())
-                    pending_goal.clear()
+                for p, follow in pending_goal:
+                    world.set_goal(p, follow)
+                pending_goal.clear()
                 k, g = world.tick, world.goal_seq
                 enc, ee = world.encoders().tolist(), world.ee().tolist()
                 goal = () if world.goal is None else tuple(world.goal.tolist())
                 since = world.goal_since
+                base = () if world.base is None else tuple(world.base.tolist())
             now = time.time()
             # The agents' feed first; then the contract keys, each built only if someone listens.
             if state.listened:
-                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since))
+                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base))
             if pose.listened:
-                pose(EePose(p=ee, tick=k, t=now, g=g))
+                pose(EePose(p=ee, tick=k, t=now, g=g, goal=goal))
+            if base_pose is not None and base_pose.listened:
+                base_pose(BasePose(p=base, tick=k, t=now))
             for j in range(arm.n):
                 if board[j].listened:
                     board[j](Blackboard(q=enc[j], tick=k, t=now, g=g))
@@ -154,12 +166,12 @@ def run(args: argparse.Namespace) -> None:
             if args.lockstep:
                 # Live: a liveliness token, or an answer to the previous tick (so an agent whose
                 # token event was missed is still waited for).
-                live = alive | {j for j in range(arm.n) if inbox.answered_at[j] >= k - 1}
+                live = alive | {j for j in range(len(answering)) if inbox.answered_at[j] >= k - 1}
                 late = inbox.wait_for(live & waited, k, time.monotonic() + args.deadline)
                 # Wait again for an agent as soon as it answers the tick before: a late agent is
                 # always one tick behind when it recovers, and would never catch up otherwise.
                 waited = (waited - late) | {j for j in alive if inbox.answered_at[j] >= k - 1}
-                dq = inbox.take(k, k)
+                dq, vw = inbox.take(k, k)
             else:
                 period_start += dt
                 pause = period_start - time.monotonic()
@@ -167,9 +179,9 @@ def run(args: argparse.Namespace) -> None:
                     node.stop.wait(pause)
                 else:
                     period_start = time.monotonic()  # overrun: do not try to catch up
-                dq = inbox.take(k, k - STALE_TICKS)
+                dq, vw = inbox.take(k, k - STALE_TICKS)
             with lock:
-                world.step(dq)
+                world.step(dq, vw)
             rate.tick()
             node.heartbeat(k, "running", lambda: status_info(world, rate, alive, arm))
         node.heartbeat(world.tick, "stopped", status_info(world, rate, alive, arm), force=True)
@@ -199,7 +211,7 @@ def status_info(world: World, rate: RateMeter, alive: set[int], arm) -> dict:
         "rate_hz": round(rate.rate, 1),
         "alive": len(alive),
         "faults": json.dumps(world.fault_table()),
-    }
+    } | ({} if world.base is None else {"base": [float(x) for x in world.base], "beyond_reach_m": world.beyond_reach()})
 
 
 def restore(world: World, state: dict) -> None:
@@ -209,6 +221,8 @@ def restore(world: World, state: dict) -> None:
     for name, f in (state.get("faults") or {}).items():
         world.set_fault(world.arm.index(name), f["kind"], f.get("q"), f.get("amp", 0.0))
     world.tick = int(state.get("tick", 0))
+    if state.get("base") is not None and world.base is not None:
+        world.base = np.array(state["base"], dtype=float)
     if state.get("goal") is not None:
         world.goal = np.array(state["goal"], dtype=float)
         world.goal_seq = int(state.get("goal_seq", 1))

@@ -112,3 +112,30 @@ def run_track(
         for key, val in zip(rows, (k * dt, body.fk(q, base), target, base, q, v), strict=True):
             rows[key].append(np.array(val, dtype=float))
     return TrackResult(*(np.array(rows[key]) for key in rows))
+
+
+def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: int = 0) -> TrackResult:
+    """A goal that stands still, from the body's home, with the MSMA team and the base agent as the
+    swarm runs them (one tick = ``dt``): near goals are the arm's, far ones the base brings within reach."""
+    arm = body.arm
+    q, base = body.home()
+    goal = np.asarray(goal, dtype=float)
+    team = msma_team(arm, "model", dt, MsmaParams(seed=seed), body=body)
+    team.reset(1)
+    base_agent = BaseAgent(body, dt)
+    base_agent.reset(1)
+    v_prev = w_prev = 0.0
+    rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
+    for k in range(ticks):
+        obs = Observation(
+            goal=goal[None], episode=np.zeros(1, int), tick=np.array([k]), ee=body.fk(q, base)[None], q=q[None],
+            base=base[None],
+        )  # fmt: skip
+        dq = team.act(obs)[0]
+        v, w = body.limit(*base_agent.act(obs)[0], v_prev, w_prev, dt)
+        q = advance(arm, q, dq, dt)
+        base = body.drive(base, np.float64(v), np.float64(w), dt)
+        v_prev, w_prev = v, w
+        for key, val in zip(rows, ((k + 1) * dt, body.fk(q, base), goal, base, q, v), strict=True):
+            rows[key].append(np.array(val, dtype=float))
+    return TrackResult(*(np.array(rows[key]) for key in rows))

@@ -15,6 +15,7 @@ import numpy as np
 
 from arph.sim.arm import Arm
 from arph.sim.joints import advance
+from arph.sim.mobile import MobileArm
 
 FAULTS = ("none", "locked", "noisy", "encoder")
 
@@ -35,10 +36,16 @@ class JointFault:
 
 
 class World:
-    def __init__(self, arm: Arm, dt: float, q: np.ndarray | None = None, seed: int = 0):
+    """The arm's joints, their faults and the goal; with ``body`` (a mobile manipulator) also the
+    base, driven by (v, w) commands under the base's speed and acceleration limits."""
+
+    def __init__(self, arm: Arm, dt: float, q: np.ndarray | None = None, seed: int = 0, body: MobileArm | None = None):
         self.arm = arm
         self.dt = dt
-        self.q = arm.zero() if q is None else arm.clip(np.asarray(q, dtype=float))
+        self.body = body
+        home_q, self.base = body.home() if body is not None else (arm.zero(), None)
+        self.vw = np.zeros(2)  # the base's (v, w) now
+        self.q = home_q if q is None else arm.clip(np.asarray(q, dtype=float))
         self.faults = [JointFault() for _ in range(arm.n)]
         self.goal: np.ndarray | None = None
         self.goal_seq = 0
@@ -72,15 +79,24 @@ class World:
         self._dead = dead if dead.any() else None
         self._reading = np.array([x.q if x.kind == "encoder" else 0.0 for x in f])
 
-    def set_goal(self, p: np.ndarray) -> None:
-        """Adopt a goal from the next tick on; every goal gets a new sequence number."""
+    def set_goal(self, p: np.ndarray, follow: bool = False) -> None:
+        """Adopt a goal from the next tick on; every goal gets a new sequence number, except a
+        ``follow`` goal (a trajectory's next point), which moves the goal of the episode in effect."""
         self.goal = np.asarray(p, dtype=float)
-        self.goal_seq += 1
-        self.goal_since = self.tick
+        if not follow or self.goal_seq == 0:
+            self.goal_seq += 1
+            self.goal_since = self.tick
 
-    def step(self, dq: np.ndarray) -> None:
+    def step(self, dq: np.ndarray, vw: np.ndarray | None = None) -> None:
+        """One tick: joint steps ``dq``; for a mobile arm the base's commanded (v, w) (None: stop,
+        the deadman, within the acceleration limits)."""
         noise = None if self._amp is None else self._rng.uniform(-1, 1, self.arm.n) * self._amp
         self.q = advance(self.arm, self.q, dq, self.dt, self._locked, self._locked_at, noise)
+        if self.body is not None:
+            v, w = (0.0, 0.0) if vw is None else vw
+            v, w = self.body.limit(v, w, self.vw[0], self.vw[1], self.dt)
+            self.vw = np.array([v, w], dtype=float)
+            self.base = self.body.drive(self.base, np.float64(v), np.float64(w), self.dt)
         self.tick += 1
 
     def encoders(self) -> np.ndarray:
@@ -88,7 +104,15 @@ class World:
         return self.q.copy() if self._dead is None else np.where(self._dead, self._reading, self.q)
 
     def ee(self) -> np.ndarray:
-        return self.arm.fk(self.q)
+        return self.arm.fk(self.q) if self.body is None else self.body.fk(self.q, self.base)
+
+    def beyond_reach(self) -> float:
+        """How far the goal lies beyond the arm's reach (m): a mobile base can close it, a fixed arm cannot."""
+        if self.goal is None:
+            return 0.0
+        if self.body is None:
+            return max(0.0, float(np.linalg.norm(self.goal)) - self.arm.reach())
+        return self.body.beyond_reach(self.q, self.base, self.goal)
 
     def distance(self) -> float | None:
         return None if self.goal is None else float(np.linalg.norm(self.ee() - self.goal))

@@ -179,7 +179,7 @@ def _drive_inbox(puts, tick, back) -> None:
     inbox = Inbox(ARM.n)
     for j, cmd in puts:
         inbox.put(j, cmd)
-    dq = inbox.take(tick, back)
+    dq, _ = inbox.take(tick, back)
     assert dq.shape == (ARM.n,) and np.isfinite(dq).all()
     assert inbox.wait_for(set(range(ARM.n)), tick, time.monotonic()) <= set(range(ARM.n))
     inbox.take(tick, tick - STALE_TICKS)
@@ -219,11 +219,13 @@ states = st.builds(
 def test_agent_survives_any_state(samples, mode):
     """Whatever the codec lets through (other arm sizes, goals of another dimension, any ticks) is
     answered with a finite step, or 0 where it does not fit the arm; never an exception."""
-    episode = Episode(ARM, policy_for(ARM, 2, mode, 0.01, MsmaParams()))
+    episode = Episode(ARM, policy_for(ARM, None, ARM.joints[2], mode, 0.01, MsmaParams()))
     for m in samples:
         if m.g and (episode.goal is None or episode.goal.seq != m.g):
             episode.adopt(goal_of(m))
-        dq = episode.answer(m.tick, m.g, q=m.q) if mode == "model" else episode.answer(m.tick, m.g, ee=m.ee)
+        episode.follow(m.g, m.goal)
+        answer = episode.answer(m.tick, m.g, q=m.q) if mode == "model" else episode.answer(m.tick, m.g, ee=m.ee)
+        dq = 0.0 if answer is None else answer
         assert math.isfinite(dq) and abs(dq) <= ARM.max_speed[2] * 0.01 + 1e-12
 
 

@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from arph.cli.app import app
 from arph.sim.mobile import load_mobile
-from arph.sim.track import SHIFT, STEPS, run_track, start
+from arph.sim.track import SHIFT, STEPS, run_goal, run_track, start
 
 BODY = load_mobile("mobile-manus")
 
@@ -109,3 +109,21 @@ def test_base_asks_an_align_turn_only_of_a_shoulder_that_moves():
     swing = agent._align_turn(obs, ee)[0]
     rel = ee[0] - base
     np.testing.assert_allclose(swing, 0.3 / agent.params.align_s * np.array([-rel[1], rel[0], 0.0]))
+
+
+@pytest.mark.parametrize("goal", [(0.25, 0.45, 0.7), (-0.1, 0.5, 0.5)])
+def test_a_near_goal_is_the_arms_the_base_stays(goal):
+    body = load_mobile("mobile-manus")
+    r = run_goal(body, goal, ticks=1500)
+    err = np.linalg.norm(r.ee - r.target, axis=1)
+    assert err[-1] < 1e-3 and err[-300:].max() < 1e-3  # reached and held
+    assert np.linalg.norm(r.base[-1, :2] - r.base[0, :2]) < 0.01
+
+
+@pytest.mark.parametrize("goal", [(1.5, 2.0, 0.6), (-1.0, 1.2, 0.4)])
+def test_a_far_goal_the_base_brings_within_reach(goal):
+    body = load_mobile("mobile-manus")
+    r = run_goal(body, goal, ticks=4000)
+    err = np.linalg.norm(r.ee - r.target, axis=1)
+    assert err[-1] < 1e-3 and err[-300:].max() < 1e-3
+    assert r.summary()["base_backward_m"] == 0.0 and r.summary()["base_forward_m"] > 1.0
