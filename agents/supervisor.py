@@ -191,7 +191,7 @@ class Supervisor:
                 if self.spec.connect
                 else f"router on {','.join(self.spec.listen)}"
             )
-            self.log(f"swarm {s!r}: {self.arm.name}, mode {self.spec.mode}, {clock}, {where}")
+            self.log(f"swarm {s!r}: {self.robot}, mode {self.spec.mode}, {clock}, {where}")
             while node.running():
                 self._supervise(time.monotonic())
                 node.heartbeat(self.tick, "running", {"children": len(self.children)})

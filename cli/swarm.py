@@ -154,7 +154,9 @@ def register(app: typer.Typer) -> None:
             raise fail("a goal coordinate must be a finite number")
         data = _call("goal", {"p": p}, connect, swarm, user, password, tls_ca)
         console.print(f"goal set to {p}")
-        if data.get("beyond_m", 0) > 0:
+        if data.get("beyond_m", 0) > 0 and data.get("mobile"):
+            console.print(f"beyond the arm's reach by {data['beyond_m']:.3f} m: the base drives toward it")
+        elif data.get("beyond_m", 0) > 0:
             console.print(
                 f"[yellow]out of reach by {data['beyond_m']:.3f} m[/]: the agents will get as close as they can"
             )
@@ -265,6 +267,13 @@ def render_status(data: dict):
         )  # fmt: skip
     d = data.get("distance")
     table.caption = f"goal {data['goal']}  ee {_fmt(data['ee'])}  distance {'-' if d is None else f'{d * 1000:.2f} mm'}"
+    if data.get("base") is not None:
+        x, y, heading = data["base"]
+        table.caption += f"\nbase x {x:.3f} y {y:.3f} m, heading {math.degrees(heading):.1f} deg"
+        if data.get("out_of_reach"):
+            table.caption += (
+                f"; goal beyond the arm's reach by {data['beyond_reach_m']:.3f} m: the base drives toward it"
+            )
     if not all(a.get("managed", True) for a in data["agents"]):
         table.caption += "\n* runs elsewhere (`arph agent`): watched, never restarted by this supervisor"
     if data["faults"]:
