@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from arph.cli import agent, bench, chaos, dashboard, lag, paper, recording, router, swarm, track
+from arph.cli import agent, bench, chaos, dashboard, lag, paper, recording, router, swarm, track, trajectory
 
 app = typer.Typer(
     help="arph: a fault-tolerant MSMA controller for a mobile manipulator, a swarm of agent processes over zenoh.",
@@ -15,6 +15,7 @@ bench.app.command("track")(track.track)
 bench.app.command("paper")(paper.paper)
 bench.app.command("lag")(lag.lag)
 app.add_typer(bench.app, name="bench")
+app.add_typer(trajectory.app, name="track")
 swarm.register(app)
 dashboard.register(app)
 recording.register(app)

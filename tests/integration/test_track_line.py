@@ -1,0 +1,31 @@
+"""``arph track line`` against a real swarm: the goal moves within one episode and the arm follows."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from arph.cli.app import app
+
+pytestmark = pytest.mark.integration
+runner = CliRunner()
+
+
+def test_the_arm_follows_a_line(swarm_factory):
+    swarm = swarm_factory("--mode", "model", "--rate", "100")
+    swarm.reach([0.5, 0.3])
+    before = swarm.status()["agents"]
+    result = runner.invoke(app, ["track", "line", "-0.2", "0.1", "--speed", "0.05", "--connect", swarm.endpoint,
+                                 "--swarm", swarm.name])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    figures = re.search(r"max ([\d.]+) mm, rms ([\d.]+) mm .*after\s+the\s+end: ([\d.]+) mm", result.output, re.S)
+    assert figures, result.output
+    max_mm, rms_mm, final_mm = map(float, figures.groups())
+    print(f"\ntrack line at 0.05 m/s, 100 Hz: max {max_mm} mm, rms {rms_mm} mm, settled {final_mm} mm")
+    assert final_mm < 1.0 and rms_mm < max_mm < 50  # it followed, and arrived
+    after = swarm.status()
+    assert np.allclose(after["goal"], [0.3, 0.4], atol=2e-3) and after["distance"] < 1e-3
+    assert [a["restarts"] for a in after["agents"]] == [a["restarts"] for a in before]
