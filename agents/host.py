@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import signal
 import threading
 import time
@@ -89,13 +90,16 @@ class Episode:
             self.policy.reset()
 
     def answer(self, tick: int, g: int, q=None, ee=None) -> float:
-        """My step for a tick of goal ``g``: 0 without a goal of that tick, or with readings that do not fit my arm."""
+        """My step for a tick of goal ``g``: 0 without a goal of that tick, for a tick before the goal's
+        start, with readings that do not fit my arm, or where the rule cannot compute one (absurd values
+        overflow to inf or NaN: no motion rather than a command the codec refuses)."""
         goal = self.goal
-        if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim:
+        if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim or tick < goal.since:
             return 0.0
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return 0.0
-        return self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee)
+        dq = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee)
+        return dq if math.isfinite(dq) else 0.0
 
 
 def goal_of(m: State) -> Goal | None:
@@ -170,8 +174,8 @@ def fetch_goal(node: Node, seq: int) -> Goal | None:
 def telemetry(episode: Episode, mode: str, dq: float) -> dict:
     """What the dashboard shows of an agent: its last step, direction, step size, explorations."""
     info = {"mode": mode, "dq": dq, "direction": int(np.sign(dq))}
-    if episode.goal is not None:  # no state before the first goal
-        info |= episode.policy.telemetry()
+    if episode.goal is not None:  # no state before the first goal; a non-finite value would not encode
+        info |= {k: v for k, v in episode.policy.telemetry().items() if math.isfinite(v)}
     return info
 
 

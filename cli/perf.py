@@ -84,7 +84,12 @@ def _publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
 
 
 def pingpong_sim(
-    endpoint: str, prefix: str, agents: int, seconds: float, stop: threading.Event, deadline: float = 0.05,
+    endpoint: str,
+    prefix: str,
+    agents: int,
+    seconds: float,
+    stop: threading.Event,
+    deadline: float = 0.05,
     rate: float | None = None,
 ) -> None:
     """Publish tick k, wait until every agent answered k, publish k+1; resend k after ``deadline`` (start-up).

@@ -20,7 +20,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from arph.agents.host import Episode, goal_of, policy_for
+from arph.agents.host import Episode, goal_of, policy_for, telemetry
 from arph.agents.msma import MsmaParams
 from arph.agents.supervisor import Supervisor, SwarmSpec
 from arph.bus import keys
@@ -35,6 +35,7 @@ from arph.bus.messages import (
     Reply,
     Request,
     State,
+    Status,
     decode,
     decode_or_drop,
     encode,
@@ -225,6 +226,8 @@ def test_agent_survives_any_state(samples, mode):
             episode.adopt(goal_of(m))
         dq = episode.answer(m.tick, m.g, q=m.q) if mode == "model" else episode.answer(m.tick, m.g, ee=m.ee)
         assert math.isfinite(dq) and abs(dq) <= ARM.max_speed[2] * 0.01 + 1e-12
+        Status(name="joint3", role="agent", pid=1, tick=m.tick, t=0.0, state="running",
+               info=telemetry(episode, mode, dq))  # the heartbeat encodes  # fmt: skip
 
 
 @FUZZ

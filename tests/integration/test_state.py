@@ -39,8 +39,9 @@ def test_state_matches_blackboard_pose_and_goal_with_a_dead_encoder(swarm_factor
         )
         session.declare_subscriber(
             keys.blackboard(swarm.name),
-            lambda s: (m := decode(Blackboard, s.payload.to_bytes()))
-            and keep("board", (m.tick, keys.last(s.key_expr)), m),
+            lambda s: (
+                (m := decode(Blackboard, s.payload.to_bytes())) and keep("board", (m.tick, keys.last(s.key_expr)), m)
+            ),
         )
         session.declare_subscriber(
             keys.ee(swarm.name), lambda s: (m := decode(EePose, s.payload.to_bytes())) and keep("ee", m.tick, m)
