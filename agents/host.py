@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import math
 import signal
 import threading
 import time
@@ -108,14 +109,17 @@ class Episode:
             self.goal = dataclasses.replace(self.goal, p=tuple(p))
 
     def answer(self, tick: int, g: int, q=None, ee=None, base=None):
-        """My answer to a tick of goal ``g``; None (no motion) without a goal of that tick, or with readings
-        that do not fit my arm."""
+        """My answer to a tick of goal ``g`` (a joint's step, the base's (v, w)); None (no motion) without
+        a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
+        where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
+        command the codec refuses)."""
         goal = self.goal
-        if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim:
+        if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim or tick < goal.since:
             return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
-        return self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base)
+        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base)
+        return out if np.isfinite(out).all() else None
 
 
 def goal_of(m: State) -> Goal | None:
@@ -224,8 +228,8 @@ def fetch_goal(node: Node, seq: int) -> Goal | None:
 def telemetry(episode: Episode, mode: str, dq: float) -> dict:
     """What the dashboard shows of an agent: its last step, direction, step size, explorations."""
     info = {"mode": mode, "dq": dq, "direction": int(np.sign(dq))}
-    if episode.goal is not None:  # no state before the first goal
-        info |= episode.policy.telemetry()
+    if episode.goal is not None:  # no state before the first goal; a non-finite value would not encode
+        info |= {k: v for k, v in episode.policy.telemetry().items() if math.isfinite(v)}
     return info
 
 
