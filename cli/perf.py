@@ -497,7 +497,7 @@ def _n(x: float | None, fmt: str = "{:.0f}") -> str:
 def _loop_table(clocks: dict, raw: dict, ratio: dict, raw_rates: dict | None = None) -> Table:
     table = Table(title="loop (µs): latency = publish -> all answers in; jitter = |interval - period|")
     for col in ("clock", "ticks/s", "answ.", "lat med", "lat p99", "jit med", "jit p99", "CPU%"):
-        table.add_column(col, justify="right")
+        table.add_column(col, justify="right", no_wrap=col == "clock")
     rows = [(name.replace("rate_", "") + (" Hz" if name != "lockstep" else ""), f) for name, f in clocks.items()]
     rows += [("raw " + name.replace("rate_", "") + " Hz", f) for name, f in (raw_rates or {}).items()]
     for label, f in [*rows, ("raw", raw)]:
