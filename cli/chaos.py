@@ -29,6 +29,7 @@ from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.client import Client, SwarmError
 from arph.cli.errors import fail
 from arph.sim.arm import load_arm
+from arph.sim.mobile import is_mobile
 from arph.sim.workspace import random_configurations
 
 console = Console()
@@ -75,6 +76,8 @@ class Chaos:
         self.goal_timeout = goal_timeout
         self.report = Report()
         status = self.status()
+        if is_mobile(status["arm"]):  # its goals would be world points and its faults the base's too
+            raise ValueError(f"arph chaos drives fixed-base arms; {status['arm']} is a mobile manipulator")
         self.arm = load_arm(status["arm"])
         self.frozen: set[str] = set()
         self.locked: set[str] = set()
