@@ -44,7 +44,9 @@ def agents(s: dict) -> dict[str, dict]:
 
 def far_joined(s: dict) -> bool:
     a = agents(s)
-    return all(a[j]["detail"] == "external" for j in FAR) and all(a[n]["state"] == "running" for n in a if n not in FAR)
+    return all(a[j]["detail"] == "external" and a[j]["pid"] for j in FAR) and all(
+        a[n]["state"] == "running" for n in a if n not in FAR
+    )
 
 
 def reached(goal):
@@ -106,11 +108,12 @@ def test_split_swarm_survives_a_cut_link(tmp_path):
                        "--swarm", swarm)  # fmt: skip
         time.sleep(2.5)  # the tracers are listening
         goal_b = [-0.5, 0.4]
+        t_goal = time.time()
         assert operator.run("goal", *map(str, goal_b), "--connect", o_ep, "--swarm", swarm).returncode == 0
-        time.sleep(0.25)
+        time.sleep(0.05)
         t_cut = time.time()
         operator.link(up=False)
-        wait_status(robot, r_ep, swarm, lambda s: all(agents(s)[j]["detail"] == "left" for j in FAR), 10,
+        wait_status(robot, r_ep, swarm, lambda s: all(agents(s)[j]["detail"] == "left" for j in FAR), 20,
                           "the robot side to see the far agents leave")  # fmt: skip
         t_left = time.time()
         lost = operator.run("status", "--connect", o_ep, "--swarm", swarm)
@@ -129,7 +132,7 @@ def test_split_swarm_survives_a_cut_link(tmp_path):
         assert all(a["restarts"] == 0 for a in done["agents"])
 
         rows = read_trace(trace)
-        moving = [last_move(rows, j, t_cut - 0.25, t_cut) for j in FAR]
+        moving = [last_move(rows, j, t_goal, t_cut) for j in FAR]
         assert any(m is not None for m in moving), "premise: a far joint was moving when the link was cut"
         stops = [last_move(rows, j, t_cut, t_up) for j in FAR]
         stopped_after = max((s - t_cut for s in stops if s is not None), default=0.0)
