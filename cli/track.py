@@ -13,6 +13,7 @@ from rich.table import Table
 
 from arph.cli import parse
 from arph.cli.errors import fail
+from arph.cli.track_swarm import run_track_swarm
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_mobile
 from arph.sim.track import SCENARIOS, SHIFT, STEPS, run_track
@@ -36,7 +37,7 @@ def track(
         list[str] | None, typer.Option(help="Lock NAME at DEG from t = 0, e.g. joint1=-60 (repeatable).")
     ] = None,
     json_out: Annotated[Path | None, typer.Option("--json", help="Write every sample and the summary here.")] = None,
-    swarm: Annotated[bool, typer.Option(help="Run as real processes (not yet available: batch only).")] = False,
+    swarm: Annotated[bool, typer.Option(help="Run as real processes (arph up, 60 ms ticks, real time).")] = False,
     seed: Annotated[int, typer.Option(help="Seed of the agents' random choices.")] = 0,
     shift: Annotated[
         str | None, typer.Option(help="Another line: the target's move per step, 'DX,DY,DZ' in cm (our frame, z up).")
@@ -48,8 +49,8 @@ def track(
             raise ValueError(f"unknown scenario {scenario!r}; valid: {', '.join(SCENARIOS)}")
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
-        if swarm:
-            raise ValueError("--swarm is not implemented yet for the mobile manipulator; run without it (batch)")
+        if swarm and method != "msma":
+            raise ValueError("--swarm runs the MSMA agents; MIM is a central controller (batch only)")
         body = load_mobile("mobile-manus")
         locked = parse.broken(body.arm, broken or [])
         step = SHIFT if shift is None else np.array([float(x) for x in shift.split(",")]) / 100
@@ -57,10 +58,17 @@ def track(
             raise ValueError(f"--shift wants three numbers DX,DY,DZ in cm, got {shift!r}")
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None
-    result = run_track(body, method, locked, seed=seed, shift=step)
+    if swarm:
+        try:
+            result = run_track_swarm(body, locked, step, seed=seed)
+        except RuntimeError as exc:
+            raise fail(str(exc), code=1) from None
+    else:
+        result = run_track(body, method, locked, seed=seed, shift=step)
     summary = result.summary()
     names = {body.joints[j]: round(float(np.degrees(a)), 3) for j, a in locked.items()}
-    table = Table(title=f"track {scenario}: {method}, broken {names or 'none'}, {STEPS} steps of 60 ms")
+    where = "processes" if swarm else "batch"
+    table = Table(title=f"track {scenario}: {method} ({where}), broken {names or 'none'}, {STEPS} steps of 60 ms")
     for col in ("figure", "ours", "paper"):
         table.add_column(col)
     for key, value in summary.items():

@@ -127,3 +127,8 @@ def test_a_far_goal_the_base_brings_within_reach(goal):
     err = np.linalg.norm(r.ee - r.target, axis=1)
     assert err[-1] < 1e-3 and err[-300:].max() < 1e-3
     assert r.summary()["base_backward_m"] == 0.0 and r.summary()["base_forward_m"] > 1.0
+
+
+def test_swarm_track_is_msma_only():
+    result = CliRunner().invoke(app, ["bench", "track", "--swarm", "--method", "mim"])
+    assert result.exit_code != 0 and "MIM is a central controller" in result.output

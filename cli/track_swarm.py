@@ -1,0 +1,122 @@
+"""The paper's straight-line task through real processes (``arph bench track --swarm``).
+
+``arph up --arm mobile-manus --rate 16.67`` (one tick = the paper's 60 ms step) runs on a
+free loopback port; broken joints are locked through the ``break`` verb and driven to their
+angles first; then, tick by tick from the ``state`` samples, the target of step k is put as
+a ``follow`` goal for the next tick, and the gripper, base and encoders of the tick after it
+are the sample, as in the batch harness (``sim/track.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+
+import numpy as np
+
+from arph.bus import keys
+from arph.bus.messages import DropCounter, Goal, State, decode_or_drop, encode
+from arph.bus.session import fast_publisher, free_port
+from arph.cli.client import Client, SwarmError
+from arph.sim.mobile import MobileArm
+from arph.sim.track import DT, STEPS, TrackResult
+
+START_S = 60.0  # every process up
+SETTLE_S = 30.0  # broken joints driven to their angles
+
+
+def _wait(what: str, timeout: float, check):
+    """``check()`` until it gives something (not None), or a clear error; an unanswered query is a retry."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if (found := check()) is not None:
+                return found
+        except SwarmError:
+            pass
+        time.sleep(0.1)
+    raise RuntimeError(f"the swarm did not get {what} within {timeout:g} s")
+
+
+def _status_when(client: Client, predicate):
+    status = client.call("status")
+    return status if predicate(status) else None
+
+
+def run_track_swarm(body: MobileArm, locked: dict[int, float], shift: np.ndarray, seed: int = 0,
+                    steps: int = STEPS) -> TrackResult:  # fmt: skip
+    endpoint, name = f"tcp/127.0.0.1:{free_port()}", f"track{uuid.uuid4().hex[:6]}"
+    argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", "--arm", body.name, "--rate", str(1 / DT),
+            "--listen", endpoint, "--swarm", name, "--seed", str(seed)]  # fmt: skip
+    up = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        client = _wait("a router", START_S, lambda: Client(endpoint, name))
+        with client:
+            _wait(
+                "every process running",
+                START_S,
+                lambda: _status_when(client, lambda s: all(a["state"] == "running" for a in s["agents"])),
+            )
+            for j, angle in locked.items():
+                client.call("break", {"joint": body.joints[j], "kind": "locked", "deg": float(np.degrees(angle))})
+            _wait(
+                "its broken joints to their angles",
+                SETTLE_S,
+                lambda: _status_when(client, lambda s: all(abs(s["q"][j] - a) < 1e-6 for j, a in locked.items())),
+            )
+            return _follow(client, name, shift, steps)
+    finally:
+        if up.poll() is None:
+            up.send_signal(signal.SIGINT)
+        try:
+            up.wait(15)
+        except subprocess.TimeoutExpired:
+            os.kill(up.pid, signal.SIGKILL)
+            up.wait()
+
+
+def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int) -> TrackResult:
+    """Put the target of step k on the tick after the state that announced step k - 1; keep the states."""
+    states: dict[int, State] = {}
+    start: list[int] = []
+    origin: list[np.ndarray] = []
+    done, drops = threading.Event(), DropCounter()
+    goal = fast_publisher(client.session, keys.goal(swarm))
+
+    def on_state(sample) -> None:
+        m = decode_or_drop(State, sample.payload.to_bytes(), drops, str(sample.key_expr))
+        if m is None or done.is_set():
+            return
+        if not start:
+            start.append(m.tick)
+            origin.append(np.array(m.ee))
+        j = m.tick - start[0]  # the target of step j + 1 is in effect from the next tick on
+        states[m.tick] = m
+        if j < steps:
+            goal.put(encode(Goal(p=tuple(origin[0] + (j + 1) * shift), follow=j > 0)))
+        elif j >= steps + 1:
+            done.set()
+
+    sub = client.session.declare_subscriber(keys.state(swarm), on_state)
+    if not done.wait(steps * DT * 3 + 10):
+        raise RuntimeError(f"the swarm's ticks stopped (got {len(states)} of {steps + 2})")
+    sub.undeclare()
+    goal.undeclare()
+    t0 = start[0]
+    missing = [t for t in range(t0 + 2, t0 + steps + 2) if t not in states]
+    if missing:
+        raise RuntimeError(f"{len(missing)} ticks' state samples were lost (first: {missing[0]})")
+    rows = [states[t0 + k + 1] for k in range(1, steps + 1)]  # step k's result: the tick after its goal
+    base = np.array([r.base for r in rows])
+    moved = np.diff(np.vstack([base[:1], base])[:, :2], axis=0)
+    heading = np.stack([np.cos(base[:, 2]), np.sin(base[:, 2])], axis=1)
+    return TrackResult(
+        t=np.arange(1, steps + 1) * DT, ee=np.array([r.ee for r in rows]),
+        target=origin[0] + np.arange(1, steps + 1)[:, None] * shift, base=base, q=np.array([r.q for r in rows]),
+        v=np.einsum("ij,ij->i", moved, heading) / DT,
+    )  # fmt: skip
