@@ -30,10 +30,12 @@ START_S = 60.0  # every process up
 SETTLE_S = 30.0  # broken joints driven to their angles
 
 
-def _wait(what: str, timeout: float, check):
+def _wait(up: subprocess.Popen, what: str, timeout: float, check):
     """``check()`` until it gives something (not None), or a clear error; an unanswered query is a retry."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
+        if up.poll() is not None:
+            raise RuntimeError(f"arph up exited (code {up.returncode}) before it had {what}")
         try:
             if (found := check()) is not None:
                 return found
@@ -55,9 +57,10 @@ def run_track_swarm(body: MobileArm, locked: dict[int, float], shift: np.ndarray
             "--listen", endpoint, "--swarm", name, "--seed", str(seed)]  # fmt: skip
     up = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        client = _wait("a router", START_S, lambda: Client(endpoint, name))
+        client = _wait(up, "a router", START_S, lambda: Client(endpoint, name))
         with client:
             _wait(
+                up,
                 "every process running",
                 START_S,
                 lambda: _status_when(client, lambda s: all(a["state"] == "running" for a in s["agents"])),
@@ -65,6 +68,7 @@ def run_track_swarm(body: MobileArm, locked: dict[int, float], shift: np.ndarray
             for j, angle in locked.items():
                 client.call("break", {"joint": body.joints[j], "kind": "locked", "deg": float(np.degrees(angle))})
             _wait(
+                up,
                 "its broken joints to their angles",
                 SETTLE_S,
                 lambda: _status_when(client, lambda s: all(abs(s["q"][j] - a) < 1e-6 for j, a in locked.items())),
