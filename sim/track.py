@@ -78,64 +78,62 @@ def run_track(
     steps: int = STEPS, dt: float = DT, seed: int = 0, shift: np.ndarray = SHIFT,
 ) -> TrackResult:  # fmt: skip
     locked = locked or {}
-    arm = body.arm
     q, base = start(body, locked)
-    lock_mask = np.array([j in locked for j in range(arm.n)])
-    lock_at = q.copy()
+    lock_mask = np.array([j in locked for j in range(body.arm.n)])
     origin = body.fk(q, base)
-    v_prev = w_prev = 0.0
+    targets = [origin + k * np.asarray(shift) for k in range(1, steps + 1)]
     if method == "msma":
-        team = msma_team(arm, mode, dt, MsmaParams(seed=seed), body=body)
-        team.reset(1)
-        base_agent = BaseAgent(body, dt)
-        base_agent.reset(1)
+        act = _msma(body, mode, dt, seed)
     elif method == "mim":
         mim = MimController(body, dt)
+
+        def act(k, q, base, target):
+            return mim.act(q, base, target, np.asarray(shift) / dt)
+
     else:
         raise ValueError(f"unknown method {method!r}; valid: msma, mim")
-    rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
-    for k in range(1, steps + 1):
-        target = origin + k * np.asarray(shift)
-        if method == "msma":
-            obs = Observation(
-                goal=target[None], episode=np.zeros(1, int), tick=np.array([k - 1]),
-                ee=body.fk(q, base)[None], q=q[None], base=base[None],
-            )  # fmt: skip
-            dq = team.act(obs)[0]
-            v, w = base_agent.act(obs)[0]
-        else:
-            v, w, dq = mim.act(q, base, target, np.asarray(shift) / dt)
-        v, w = body.limit(v, w, v_prev, w_prev, dt)
-        q = advance(arm, q, dq, dt, lock_mask, lock_at)
-        base = body.drive(base, np.float64(v), np.float64(w), dt)
-        v_prev, w_prev = v, w
-        for key, val in zip(rows, (k * dt, body.fk(q, base), target, base, q, v), strict=True):
-            rows[key].append(np.array(val, dtype=float))
-    return TrackResult(*(np.array(rows[key]) for key in rows))
+    return _close_loop(body, q, base, targets, act, dt, lock_mask, q.copy())
 
 
 def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: int = 0) -> TrackResult:
     """A goal that stands still, from the body's home, with the MSMA team and the base agent as the
     swarm runs them (one tick = ``dt``): near goals are the arm's, far ones the base brings within reach."""
-    arm = body.arm
     q, base = body.home()
-    goal = np.asarray(goal, dtype=float)
-    team = msma_team(arm, "model", dt, MsmaParams(seed=seed), body=body)
+    targets = [np.asarray(goal, dtype=float)] * ticks
+    return _close_loop(body, q, base, targets, _msma(body, "model", dt, seed), dt)
+
+
+def _msma(body: MobileArm, mode: str, dt: float, seed: int):
+    """The MSMA team and the base agent as one step function: (k, q, base, target) -> (v, w, dq)."""
+    team = msma_team(body.arm, mode, dt, MsmaParams(seed=seed), body=body)
     team.reset(1)
     base_agent = BaseAgent(body, dt)
     base_agent.reset(1)
-    v_prev = w_prev = 0.0
-    rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
-    for k in range(ticks):
+
+    def act(k: int, q: np.ndarray, base: np.ndarray, target: np.ndarray):
         obs = Observation(
-            goal=goal[None], episode=np.zeros(1, int), tick=np.array([k]), ee=body.fk(q, base)[None], q=q[None],
-            base=base[None],
+            goal=target[None], episode=np.zeros(1, int), tick=np.array([k - 1]),
+            ee=body.fk(q, base)[None], q=q[None], base=base[None],
         )  # fmt: skip
         dq = team.act(obs)[0]
-        v, w = body.limit(*base_agent.act(obs)[0], v_prev, w_prev, dt)
-        q = advance(arm, q, dq, dt)
+        v, w = base_agent.act(obs)[0]
+        return v, w, dq
+
+    return act
+
+
+def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=None) -> TrackResult:
+    """Step k = 1, 2, ...: the controller's (v, w, dq) for ``targets[k - 1]``, the platform under its
+    limits, the joints under theirs (and their locks); one sample after each step."""
+    arm = body.arm
+    v_prev = w_prev = 0.0
+    rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
+    for k, target in enumerate(targets, 1):
+        v, w, dq = act(k, q, base, target)
+        v, w = body.limit(v, w, v_prev, w_prev, dt)
+        q = advance(arm, q, dq, dt, lock_mask, lock_at)
         base = body.drive(base, np.float64(v), np.float64(w), dt)
         v_prev, w_prev = v, w
-        for key, val in zip(rows, ((k + 1) * dt, body.fk(q, base), goal, base, q, v), strict=True):
+        for key, val in zip(rows, (k * dt, body.fk(q, base), target, base, q, v), strict=True):
             rows[key].append(np.array(val, dtype=float))
     return TrackResult(*(np.array(rows[key]) for key in rows))
