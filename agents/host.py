@@ -8,8 +8,8 @@ tick says the goal changed.  The model agent's policy is the scalar twin of the 
 (``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
 batch rule itself (``agents/msma.py``).
 
-One thread answers: it blocks on the newest tick (zenoh keeps only the latest unread one, so
-an agent that fell behind answers the present tick, which lockstep needs to take it back),
+One thread answers: it blocks on the newest tick (only the latest unread one is kept, so an
+agent that fell behind answers the present tick, which lockstep needs to take it back),
 and answers it at once: one wake-up per tick, as in the raw baseline of ``arph bench loop``.
 The main thread keeps the heartbeat while no tick comes and falls silent while an answer is
 stuck, so a hang (process alive, no answers) shows as a silent heartbeat.  It declares its

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import queue
 import signal
 import threading
 import time
@@ -37,6 +38,17 @@ class Publication:
     @property
     def listened(self) -> bool:
         return self._pub.matching_status.matching
+
+
+class _Closing:
+    """Ends a ``newest`` read when the node closes: undeclared like a subscriber, it queues the
+    end mark after whatever is unread."""
+
+    def __init__(self, inbox: queue.SimpleQueue):
+        self._inbox = inbox
+
+    def undeclare(self) -> None:
+        self._inbox.put(None)
 
 
 class Node:
@@ -101,21 +113,31 @@ class Node:
         self._declared.append(self.session.declare_subscriber(key, on_sample))
 
     def newest(self, key: str, cls: type[M]) -> Callable[[], tuple[M, str] | None]:
-        """A blocking read of the newest sample on ``key`` as ``cls``: zenoh keeps only the latest unread
-        one (RingChannel), so a reader that fell behind skips to the present.  Bad samples are dropped and
-        counted.  The read returns None once the session is closed (how a reading thread ends)."""
-        sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
-        self._declared.append(sub)
+        """A blocking read of the newest good sample on ``key`` as ``cls``: a reader that fell behind
+        skips to the present.  Every sample is decoded (the skipped ones when the reader wakes), so
+        each bad one is dropped and counted even when a good one supersedes it.  The read returns
+        None once the node closes (how a reading thread ends)."""
+        inbox: queue.SimpleQueue = queue.SimpleQueue()  # the zenoh thread only queues: no decoding there
+        self._declared.append(_Closing(inbox))  # undeclared after the subscriber: nothing comes after the mark
+        self._declared.append(
+            self.session.declare_subscriber(key, lambda s: inbox.put((s.payload.to_bytes(), str(s.key_expr))))
+        )
 
         def read() -> tuple[M, str] | None:
-            while True:
-                try:
-                    sample = sub.recv()
-                except zenoh.ZError:  # closed
+            newest = None
+            while newest is None:
+                item = inbox.get()
+                while item is not None:
+                    msg = decode_or_drop(cls, item[0], self.drops, item[1])
+                    if msg is not None:
+                        newest = msg, item[1]
+                    try:
+                        item = inbox.get_nowait()
+                    except queue.Empty:
+                        break
+                if item is None:  # the node closed
                     return None
-                msg = decode_or_drop(cls, sample.payload.to_bytes(), self.drops, str(sample.key_expr))
-                if msg is not None:
-                    return msg, str(sample.key_expr)
+            return newest
 
         return read
 
