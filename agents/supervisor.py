@@ -25,7 +25,7 @@ import psutil
 import zenoh
 
 from arph.agents.lifecycle import RestartPolicy, State, Watch
-from arph.bus import access, keys
+from arph.bus import access, keys, memory
 from arph.bus.messages import Fault, Goal, Reply, Request, Status, decode, encode
 from arph.bus.node import Node
 from arph.sim.arm import ArmError
@@ -192,7 +192,9 @@ class Supervisor:
                 else f"router on {','.join(self.spec.listen)}"
             )
             self.log(f"swarm {s!r}: {self.robot}, mode {self.spec.mode}, {clock}, {where}")
+            trim = memory.Trimmer()  # it hosts the router: sessions come and go for as long as it runs
             while node.running():
+                trim()
                 self._supervise(time.monotonic())
                 node.heartbeat(self.tick, "running", {"children": len(self.children)})
                 node.stop.wait(0.02)

@@ -18,6 +18,8 @@ from typing import Any
 
 import zenoh
 
+from arph.bus import memory
+
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 PEER_LISTEN = "tcp/127.0.0.1:0"  # zenoh's own peer default would listen on every interface
 MODES = ("router", "peer", "client")
@@ -25,8 +27,8 @@ MODES = ("router", "peer", "client")
 # after a cut, the mesh is whole again about a second after the link is.
 RECONNECT = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
 
-_log_lock = threading.Lock()
-_log_done = False
+_once_lock = threading.Lock()
+_once_done = False
 
 
 def _endpoints(what: str, endpoints: Sequence[str]) -> list[str]:
@@ -123,12 +125,14 @@ def router_config(listen: Sequence[str], connect: Sequence[str], file: str | Non
 
 
 def open_session(conf: zenoh.Config) -> zenoh.Session:
-    """Open a session; zenoh's logging is initialised once from RUST_LOG if set."""
-    global _log_done
-    with _log_lock:
-        if not _log_done:
+    """Open a session; zenoh's logging is initialised once from RUST_LOG if set, and glibc's arenas
+    are capped before zenoh starts its threads (bus/memory.py)."""
+    global _once_done
+    with _once_lock:
+        if not _once_done:
             zenoh.try_init_log_from_env()
-            _log_done = True
+            memory.limit_arenas()
+            _once_done = True
     return zenoh.open(conf)
 
 

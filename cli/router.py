@@ -15,6 +15,7 @@ from typing import Annotated
 
 import typer
 
+from arph.bus import memory
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, open_session, router_config
 from arph.cli.errors import fail
 
@@ -56,5 +57,7 @@ def router(
     with session:
         where = ", ".join(listen) if listen else f"the endpoints of {config}"
         typer.echo(f"router {session.zid()} on {where}" + (f", meshed with {', '.join(connect)}" if connect else ""))
-        stop.wait()
+        trim = memory.Trimmer()
+        while not stop.wait(trim.period):
+            trim()
     typer.echo("router down")
