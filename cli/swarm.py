@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from arph.agents.msma import AGENTS
 from arph.agents.supervisor import Supervisor, SwarmSpec
@@ -111,8 +112,11 @@ def register(app: typer.Typer) -> None:
         stop = threading.Event()
 
         def log(line: str) -> None:
-            stamped = f"[dim]{time.strftime('%H:%M:%S')}[/] {line}"
-            kept.append(stamped) if live else console.print(stamped)
+            stamp = time.strftime("%H:%M:%S")
+            if live:
+                kept.append(f"[dim]{stamp}[/] {escape(line)}")
+            else:  # a log file or journald: plain lines, never wrapped, and none of rich's per-line caches
+                print(f"{stamp} {line}", flush=True)  # (they held ~1.5 MB after 2000 lines: README "Memory")
 
         security = {"tls_ca": tls_ca} if tls_ca else None
         endpoint = connect or listen.replace("0.0.0.0", "127.0.0.1")
