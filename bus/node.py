@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import queue
 import signal
 import threading
 import time
@@ -23,6 +22,7 @@ from arph.bus.messages import DropCounter, Message, Status, decode_or_drop, enco
 from arph.bus.session import config, fast_publisher, open_session
 
 M = TypeVar("M", bound=Message)
+NEWEST_BACKLOG = 1024  # samples a `newest` reader may fall behind before the oldest go unseen
 
 
 class Publication:
@@ -38,17 +38,6 @@ class Publication:
     @property
     def listened(self) -> bool:
         return self._pub.matching_status.matching
-
-
-class _Closing:
-    """Ends a ``newest`` read when the node closes: undeclared like a subscriber, it queues the
-    end mark after whatever is unread."""
-
-    def __init__(self, inbox: queue.SimpleQueue):
-        self._inbox = inbox
-
-    def undeclare(self) -> None:
-        self._inbox.put(None)
 
 
 class Node:
@@ -115,28 +104,26 @@ class Node:
     def newest(self, key: str, cls: type[M]) -> Callable[[], tuple[M, str] | None]:
         """A blocking read of the newest good sample on ``key`` as ``cls``: a reader that fell behind
         skips to the present.  Every sample is decoded (the skipped ones when the reader wakes), so
-        each bad one is dropped and counted even when a good one supersedes it.  The read returns
-        None once the node closes (how a reading thread ends)."""
-        inbox: queue.SimpleQueue = queue.SimpleQueue()  # the zenoh thread only queues: no decoding there
-        self._declared.append(_Closing(inbox))  # undeclared after the subscriber: nothing comes after the mark
-        self._declared.append(
-            self.session.declare_subscriber(key, lambda s: inbox.put((s.payload.to_bytes(), str(s.key_expr))))
-        )
+        each bad one is dropped and counted even when a good one supersedes it.  zenoh queues them
+        (a ring of NEWEST_BACKLOG, no Python thread in between: the reader is the one woken, as a
+        callback would be); only a reader stuck that many samples behind loses the oldest uncounted.
+        The read returns None once the node closes (how a reading thread ends)."""
+        sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(NEWEST_BACKLOG))
+        self._declared.append(sub)
 
         def read() -> tuple[M, str] | None:
             newest = None
-            while newest is None:
-                item = inbox.get()
-                while item is not None:
-                    msg = decode_or_drop(cls, item[0], self.drops, item[1])
-                    if msg is not None:
-                        newest = msg, item[1]
-                    try:
-                        item = inbox.get_nowait()
-                    except queue.Empty:
-                        break
-                if item is None:  # the node closed
-                    return None
+            try:
+                while newest is None:
+                    sample = sub.recv()
+                    while sample is not None:
+                        where = str(sample.key_expr)
+                        msg = decode_or_drop(cls, sample.payload.to_bytes(), self.drops, where)
+                        if msg is not None:
+                            newest = msg, where
+                        sample = sub.try_recv()
+            except zenoh.ZError:  # undeclared: the node closed
+                return None
             return newest
 
         return read
