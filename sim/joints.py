@@ -28,7 +28,8 @@ def advance(
     noisy motor adds on top of its command.  The result is always within the limits.
     """
     limit = arm.max_speed * dt
-    step = np.clip(np.nan_to_num(dq), -limit, limit)
+    dq = np.asarray(dq)  # nan_to_num only when needed: it is half of a tick's cost at one arm
+    step = np.clip(dq if np.isfinite(dq).all() else np.nan_to_num(dq), -limit, limit)
     if noise is not None:
         step = step + noise
     if locked is not None and locked.any():
