@@ -119,7 +119,8 @@ class Episode:
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
         out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base)
-        return out if np.isfinite(out).all() else None
+        finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # np: ~1 µs more
+        return out if finite else None
 
 
 def goal_of(m: State) -> Goal | None:
