@@ -88,7 +88,11 @@ class BaseAgent(StateArrays):
             self.seen, self.goal_v = goal.copy(), np.zeros_like(goal)
         moved = goal - self.seen
         jumped = np.linalg.norm(moved, axis=-1, keepdims=True) > p.jump_m
-        self.goal_v = np.where(jumped, 0.0, (1 - p.smooth) * self.goal_v + p.smooth * moved / self.dt)
+        # The first motion seen is the estimate (averaging it with the "still" it started from would only
+        # halve it); later sightings are smoothed into it.
+        first = ~np.any(self.goal_v != 0, axis=-1, keepdims=True)
+        share = np.where(first, 1.0, p.smooth)
+        self.goal_v = np.where(jumped, 0.0, (1 - share) * self.goal_v + share * moved / self.dt)
         self.seen = goal.copy()
         return self.goal_v
 

@@ -106,7 +106,8 @@ class ScalarModelAgent:
         move = _clip((side if better else inside) - qj, -ms, ms)
         direction = _sign(side - center) if better else 0.0
         kept = better and direction == self.last
-        self.step = _clip(step * p.grow if kept else step * p.shrink, p.min_step, ms)
+        factor = p.grow if kept else 1.0 if better and self.last == 0.0 else p.shrink
+        self.step = _clip(step * factor, p.min_step, ms)
         self.last = direction
 
         # the stuck watch (_Agent._watch)

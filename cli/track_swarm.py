@@ -85,7 +85,8 @@ def run_track_swarm(body: MobileArm, locked: dict[int, float], shift: np.ndarray
 
 
 def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int) -> TrackResult:
-    """Put the target of step k on the tick after the state that announced step k - 1; keep the states."""
+    """Put the line's first point (the gripper) on the tick after the first state, the target of step k
+    on the tick after that, as the batch does (``run_track``'s lead tick); keep the states."""
     states: dict[int, State] = {}
     start: list[int] = []
     origin: list[np.ndarray] = []
@@ -99,23 +100,23 @@ def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int) -> TrackR
         if not start:
             start.append(m.tick)
             origin.append(np.array(m.ee))
-        j = m.tick - start[0]  # the target of step j + 1 is in effect from the next tick on
+        j = m.tick - start[0]  # the target of step j (j = 0: the gripper) is in effect from the next tick on
         states[m.tick] = m
-        if j < steps:
-            goal.put(encode(Goal(p=tuple(origin[0] + (j + 1) * shift), follow=j > 0)))
-        elif j >= steps + 1:
+        if j <= steps:
+            goal.put(encode(Goal(p=tuple(origin[0] + j * shift), follow=j > 0)))
+        elif j >= steps + 2:
             done.set()
 
     sub = client.session.declare_subscriber(keys.state(swarm), on_state)
     if not done.wait(steps * DT * 3 + 10):
-        raise RuntimeError(f"the swarm's ticks stopped (got {len(states)} of {steps + 2})")
+        raise RuntimeError(f"the swarm's ticks stopped (got {len(states)} of {steps + 3})")
     sub.undeclare()
     goal.undeclare()
     t0 = start[0]
-    missing = [t for t in range(t0 + 2, t0 + steps + 2) if t not in states]
+    missing = [t for t in range(t0 + 3, t0 + steps + 3) if t not in states]
     if missing:
         raise RuntimeError(f"{len(missing)} ticks' state samples were lost (first: {missing[0]})")
-    rows = [states[t0 + k + 1] for k in range(1, steps + 1)]  # step k's result: the tick after its goal
+    rows = [states[t0 + k + 2] for k in range(1, steps + 1)]  # step k's result: the tick after its goal
     base = np.array([r.base for r in rows])
     moved = np.diff(np.vstack([base[:1], base])[:, :2], axis=0)
     heading = np.stack([np.cos(base[:, 2]), np.sin(base[:, 2])], axis=1)

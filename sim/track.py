@@ -16,7 +16,7 @@ A broken joint is at its angle from t = 0 (the start pose uses it).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -59,6 +59,11 @@ class TrackResult:
             "j23_deg_min": float(np.degrees(np.abs(self.q[:, 2]).min())),
         }
 
+    def after(self, t: float) -> TrackResult:
+        """The samples after time ``t``."""
+        keep = self.t > t
+        return TrackResult(*(getattr(self, f.name)[keep] for f in fields(self)))
+
     def samples(self) -> list[dict]:
         return [
             {"t": float(t), "ee": e.tolist(), "target": g.tolist(), "base": b.tolist(), "q": q.tolist()}
@@ -81,18 +86,22 @@ def run_track(
     q, base = start(body, locked)
     lock_mask = np.array([j in locked for j in range(body.arm.n)])
     origin = body.fk(q, base)
-    targets = [origin + k * np.asarray(shift) for k in range(1, steps + 1)]
+    # MSMA's agents are shown the line's first point, the gripper, a tick before step 1 (nothing to do
+    # then), so from step 1 on they have seen the target move, as the swarm's follow goals show it
+    # (cli/track_swarm.py); MIM is told the target's velocity.
+    lead = int(method == "msma")
+    targets = [origin + k * np.asarray(shift) for k in range(1 - lead, steps + 1)]
     if method == "msma":
         act = _msma(body, mode, dt, seed)
     elif method == "mim":
         mim = MimController(body, dt)
 
-        def act(k, q, base, target):
+        def act(i, q, base, target):
             return mim.act(q, base, target, np.asarray(shift) / dt)
 
     else:
         raise ValueError(f"unknown method {method!r}; valid: msma, mim")
-    return _close_loop(body, q, base, targets, act, dt, lock_mask, q.copy())
+    return _close_loop(body, q, base, targets, act, dt, lock_mask, q.copy(), first=1 - lead).after(0)
 
 
 def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: int = 0) -> TrackResult:
@@ -104,15 +113,15 @@ def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: i
 
 
 def _msma(body: MobileArm, mode: str, dt: float, seed: int):
-    """The MSMA team and the base agent as one step function: (k, q, base, target) -> (v, w, dq)."""
+    """The MSMA team and the base agent as one step function: (tick, q, base, target) -> (v, w, dq)."""
     team = msma_team(body.arm, mode, dt, MsmaParams(seed=seed), body=body)
     team.reset(1)
     base_agent = BaseAgent(body, dt)
     base_agent.reset(1)
 
-    def act(k: int, q: np.ndarray, base: np.ndarray, target: np.ndarray):
+    def act(i: int, q: np.ndarray, base: np.ndarray, target: np.ndarray):
         obs = Observation(
-            goal=target[None], episode=np.zeros(1, int), tick=np.array([k - 1]),
+            goal=target[None], episode=np.zeros(1, int), tick=np.array([i]),
             ee=body.fk(q, base)[None], q=q[None], base=base[None],
         )  # fmt: skip
         dq = team.act(obs)[0]
@@ -122,18 +131,18 @@ def _msma(body: MobileArm, mode: str, dt: float, seed: int):
     return act
 
 
-def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=None) -> TrackResult:
-    """Step k = 1, 2, ...: the controller's (v, w, dq) for ``targets[k - 1]``, the platform under its
-    limits, the joints under theirs (and their locks); one sample after each step."""
+def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=None, first: int = 1) -> TrackResult:
+    """Tick i = 0, 1, ... (step i + ``first``): the controller's (v, w, dq) for ``targets[i]``, the platform
+    under its limits, the joints under theirs (and their locks); one sample after each step."""
     arm = body.arm
     v_prev = w_prev = 0.0
     rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
-    for k, target in enumerate(targets, 1):
-        v, w, dq = act(k, q, base, target)
+    for i, target in enumerate(targets):
+        v, w, dq = act(i, q, base, target)
         v, w = body.limit(v, w, v_prev, w_prev, dt)
         q = advance(arm, q, dq, dt, lock_mask, lock_at)
         base = body.drive(base, np.float64(v), np.float64(w), dt)
         v_prev, w_prev = v, w
-        for key, val in zip(rows, (k * dt, body.fk(q, base), target, base, q, v), strict=True):
+        for key, val in zip(rows, ((i + first) * dt, body.fk(q, base), target, base, q, v), strict=True):
             rows[key].append(np.array(val, dtype=float))
     return TrackResult(*(np.array(rows[key]) for key in rows))
