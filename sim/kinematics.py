@@ -32,8 +32,10 @@ class PlanarChain:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         theta = np.cumsum(q, axis=-1)
-        x = np.cos(theta) @ self.lengths + self.origin[0]
-        y = np.sin(theta) @ self.lengths + self.origin[1]
+        # Each row summed on its own, left to right: a matmul's BLAS kernel adds in an order that
+        # depends on how many rows it is given, so one goal's run would depend on the batch beside it.
+        x = np.add.reduce(np.cos(theta) * self.lengths, axis=-1) + self.origin[0]
+        y = np.add.reduce(np.sin(theta) * self.lengths, axis=-1) + self.origin[1]
         out = np.empty(np.shape(x) + (2,), dtype=np.result_type(x, y))  # np.stack costs a third of fk at B = 1
         out[..., 0] = x
         out[..., 1] = y
