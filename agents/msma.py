@@ -84,10 +84,15 @@ class _Agent(StateArrays):
     def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None):
         self.arm = arm
         self.body = body  # a MobileArm when the arm stands on a base (model mode predicts through it)
-        self.joint = joint
+        self.group = np.ndim(joint) == 1  # model mode: several joints' agents in one pass (ModelTeam)
+        self.joint = np.asarray(joint) if self.group else joint
         self.params = params
-        self.max_step = float(arm.max_speed[joint] * dt)
+        self.max_step = arm.max_speed[self.joint] * dt if self.group else float(arm.max_speed[joint] * dt)
         self.reset(0)
+
+    def _mine(self, x: np.ndarray) -> np.ndarray:
+        """A per-episode array shaped to broadcast against my state: (B,) alone, (B, 1, ...) in a group."""
+        return x[:, None] if self.group else x
 
     def _goal_moved(self, obs: Observation) -> np.ndarray:
         """True where the goal differs from last tick's (a tracked, moving goal)."""
@@ -114,33 +119,48 @@ class _Agent(StateArrays):
         )
 
     def _draw(self, obs: Observation, draw: int) -> np.ndarray:
-        return chance.uniform(self.params.seed, self.joint, obs.episode, obs.tick, draw)
+        return chance.uniform(self.params.seed, self.joint, self._mine(obs.episode), self._mine(obs.tick), draw)
 
 
 class ModelJointAgent(_Agent):
-    """Reads the blackboard, tries its own joint at +-step with the forward model."""
+    """Reads the blackboard, tries its own joint at +-step with the forward model.
+
+    ``joint`` may be a tuple of joints (fixed base only): then this is that many agents run side by
+    side in one pass, state (B, K), column k the agent of ``joint[k]``.  Each column still decides
+    from its own state and the shared observation alone, bit for bit as K separate agents would
+    (the forward model sums each row on its own); it only spares the batch K times numpy's cost
+    per call, which is most of a tick once few goals are left (``ModelTeam``)."""
 
     _fields = (
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
     )  # fmt: skip
 
     def reset(self, batch: int) -> None:
-        self.step = np.full(batch, self.params.step0 * self.max_step)
-        self.last = np.zeros(batch)
-        self.velocity = np.zeros(batch)  # my last step (rad per tick)
-        self.mark = np.full(batch, np.inf)
-        self.idle = np.zeros(batch, dtype=int)
-        self.explored = np.zeros(batch, dtype=int)
-        self.target = np.full(batch, np.nan)  # exploration set-point, nan when descending
-        self.best = np.full(batch, np.inf)
-        self.best_q = np.zeros(batch)
+        shape = (batch, len(self.joint)) if self.group else batch
+        self.step = np.full(shape, self.params.step0 * self.max_step)
+        self.last = np.zeros(shape)
+        self.velocity = np.zeros(shape)  # my last step (rad per tick)
+        self.mark = np.full(shape, np.inf)
+        self.idle = np.zeros(shape, dtype=int)
+        self.explored = np.zeros(shape, dtype=int)
+        self.target = np.full(shape, np.nan)  # exploration set-point, nan when descending
+        self.best = np.full(shape, np.inf)
+        self.best_q = np.zeros(shape)
         self.seen = np.zeros((batch, 0))
         self.base_prev = np.zeros((batch, 0))
         self.q_prev = np.zeros((batch, 0))
 
-    def _distance(self, q: np.ndarray, obs: Observation, base: np.ndarray | None = None) -> np.ndarray:
+    def _distance(self, q: np.ndarray, goal: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
         ee = self.arm.fk(q) if base is None else self.body.fk(q, base)
-        return np.linalg.norm(ee - obs.goal, axis=-1)
+        diff = ee - goal
+        return np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1), without its overhead
+
+    def _trial(self, q: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """Blackboards to try my joint on, (B, n) or (B, K, n) in a group, from a fresh ``q`` (it is
+        written to), and the index of my joint in them."""
+        if not self.group:
+            return q, (slice(None), self.joint)
+        return np.repeat(q[:, None, :], len(self.joint), axis=1), (slice(None), np.arange(len(self.joint)), self.joint)
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
         """Where the base will be next tick if it keeps its last motion (mobile arms only):
@@ -167,22 +187,24 @@ class ModelJointAgent(_Agent):
         q = obs.q
         qj = q[:, j]
         base = self._base_ahead(obs)
-        d0 = self._distance(q, obs, base)
+        d0 = self._mine(self._distance(q, obs.goal, base))
+        goal = self._mine(obs.goal)
         self.best_q = np.where(d0 < self.best, qj, self.best_q)
         self.best = np.minimum(self.best, d0)
 
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).
-        moved = self._goal_moved(obs)
+        moved_ep = self._goal_moved(obs)
+        moved = self._mine(moved_ep)
         lo, hi = self.arm.lower[j], self.arm.upper[j]
         center = np.clip(qj + np.where(moved, self.velocity, 0.0), lo, hi)
-        trial = self._others_ahead(obs, moved)
-        trial[:, j] = center
-        d_center = np.where(moved, self._distance(trial, obs, base), d0) if moved.any() else d0
-        trial[:, j] = np.minimum(center + self.step, hi)
-        d_plus = self._distance(trial, obs, base)
-        trial[:, j] = np.maximum(center - self.step, lo)
-        d_minus = self._distance(trial, obs, base)
+        trial, mine = self._trial(self._others_ahead(obs, moved_ep))
+        trial[mine] = center
+        d_center = np.where(moved, self._distance(trial, goal, base), d0) if moved.any() else d0
+        trial[mine] = np.minimum(center + self.step, hi)
+        d_plus = self._distance(trial, goal, base)
+        trial[mine] = np.maximum(center - self.step, lo)
+        d_minus = self._distance(trial, goal, base)
         side = np.where(d_plus <= d_minus, np.minimum(center + self.step, hi), np.maximum(center - self.step, lo))
         better = np.minimum(d_plus, d_minus) < d_center
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
@@ -203,7 +225,8 @@ class ModelJointAgent(_Agent):
 
         stuck = self._watch(d0, moved)
         start = stuck & np.isnan(self.target)
-        self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
+        if start.any():  # counter-based: drawing only when needed changes no draw
+            self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
         self.explored = self.explored + start
         exploring = ~np.isnan(self.target)
         toward = np.clip(self.target - qj, -self.max_step, self.max_step)
@@ -315,12 +338,36 @@ class HoldAgent(StateArrays):
 AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
 
 
+class ModelTeam(StateArrays):
+    """A fixed-base arm's model-mode team for the batch: its MSMA agents as one ``ModelJointAgent``
+    over their joints (same decisions as ``Team`` of one agent each, at a fraction of the numpy
+    calls), the other joints held."""
+
+    def __init__(self, arm: Arm, dt: float, params: MsmaParams):
+        self.n = arm.n
+        self.joints = arm.positions()
+        self.agents = ModelJointAgent(arm, self.joints, dt, params)
+
+    def reset(self, batch: int) -> None:
+        self.agents.reset(batch)
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.agents.keep(mask)
+
+    def act(self, obs: Observation) -> np.ndarray:
+        out = np.zeros((len(obs.goal), self.n))
+        out[:, self.joints] = self.agents.act(obs)
+        return out
+
+
 def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, body=None) -> _Agent | HoldAgent:
     """The agent of one joint: MSMA for the joints that place the end effector, else a hold."""
     kind = AGENTS[mode] if joint in arm.positions() else HoldAgent
     return kind(arm, joint, dt, params, body)
 
 
-def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams = MsmaParams(), body=None) -> Team:
-    """One independent agent per joint of ``arm``."""
+def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams = MsmaParams(), body=None) -> Team | ModelTeam:
+    """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass)."""
+    if mode == "model" and body is None:
+        return ModelTeam(arm, dt, params)
     return Team([agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)])
