@@ -155,12 +155,19 @@ class ModelJointAgent(_Agent):
         diff = ee - goal
         return np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1), without its overhead
 
-    def _trial(self, q: np.ndarray) -> tuple[np.ndarray, tuple]:
-        """Blackboards to try my joint on, (B, n) or (B, K, n) in a group, from a fresh ``q`` (it is
-        written to), and the index of my joint in them."""
+    def _trials(self, q: np.ndarray, values: list[np.ndarray]) -> np.ndarray:
+        """The blackboard ``q`` (B, n) with my joint at each of ``values`` in turn, all in one array
+        for one call of the forward model: (len(values), B, n), or (len(values), B, K, n) in a group."""
         if not self.group:
-            return q, (slice(None), self.joint)
-        return np.repeat(q[:, None, :], len(self.joint), axis=1), (slice(None), np.arange(len(self.joint)), self.joint)
+            trial = np.repeat(q[None], len(values), axis=0)
+            for t, v in zip(trial, values, strict=True):
+                t[:, self.joint] = v
+            return trial
+        k = len(self.joint)
+        trial = np.repeat(np.repeat(q[None, :, None, :], len(values), axis=0), k, axis=2)
+        for t, v in zip(trial, values, strict=True):
+            t[:, np.arange(k), self.joint] = v
+        return trial
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
         """Where the base will be next tick if it keeps its last motion (mobile arms only):
@@ -198,14 +205,12 @@ class ModelJointAgent(_Agent):
         moved = self._mine(moved_ep)
         lo, hi = self.arm.lower[j], self.arm.upper[j]
         center = np.clip(qj + np.where(moved, self.velocity, 0.0), lo, hi)
-        trial, mine = self._trial(self._others_ahead(obs, moved_ep))
-        trial[mine] = center
-        d_center = np.where(moved, self._distance(trial, goal, base), d0) if moved.any() else d0
-        trial[mine] = np.minimum(center + self.step, hi)
-        d_plus = self._distance(trial, goal, base)
-        trial[mine] = np.maximum(center - self.step, lo)
-        d_minus = self._distance(trial, goal, base)
-        side = np.where(d_plus <= d_minus, np.minimum(center + self.step, hi), np.maximum(center - self.step, lo))
+        up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
+        tracking = moved.any()  # the centre needs its own trial only where the goal moved
+        trials = self._trials(self._others_ahead(obs, moved_ep), [up, down, center] if tracking else [up, down])
+        d_plus, d_minus, *d_moved = self._distance(trials, goal, base)
+        d_center = np.where(moved, d_moved[0], d0) if tracking else d0
+        side = np.where(d_plus <= d_minus, up, down)
         better = np.minimum(d_plus, d_minus) < d_center
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
         # vertex of the parabola through the three distances (damped: the others move too).
