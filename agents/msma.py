@@ -98,7 +98,7 @@ class _Agent(StateArrays):
         """True where the goal differs from last tick's (a tracked, moving goal)."""
         if self.seen.shape != obs.goal.shape:
             self.seen = obs.goal.copy()
-        moved = np.any(obs.goal != self.seen, axis=-1)
+        moved = (obs.goal != self.seen).any(axis=-1)
         self.seen = obs.goal.copy()
         return moved
 

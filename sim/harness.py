@@ -95,16 +95,18 @@ def run_batch(
     ticks = np.full(b, max_ticks)
     active = np.arange(b)
     episode = np.arange(b) if episodes is None else np.asarray(episodes)
+    goal = goals  # the goals and episode ids of the active episodes, compacted as they finish
     q = final_q.copy()
     controller.reset(b)
     for tick in range(max_ticks + 1):
         ee = arm.fk(q)
-        done = np.linalg.norm(ee - goals[active], axis=-1) < tolerance
+        diff = ee - goal
+        done = np.sqrt(np.add.reduce(diff * diff, axis=-1)) < tolerance  # np.linalg.norm, without its overhead
         if done.any():
             final_q[active[done]] = q[done]
             ticks[active[done]] = tick
             keep = ~done
-            active, q, ee = active[keep], q[keep], ee[keep]
+            active, q, ee, goal, episode = active[keep], q[keep], ee[keep], goal[keep], episode[keep]
             lock_mask, lock_at = lock_mask[keep], lock_at[keep]
             controller.keep(keep)
         if on_tick is not None:
@@ -117,8 +119,8 @@ def run_batch(
             for j, reading in encoder.items():
                 board[:, j] = reading
         obs = Observation(
-            goal=goals[active],
-            episode=episode[active],
+            goal=goal,
+            episode=episode,
             tick=np.full(len(active), tick),
             ee=ee if sensing == "blind" else None,
             q=board if sensing == "model" else None,
@@ -127,7 +129,7 @@ def run_batch(
         if noisy:
             shake = np.zeros_like(q)
             for j, amp in noisy.items():
-                shake[:, j] = amp * (2 * chance.uniform(NOISE_SEED, j, episode[active], tick) - 1)
+                shake[:, j] = amp * (2 * chance.uniform(NOISE_SEED, j, episode, tick) - 1)
         q = advance(arm, q, controller.act(obs), dt, lock_mask, lock_at, shake)
     final_q[active] = q
     distance = np.linalg.norm(arm.fk(final_q) - goals, axis=-1)

@@ -28,7 +28,8 @@ def advance(
     noisy motor adds on top of its command.  The result is always within the limits.
     """
     limit = arm.max_speed * dt
-    step = np.clip(np.nan_to_num(dq), -limit, limit)
+    step = np.clip(dq, -limit, limit)  # an infinite command is a full step ...
+    step = np.where(np.isnan(step), 0.0, step)  # ... and no number none (np.nan_to_num, at a tenth of its cost)
     if noise is not None:
         step = step + noise
     if locked is not None and locked.any():
