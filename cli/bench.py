@@ -124,9 +124,3 @@ def _json(arm: str, mode: str, method: str, tolerance: float, broken: dict, resu
         "ticks": result.ticks.tolist(),
         "summary": result.summary(),
     }
-
-
-from arph.cli import perf  # noqa: E402
-
-app.command("loop")(perf.loop)
-app.command("compare")(perf.compare)
