@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from arph.agents.methods import MethodError, controller
-from arph.agents.msma import BlindJointAgent, ModelJointAgent, MsmaParams, msma_team
-from arph.agents.policy import Observation
+from arph.agents.msma import BlindJointAgent, ModelJointAgent, ModelTeam, MsmaParams, agent_for, msma_team
+from arph.agents.policy import Observation, Team
 from arph.sim.arm import load_arm
 from arph.sim.harness import DT, run_batch, start_pose
 from arph.sim.joints import advance
@@ -71,8 +71,7 @@ def test_batch_equals_one_episode_at_a_time(mode):
             ARM, msma_team(ARM, mode, DT), goals[b : b + 1], sensing=mode, locked=locked, episodes=np.array([b])
         )
         assert alone.ticks[0] == batch.ticks[b]
-        # Equal up to float summation order (a batched matmul may add in another order).
-        np.testing.assert_allclose(alone.final_q[0], batch.final_q[b], rtol=0, atol=1e-9)
+        assert np.array_equal(alone.final_q[0], batch.final_q[b])  # bit for bit: fk sums each row on its own
 
 
 def test_seed_changes_the_choices_not_the_outcome():
@@ -81,6 +80,41 @@ def test_seed_changes_the_choices_not_the_outcome():
     b = run_batch(ARM, msma_team(ARM, "blind", DT, MsmaParams(seed=2)), goals, sensing="blind")
     assert a.reached.all() and b.reached.all()
     assert not np.array_equal(a.ticks, b.ticks)
+
+
+@pytest.mark.parametrize(
+    ("arm", "locked", "moving"), [("planar5", (1, 3), False), ("planar5", (), True), ("manus", (1,), False)]
+)
+def test_model_team_in_one_pass_equals_one_agent_per_joint(arm, locked, moving):
+    """ModelTeam (the batch's team, one ModelJointAgent over all joints) decides exactly what separate
+    agents decide, episode by episode, through exploration and a spent budget (short patience)."""
+    arm = load_arm(arm)
+    params = MsmaParams(patience=5, crawl=2, max_explorations=3, seed=4)
+    rng = np.random.default_rng(len(locked) + moving)
+    b = 40
+    fused = msma_team(arm, "model", DT, params)
+    separate = Team([agent_for(arm, j, "model", DT, params) for j in range(arm.n)])
+    assert isinstance(fused, ModelTeam)
+    q = arm.clip(rng.uniform(arm.lower, arm.upper, (b, arm.n)))
+    goal = arm.fk(arm.clip(rng.uniform(arm.lower, arm.upper, (b, arm.n))))
+    mask = np.broadcast_to(np.isin(np.arange(arm.n), locked), q.shape)
+    fused.reset(b), separate.reset(b)
+    explored = 0
+    for tick in range(300):
+        if moving and tick % 3:
+            goal = goal + 0.002
+        obs = Observation(goal=goal, episode=np.arange(b) + 7, tick=np.full(b, tick), q=q)
+        dq = fused.act(obs)
+        assert np.array_equal(dq, separate.act(obs)), f"tick {tick}"
+        if tick == 150:  # finished episodes leave the batch
+            keep = np.arange(b) % 4 != 0
+            fused.keep(keep), separate.keep(keep)
+            q, goal, mask, dq, b = q[keep], goal[keep], mask[keep], dq[keep], int(keep.sum())
+        q = advance(arm, q, dq, DT, mask, q.copy())
+        explored = max(explored, int(fused.agents.explored.max()))
+    for k, j in enumerate(arm.positions()):
+        assert np.array_equal(fused.agents.step[:, k], separate.agents[j].step)
+    assert explored > 0 or moving  # the exploration branch was taken
 
 
 def _moving_joints_per_tick(method: str) -> np.ndarray:
