@@ -165,8 +165,9 @@ class ModelJointAgent(_Agent):
             return trial
         k = len(self.joint)
         trial = np.repeat(np.repeat(q[None, :, None, :], len(values), axis=0), k, axis=2)
+        mine = (slice(None), np.arange(k), self.joint)
         for t, v in zip(trial, values, strict=True):
-            t[:, np.arange(k), self.joint] = v
+            t[mine] = v
         return trial
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
@@ -360,8 +361,11 @@ class ModelTeam(StateArrays):
         self.agents.keep(mask)
 
     def act(self, obs: Observation) -> np.ndarray:
+        moves = self.agents.act(obs)
+        if self.joints == tuple(range(self.n)):
+            return moves.copy()  # not my velocity itself: the caller may write to it
         out = np.zeros((len(obs.goal), self.n))
-        out[:, self.joints] = self.agents.act(obs)
+        out[:, self.joints] = moves
         return out
 
 

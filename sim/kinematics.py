@@ -31,7 +31,7 @@ class PlanarChain:
         return len(self.lengths)
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        theta = np.cumsum(q, axis=-1)
+        theta = np.add.accumulate(q, axis=-1)  # np.cumsum, without its wrapper
         # Each row summed on its own, left to right: a matmul's BLAS kernel adds in an order that
         # depends on how many rows it is given, so one goal's run would depend on the batch beside it.
         x = np.add.reduce(np.cos(theta) * self.lengths, axis=-1) + self.origin[0]
