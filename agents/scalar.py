@@ -4,8 +4,8 @@
 an agent process B = 1, and numpy's cost per call on 1-element arrays is most of a tick (~140 µs for
 some 60 calls).  This is the same rule, line for line, on floats.  It stays bit-identical to the batch
 path because every operation is one IEEE operation in the same order, and the forward model is the
-arm's own ``fk`` on a (1, n) array, exactly as the batch path calls it (a hand-written fk would not sum
-in the order the BLAS does).  ``tests/test_scalar_agent.py`` checks the two against each other on
+arm's own ``fk`` on a (1, n) array (a planar chain's sums each row on its own, so a row's result does
+not depend on how many rows are computed with it).  ``tests/test_scalar_agent.py`` checks the two against each other on
 random episodes, so a change to the rule in ``msma.py`` that is not made here too fails there.
 """
 
