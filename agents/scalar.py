@@ -4,20 +4,22 @@
 an agent process B = 1, and numpy's cost per call on 1-element arrays is most of a tick (~140 µs for
 some 60 calls).  This is the same rule, line for line, on floats.  It stays bit-identical to the batch
 path because every operation is one IEEE operation in the same order, and the forward model is the
-arm's own ``fk`` on a (1, n) array (a planar chain's sums each row on its own, so a row's result does
-not depend on how many rows are computed with it).  ``tests/test_scalar_agent.py`` checks the two against each other on
+arm's own: a planar chain's ``fk_one`` (its ``fk`` in Python floats, the same sums in the same order;
+``fk`` sums each row on its own, so a row's result does not depend on the rows computed with it), any
+other chain's ``fk`` on a (1, n) array.  ``tests/test_scalar_agent.py`` checks the two against each other on
 random episodes, so a change to the rule in ``msma.py`` that is not made here too fails there.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from arph.agents import chance
 from arph.agents.msma import ModelJointAgent
+from arph.sim.arm import Arm
 
 INF, NAN = math.inf, math.nan
 
@@ -30,13 +32,22 @@ def _sign(x: float) -> float:
     return 1.0 if x > 0 else -1.0 if x < 0 else 0.0
 
 
+def forward_model(arm: Arm) -> Callable[[Sequence[float]], Sequence[float]]:
+    """The arm's end effector for one configuration of floats: Python floats for a planar chain
+    (``fk_one``), else its ``fk`` on a (1, n) array."""
+    one = getattr(arm.chain, "fk_one", None)
+    if one is not None:
+        return one
+    return lambda q: arm.fk(np.array([q], dtype=float))[0].tolist()
+
+
 class ScalarModelAgent:
     """The state and rule of a ``ModelJointAgent`` for a batch of one, as floats."""
 
     def __init__(self, agent: ModelJointAgent):
         if type(agent) is not ModelJointAgent or agent.body is not None:
             raise TypeError("the scalar path covers the fixed-base model-mode agent only")
-        self.fk = agent.arm.fk
+        self.fk = forward_model(agent.arm)
         self.joint = agent.joint
         self.params = agent.params
         self.max_step = agent.max_step
@@ -60,26 +71,26 @@ class ScalarModelAgent:
         self.best = INF
         self.best_q = 0.0
         self.seen: tuple[float, ...] | None = None
-        self.q_prev: np.ndarray | None = None
+        self.q_prev: list[float] | None = None
 
-    def _distance(self, row: np.ndarray, goal: Sequence[float]) -> float:
+    def _distance(self, row: Sequence[float], goal: Sequence[float]) -> float:
         # np.linalg.norm(ee - goal, axis=-1) for one row: the squares summed in order, then the root
         total = 0.0
-        for e, g in zip(self.fk(row)[0].tolist(), goal, strict=True):
+        for e, g in zip(self.fk(row), goal, strict=True):
             total += (e - g) * (e - g)
         return math.sqrt(total)
 
-    def _trial(self, row: np.ndarray, goal: Sequence[float], value: float) -> float:
+    def _trial(self, row: list[float], goal: Sequence[float], value: float) -> float:
         """The distance with my joint at ``value`` and the others as in ``row``."""
         trial = row.copy()
-        trial[0, self.joint] = value
+        trial[self.joint] = value
         return self._distance(trial, goal)
 
     def act(self, goal: Sequence[float], episode: int, tick: int, q: Sequence[float]) -> float:
         """My joint's step for this tick; ``tick`` counts from the episode's start, as ``Observation.tick``."""
         p, j, ms, lo, hi = self.params, self.joint, self.max_step, self.lo, self.hi
-        row = np.array([q], dtype=float)
-        qj = float(row[0, j])
+        row = [float(x) for x in q]  # what np.array([q], dtype=float) holds
+        qj = row[j]
         d0 = self._distance(row, goal)
         if d0 < self.best:
             self.best_q = qj
@@ -90,9 +101,9 @@ class ScalarModelAgent:
         self.seen = goal
         center = _clip(qj + (self.velocity if moved else 0.0), lo, hi)
         # the others ahead (ModelJointAgent._others_ahead): their last motion kept while the goal moves
-        prev = row if self.q_prev is None or self.q_prev.shape != row.shape else self.q_prev
-        self.q_prev = row.copy()
-        others = 2 * row - prev if moved else row
+        prev = row if self.q_prev is None or len(self.q_prev) != len(row) else self.q_prev
+        self.q_prev = row
+        others = [2 * a - b for a, b in zip(row, prev, strict=True)] if moved else row
         d_center = self._trial(others, goal, center) if moved else d0
         step = self.step
         up, down = min(center + step, hi), max(center - step, lo)

@@ -9,7 +9,10 @@ runs in the batch harness over thousands of goals and inside one agent process.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -32,14 +35,34 @@ class PlanarChain:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         theta = np.add.accumulate(q, axis=-1)  # np.cumsum, without its wrapper
-        # Each row summed on its own, left to right: a matmul's BLAS kernel adds in an order that
-        # depends on how many rows it is given, so one goal's run would depend on the batch beside it.
-        x = np.add.reduce(np.cos(theta) * self.lengths, axis=-1) + self.origin[0]
-        y = np.add.reduce(np.sin(theta) * self.lengths, axis=-1) + self.origin[1]
+        # Each row summed on its own, left to right, by a scan: a matmul's BLAS kernel adds in an order
+        # that depends on how many rows it is given, so one goal's run would depend on the batch beside
+        # it; np.add.reduce sums rows of 8 or more in pairwise blocks of its own, which ``fk_one``, the
+        # same sums in Python floats, could not follow.
+        x = np.add.accumulate(np.cos(theta) * self.lengths, axis=-1)[..., -1] + self.origin[0]
+        y = np.add.accumulate(np.sin(theta) * self.lengths, axis=-1)[..., -1] + self.origin[1]
         out = np.empty(np.shape(x) + (2,), dtype=np.result_type(x, y))  # np.stack costs a third of fk at B = 1
         out[..., 0] = x
         out[..., 1] = y
         return out
+
+    @cached_property
+    def _floats(self) -> tuple[tuple[float, ...], float, float]:
+        return tuple(float(v) for v in self.lengths), float(self.origin[0]), float(self.origin[1])
+
+    def fk_one(self, q: Sequence[float]) -> tuple[float, float]:
+        """``fk`` of one configuration (floats) in plain Python: the same IEEE operations in the same order,
+        so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
+        ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
+        where numpy's cost per call is most of the work (~1.5 µs here against ~8 µs)."""
+        lengths, ox, oy = self._floats
+        theta = q[0]
+        x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
+        for i in range(1, len(lengths)):
+            theta += q[i]
+            x += math.cos(theta) * lengths[i]
+            y += math.sin(theta) * lengths[i]
+        return x + ox, y + oy
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint and the end effector: shape ``(..., n + 1, 2)``."""

@@ -51,6 +51,34 @@ def test_batch_equals_loop(qs):
         np.testing.assert_allclose(ARM.fk(q), p, atol=1e-12)
 
 
+@pytest.mark.parametrize("n", [5, 12])
+def test_a_row_alone_equals_the_row_in_a_batch_bit_for_bit(n):
+    """The batch harness's claim that one goal's run does not depend on the goals beside it: each row is
+    summed on its own, whatever the batch's size and shape."""
+    from arph.sim.kinematics import PlanarChain
+
+    rng = np.random.default_rng(n)
+    chain = PlanarChain(rng.uniform(0.05, 0.4, n), origin=(0.1, -0.2))
+    batch = rng.uniform(-3.0, 3.0, (100, n))
+    out = chain.fk(batch)
+    assert np.array_equal(out[:, None], np.stack([chain.fk(row[None]) for row in batch]))
+    assert np.array_equal(out.reshape(4, 25, 2), chain.fk(batch.reshape(4, 25, n)))
+
+
+@pytest.mark.parametrize("n", [1, 5, 12])
+def test_fk_one_is_fk_of_the_row_bit_for_bit(n):
+    """The agent process's Python forward model (numpy's cos and sin are libm's here, as math's are)."""
+    from arph.sim.kinematics import PlanarChain
+
+    rng = np.random.default_rng(10 + n)
+    chain = ARM.chain if n == 5 else PlanarChain(rng.uniform(0.05, 0.4, n), origin=(0.3, 0.0))
+    rows = np.concatenate([rng.uniform(-3.0, 3.0, (2000, n)), rng.uniform(-1e3, 1e3, (200, n)), np.zeros((1, n))])
+    want = chain.fk(rows)
+    got = np.array([chain.fk_one(tuple(r)) for r in rows.tolist()])
+    assert np.array_equal(got, want)
+    assert all(type(v) is float for v in chain.fk_one(tuple(rows[0].tolist())))
+
+
 @given(angles)
 def test_shapes_and_reach(q):
     assert ARM.fk(q).shape == (2,)
