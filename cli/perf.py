@@ -371,7 +371,9 @@ def measure_swarm(arm: str, model: Arm, clock: list[str], seconds: float, period
     """One swarm of ``arm`` (name or file, ``model`` loaded) under one clock: loop figures, CPU% and RSS."""
     with _swarm(arm, clock) as (endpoint, name, proc):
         session = open_session(config("client", connect=[endpoint]))
-        rec = Recorder(session, keys.ee(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
+        # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
+        # pose/ee instead would make the simulator build and publish a sample that only the observer wants
+        rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
         goals = [Goal(p=list(g) + [0.0] * (model.dim - 2)) for g in GOALS]
         turn = [0]
 

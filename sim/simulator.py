@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> None:
                     world.set_goal(p, follow)
                 pending_goal.clear()
                 k, g = world.tick, world.goal_seq
-                enc, ee = world.encoders().tolist(), world.ee().tolist()
+                enc, ee = world.reading()
                 goal = () if world.goal is None else tuple(world.goal.tolist())
                 since = world.goal_since
                 base = () if world.base is None else tuple(world.base.tolist())

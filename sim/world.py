@@ -106,6 +106,14 @@ class World:
     def ee(self) -> np.ndarray:
         return self.arm.fk(self.q) if self.body is None else self.body.fk(self.q, self.base)
 
+    def reading(self) -> tuple[list[float], list[float]]:
+        """``encoders()`` and ``ee()`` as lists of floats, for a tick's messages: a planar arm's end effector by
+        its ``fk_one`` (the same values as ``fk``, without numpy's cost per call on one configuration)."""
+        q = self.q.tolist()
+        enc = q if self._dead is None else self.encoders().tolist()
+        one = getattr(self.arm.chain, "fk_one", None) if self.body is None else None
+        return enc, list(one(q)) if one is not None else self.ee().tolist()
+
     def beyond_reach(self) -> float:
         """How far the goal lies beyond the arm's reach (m): a mobile base can close it, a fixed arm cannot."""
         if self.goal is None:
