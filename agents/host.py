@@ -33,7 +33,7 @@ from arph.agents.base import BaseAgent
 from arph.agents.msma import AGENTS, MsmaParams, agent_for
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
-from arph.bus import access, keys
+from arph.bus import access, keys, realtime
 from arph.bus.messages import BaseCommand, Command, EePose, Goal, State, decode_or_drop
 from arph.bus.node import Node
 from arph.sim.arm import Arm, ArmError
@@ -163,6 +163,7 @@ def run(args: argparse.Namespace) -> None:
 
     security = access.bus_security(args)
     link = LinkWatch(args.joint)
+    realtime.request(args.rt_priority, args.joint)  # before the session: its threads inherit it; reads block
     with Node(
         args.joint, "agent", s, connect=args.connect, security=security, watch_parent=not args.standalone
     ) as node:
@@ -246,6 +247,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--standalone", action="store_true", help="started by hand (arph agent): outlive the parent")
     access.add_bus_flags(p)
+    realtime.add_flag(p)
     run(p.parse_args(argv))
 
 

@@ -54,9 +54,11 @@ class SwarmSpec:
     tls_ca: str | None = None  # CA of the router's TLS certificate (the children verify it)
     tls_cert: str | None = None  # embedded router: certificate chain and key of a tls/ endpoint
     tls_key: str | None = None
+    rt_priority: int = 0  # the simulator and the agents under SCHED_FIFO at this priority (0: off)
 
     def clock_args(self) -> list[str]:
-        return ["--lockstep"] if self.lockstep else ["--rate", str(self.rate)]
+        clock = ["--lockstep"] if self.lockstep else ["--rate", str(self.rate)]
+        return clock + (["--rt-priority", str(self.rt_priority)] if self.rt_priority else [])
 
     def simulator_args(self) -> list[str]:
         return ["--seed", str(self.seed), "--deadline", str(self.deadline)]

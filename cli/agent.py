@@ -16,11 +16,11 @@ import typer
 
 from arph.agents import host
 from arph.agents.msma import AGENTS
-from arph.bus import access
+from arph.bus import access, realtime
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User
+from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_robot
 
@@ -35,8 +35,13 @@ def agent(
     user: User = None,
     password: Password = None,
     tls_ca: TlsCa = None,
+    rt_priority: RtPriority = 0,
 ) -> None:
     """Run one joint agent in the foreground, joining a swarm started with `arph up --except NAME`."""
+    try:
+        realtime.check_priority(rt_priority)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
     try:
         status = call("status", {}, connect, swarm, user=user, password=password, tls_ca=tls_ca)
     except (SwarmError, ValueError) as exc:
@@ -65,7 +70,7 @@ def agent(
     args = argparse.Namespace(
         joint=name, swarm=swarm, connect=[connect], arm=arm, mode=mode, rate=float(status.get("rate", 100.0)),
         lockstep=bool(status.get("lockstep", False)), seed=status.get("seed", 0) if seed is None else seed,
-        standalone=True, user=user, tls_ca=tls_ca,
+        standalone=True, user=user, tls_ca=tls_ca, rt_priority=rt_priority,
     )  # fmt: skip
     typer.echo(f"{name}: joining swarm {swarm!r} at {connect} ({arm}, {mode}); Ctrl-C to stop")
     host.run(args)

@@ -40,12 +40,13 @@ from rich.table import Table
 
 from arph.agents.methods import MethodError, controller
 from arph.agents.msma import MsmaParams
-from arph.bus import keys
+from arph.bus import keys, realtime
 from arph.bus.messages import Goal, encode
 from arph.bus.session import config, free_port, open_session
 from arph.cli import parse
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
+from arph.cli.options import RtPriority
 from arph.sim.arm import Arm, ArmError, load_arm
 from arph.sim.harness import DT, run_batch, start_pose
 from arph.sim.workspace import random_reachable_goals
@@ -91,10 +92,12 @@ def pingpong_sim(
     stop: threading.Event,
     deadline: float = 0.05,
     rate: float | None = None,
+    rt: bool = False,
 ) -> None:
     """Publish tick k, wait until every agent answered k, publish k+1; resend k after ``deadline`` (start-up).
     With ``rate``: once every agent answered, publish a tick every 1/rate s whoever answered, paced as
-    arph's simulator paces its ticks (an absolute schedule, no catching up after an overrun)."""
+    arph's simulator paces its ticks (an absolute schedule, no catching up after an overrun; ``rt``: an
+    overrun still sleeps, as there)."""
     session = zenoh.open(_zconfig("client", endpoint))
     answered = [-1] * agents
     cond = threading.Condition()
@@ -118,6 +121,8 @@ def pingpong_sim(
                 stop.wait(pause)
             else:
                 next_at = time.perf_counter()
+                if rt:
+                    time.sleep(realtime.MIN_PAUSE_S)
             continue
         with cond:
             if not cond.wait_for(lambda k=k: min(answered) >= k, timeout=deadline):
@@ -166,12 +171,15 @@ def _main(argv: list[str] | None = None) -> None:
     sim.add_argument("--seconds", type=float, required=True)
     sim.add_argument("--rate", type=float, default=None, help="fixed rate (Hz) instead of lockstep")
     agent.add_argument("--index", type=int, required=True)
+    for q in (sim, agent):
+        realtime.add_flag(q)
     args = p.parse_args(argv)
+    rt = realtime.request(args.rt_priority, f"raw {args.role}")  # as arph's processes: before the session opens
     stop = threading.Event()  # SIGTERM/SIGINT: leave the loop and close the session (exiting with it open can hang)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     if args.role == "pingpong-sim":
-        pingpong_sim(args.connect, args.prefix, args.agents, args.seconds, stop, rate=args.rate)
+        pingpong_sim(args.connect, args.prefix, args.agents, args.seconds, stop, rate=args.rate, rt=rt)
     else:
         pingpong_agent(args.connect, args.prefix, args.index, stop)
 
@@ -246,10 +254,13 @@ def loop_figures(ticks: list, replies: list, agents: int, period: float | None =
 
     Latency of tick k: from the tick's publish time to the receipt of the last of the ``agents``
     answers to k (only ticks every agent answered count; ``complete`` says what fraction did).
-    Jitter: receipt intervals of consecutive ticks minus the nominal ``period``.
+    Jitter: receipt intervals of consecutive ticks minus the nominal ``period``; the simulator's own
+    jitter (``sim_jitter_*``): the same of the publish times the ticks carry (consecutive tick numbers only),
+    which leaves out the bus and the observer.
     """
     out = {"ticks": len(ticks), "ticks_per_s": 0.0, "complete": 0.0, "latency_median_us": None,
-           "latency_p99_us": None, "jitter_median_us": None, "jitter_p99_us": None}  # fmt: skip
+           "latency_p99_us": None, "jitter_median_us": None, "jitter_p99_us": None, "sim_jitter_median_us": None,
+           "sim_jitter_p99_us": None}  # fmt: skip
     if len(ticks) < 2:
         return out
     ticks = sorted(ticks, key=lambda x: x[2])
@@ -268,6 +279,9 @@ def loop_figures(ticks: list, replies: list, agents: int, period: float | None =
     if period:
         jitter = np.abs(np.diff(received) - period)
         out["jitter_median_us"], out["jitter_p99_us"] = _us(jitter, 50), _us(jitter, 99)
+        k_pub, t_pub = np.array(sorted(published.items())).T.reshape(2, -1)
+        sim = np.abs(np.diff(t_pub)[np.diff(k_pub) == 1] - period)
+        out["sim_jitter_median_us"], out["sim_jitter_p99_us"] = _us(sim, 50), _us(sim, 99)
     return out
 
 
@@ -287,9 +301,10 @@ class Usage:
                 out[name] = {
                     "cpu_percent": round(p.cpu_percent(None), 1),
                     "rss_mb": round(p.memory_info().rss / 2**20, 1),
+                    "fifo": realtime.is_fifo(p.pid),  # did --rt-priority take?
                 }
             except psutil.Error:
-                out[name] = {"cpu_percent": None, "rss_mb": None}
+                out[name] = {"cpu_percent": None, "rss_mb": None, "fifo": False}
         return out
 
 
@@ -394,15 +409,16 @@ def measure_swarm(arm: str, model: Arm, clock: list[str], seconds: float, period
     return figures
 
 
-def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = None) -> dict:
+def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = None, rt_priority: int = 0) -> dict:
     """1 "simulator" + one process per name in lockstep ping-pong through a router in this process
-    (with ``rate``: ticks at that fixed rate, every agent answering each, for the jitter floor)."""
+    (with ``rate``: ticks at that fixed rate, every agent answering each, for the jitter floor; with
+    ``rt_priority``: every one of them under SCHED_FIFO, as ``arph up --rt-priority`` runs its own)."""
     endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
     router = zenoh.open(_zconfig("router", endpoint))
     observer = zenoh.open(_zconfig("client", endpoint))  # watches through the router, as it watches arph
     rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
     base = [sys.executable, "-m", "arph.cli.perf"]
-    where = ["--connect", endpoint, "--prefix", prefix]
+    where = ["--connect", endpoint, "--prefix", prefix, *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
     argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
                            *(["--rate", str(rate)] if rate else [])]}  # fmt: skip
     argvs |= {name: [*base, "pingpong-agent", *where, "--index", str(i)] for i, name in enumerate(names)}
@@ -449,6 +465,7 @@ def loop(
         list[float] | None, typer.Option(help="Fixed rates (Hz) to measure after lockstep; repeatable [500, 100].")
     ] = None,
     json_out: Annotated[Path | None, typer.Option("--json", help="Write every figure as JSON here.")] = None,
+    rt_priority: RtPriority = 0,
 ) -> None:
     """Measure a real swarm's loop (ticks/s, sense->act latency, jitter, CPU, RSS) against bare zenoh."""
     rates = list(rate) if rate else list(DEFAULT_RATES)
@@ -458,21 +475,29 @@ def loop(
             raise ValueError(f"--seconds must be in [0.5, 600], not {seconds}")
         if not all(1 <= r <= 5000 for r in rates):
             raise ValueError(f"--rate must be between 1 and 5000 Hz, not {rates}")
+        realtime.check_priority(rt_priority)
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None
 
     clocks: dict[str, dict] = {}
+    rt = ["--rt-priority", str(rt_priority)] if rt_priority else []  # arph's loop processes and raw's alike
+    if rt_priority:
+        console.print(f"SCHED_FIFO priority {rt_priority} for the simulator and agents of both (see the rt marks)")
     try:
         console.print(f"lockstep swarm of {model.name} ({model.n} agents, model mode): {seconds:g} s ...")
-        clocks["lockstep"] = measure_swarm(arm, model, ["--lockstep"], seconds, None)
+        clocks["lockstep"] = measure_swarm(arm, model, ["--lockstep", *rt], seconds, None)
         console.print(f"raw zenoh ping-pong (1 + {model.n} processes): {seconds:g} s ...")
-        raw = measure_raw(model.joints, seconds)  # right after lockstep: the ratio's two sides see the same load
+        raw = measure_raw(
+            model.joints, seconds, None, rt_priority
+        )  # right after lockstep: the ratio's two sides see the same load
         raw_rates: dict[str, dict] = {}
         for r in rates:
             console.print(f"{r:g} Hz swarm: {seconds:g} s ...")
-            clocks[f"rate_{r:g}"] = measure_swarm(arm, model, ["--rate", str(r)], seconds, 1.0 / r)
+            clocks[f"rate_{r:g}"] = measure_swarm(arm, model, ["--rate", str(r), *rt], seconds, 1.0 / r)
             console.print(f"raw zenoh at {r:g} Hz (1 + {model.n} processes): {seconds:g} s ...")
-            raw_rates[f"rate_{r:g}"] = measure_raw(model.joints, seconds, r)  # the jitter this machine allows
+            raw_rates[f"rate_{r:g}"] = measure_raw(
+                model.joints, seconds, r, rt_priority
+            )  # the jitter this machine allows
     except RuntimeError as exc:
         raise fail(str(exc), code=1) from None
     lock = clocks["lockstep"]
@@ -483,10 +508,12 @@ def loop(
     }
     for name, f in raw_rates.items():
         ratio[f"jitter_p99_{name}"] = _ratio(clocks[name]["jitter_p99_us"], f["jitter_p99_us"])
+        ratio[f"sim_jitter_p99_{name}"] = _ratio(clocks[name]["sim_jitter_p99_us"], f["sim_jitter_p99_us"])
     console.print(_loop_table(clocks, raw, ratio, raw_rates))
     console.print(_process_table(clocks, raw))
     if json_out is not None:
-        result = {"arm": model.name, "agents": model.n, "seconds": seconds, "clocks": clocks, "raw": raw,
+        result = {"arm": model.name, "agents": model.n, "seconds": seconds, "rt_priority": rt_priority,
+                  "clocks": clocks, "raw": raw,
                   "raw_rates": raw_rates, "ratio_arph_over_raw": ratio}  # fmt: skip
         json_out.write_text(json.dumps(result, indent=1))
         console.print(f"wrote {json_out}")
@@ -497,28 +524,33 @@ def _n(x: float | None, fmt: str = "{:.0f}") -> str:
 
 
 def _loop_table(clocks: dict, raw: dict, ratio: dict, raw_rates: dict | None = None) -> Table:
-    table = Table(title="loop (µs): latency = publish -> all answers in; jitter = |interval - period|")
-    for col in ("clock", "ticks/s", "answ.", "lat med", "lat p99", "jit med", "jit p99", "CPU%"):
+    table = Table(
+        title="loop (µs): latency = publish -> all answers in; jitter = |interval - period| of receipts, "
+        "and of the simulator's publish times (sim)"
+    )
+    for col in ("clock", "ticks/s", "answ.", "lat med", "lat p99", "jit med", "jit p99", "sim p99", "CPU%"):
         table.add_column(col, justify="right", no_wrap=col == "clock")
     rows = [(name.replace("rate_", "") + (" Hz" if name != "lockstep" else ""), f) for name, f in clocks.items()]
     rows += [("raw " + name.replace("rate_", "") + " Hz", f) for name, f in (raw_rates or {}).items()]
     for label, f in [*rows, ("raw", raw)]:
         table.add_row(
             label, _n(f["ticks_per_s"], "{:.1f}"), f"{f['complete']:.1%}", _n(f["latency_median_us"]),
-            _n(f["latency_p99_us"]), _n(f["jitter_median_us"]), _n(f["jitter_p99_us"]), _n(f["cpu_percent_total"]),
+            _n(f["latency_p99_us"]), _n(f["jitter_median_us"]), _n(f["jitter_p99_us"]), _n(f["sim_jitter_p99_us"]),
+            _n(f["cpu_percent_total"]),
         )  # fmt: skip
     table.add_row(
         "arph/raw", _n(ratio["ticks_per_s"], "{:.3f}"), "", _n(ratio["latency_median"], "{:.2f}"),
-        _n(ratio["latency_p99"], "{:.2f}"), "", "", "", style="bold",
+        _n(ratio["latency_p99"], "{:.2f}"), "", "", "", "", style="bold",
     )  # fmt: skip
     for name in raw_rates or {}:
         label = name.replace("rate_", "") + " Hz arph/raw"
-        table.add_row(label, "", "", "", "", "", _n(ratio[f"jitter_p99_{name}"], "{:.2f}"), "", style="bold")
+        sim = _n(ratio.get(f"sim_jitter_p99_{name}"), "{:.2f}")
+        table.add_row(label, "", "", "", "", "", _n(ratio[f"jitter_p99_{name}"], "{:.2f}"), sim, "", style="bold")
     return table
 
 
 def _process_table(clocks: dict, raw: dict) -> Table:
-    table = Table(title="per process: CPU % over the window / RSS MB")
+    table = Table(title="per process: CPU % over the window / RSS MB (rt: under SCHED_FIFO)")
     table.add_column("process")
     runs = {**clocks, "raw": raw}
     for name in runs:
@@ -528,7 +560,8 @@ def _process_table(clocks: dict, raw: dict) -> Table:
         cells = []
         for f in runs.values():
             u = f["processes"].get(p)
-            cells.append("" if u is None else f"{_n(u['cpu_percent'])} / {_n(u['rss_mb'], '{:.1f}')}")
+            rt = " rt" if u and u.get("fifo") else ""
+            cells.append("" if u is None else f"{_n(u['cpu_percent'])} / {_n(u['rss_mb'], '{:.1f}')}{rt}")
         table.add_row(p, *cells)
     return table
 

@@ -17,11 +17,11 @@ from rich.markup import escape
 
 from arph.agents.msma import AGENTS
 from arph.agents.supervisor import Supervisor, SwarmSpec
-from arph.bus import access
+from arph.bus import access, realtime
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User
+from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User
 from arph.cli.recording import start_recording
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_robot
@@ -72,6 +72,7 @@ def register(app: typer.Typer) -> None:
             list[str] | None,
             typer.Option("--except", help="Start every agent but this one (repeat); run it elsewhere: `arph agent`."),
         ] = None,
+        rt_priority: RtPriority = 0,
     ) -> None:
         """Launch the swarm (router, simulator, one process per agent) in the foreground until Ctrl-C or `arph down`."""
         try:
@@ -100,11 +101,13 @@ def register(app: typer.Typer) -> None:
                 raise ValueError("--tls-cert/--tls-key are for the embedded router's tls/ --listen endpoint")
             tls_cert, tls_key = _pem("--tls-cert", tls_cert), _pem("--tls-key", tls_key)
             tls_ca = _pem("--tls-ca", tls_ca)
+            realtime.check_priority(rt_priority)
         except (ArmError, ValueError) as exc:
             raise fail(str(exc)) from None
         spec = SwarmSpec(arm=arm, mode=mode, rate=rate, lockstep=lockstep, swarm=swarm, listen=[listen],
                          connect=[connect] if connect else [], seed=seed, deadline=deadline, users=users,
-                         tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key, exclude=leave_out)  # fmt: skip
+                         tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key, exclude=leave_out,
+                         rt_priority=rt_priority)  # fmt: skip
         # In a terminal: the live dashboard (on a thread: the supervisor keeps the main thread,
         # where its signal handlers live); log lines are kept and printed when it ends.
         live = sys.stdout.isatty() and not headless and users is None

@@ -16,6 +16,10 @@ The simulator owns the goal's timeline: a goal put on ``goal`` by anyone is adop
 the next tick with a new sequence number, and the ``goal`` queryable answers with the
 goal in effect, its sequence number and the tick it started (``Goal.seq``/``since``),
 so every agent starts the episode on the same tick.
+
+``--rt-priority N`` runs the process under SCHED_FIFO (``bus/realtime.py``), asked for before the
+session opens so that zenoh's threads are real-time too; a tick that did not block (an overrun, or
+nobody to wait for) then still sleeps ``MIN_PAUSE_S``.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import time
 import numpy as np
 import zenoh
 
-from arph.bus import access, keys
+from arph.bus import access, keys, realtime
 from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, State, encode
 from arph.bus.node import Node
 from arph.sim.mobile import load_robot
@@ -93,6 +97,7 @@ def run(args: argparse.Namespace) -> None:
     alive: set[int] = set()
     pending_goal: list[tuple[np.ndarray, bool]] = []
     lock = threading.Lock()
+    rt = realtime.request(args.rt_priority, "simulator")
 
     with Node("simulator", "simulator", args.swarm, connect=args.connect, security=access.bus_security(args)) as node:
         s = args.swarm
@@ -167,6 +172,8 @@ def run(args: argparse.Namespace) -> None:
                 # Live: a liveliness token, or an answer to the previous tick (so an agent whose
                 # token event was missed is still waited for).
                 live = alive | {j for j in range(len(answering)) if inbox.answered_at[j] >= k - 1}
+                if rt and not live & waited:  # nobody to wait for: a real-time loop must still block
+                    time.sleep(realtime.MIN_PAUSE_S)
                 late = inbox.wait_for(live & waited, k, time.monotonic() + args.deadline)
                 # Wait again for an agent as soon as it answers the tick before: a late agent is
                 # always one tick behind when it recovers, and would never catch up otherwise.
@@ -179,6 +186,8 @@ def run(args: argparse.Namespace) -> None:
                     node.stop.wait(pause)
                 else:
                     period_start = time.monotonic()  # overrun: do not try to catch up
+                    if rt:
+                        time.sleep(realtime.MIN_PAUSE_S)
                 dq, vw = inbox.take(k, k - STALE_TICKS)
             with lock:
                 world.step(dq, vw)
@@ -239,6 +248,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--deadline", type=float, default=0.05, help="lockstep: seconds to wait for a late agent")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--state", default="", help="JSON state to resume from")
+    realtime.add_flag(p)
     access.add_bus_flags(p)
     run(p.parse_args(argv))
 

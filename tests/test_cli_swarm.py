@@ -48,6 +48,10 @@ def test_client_commands_parse_and_say_no_swarm(args):
         (["router", "--config", "/nonexistent.json5"], "no such file"),
         (["bench", "lag", "--seconds", "-1", *NOWHERE], "--seconds"),
         (["bench", "lag", *NOWHERE], "no swarm answering"),
+        (["up", "--rt-priority", "100"], "--rt-priority must be 0 (off) or a SCHED_FIFO priority 1..99"),
+        (["up", "--rt-priority", "-3"], "--rt-priority must be 0 (off)"),
+        (["agent", "joint1", "--rt-priority", "100", *NOWHERE], "--rt-priority must be 0 (off)"),
+        (["bench", "loop", "--rt-priority", "100"], "--rt-priority must be 0 (off)"),
     ],
 )
 def test_bad_arguments_are_refused_clearly(args, message):

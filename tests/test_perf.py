@@ -80,6 +80,18 @@ def test_loop_figures_rate_latency_jitter():
     assert f["complete"] == 1.0
 
 
+def test_loop_figures_simulator_jitter_from_publish_times():
+    """The simulator's own period jitter comes from the times the ticks carry, apart from the bus's delays:
+    here the publishes are 300 µs late every tenth tick while receipts arrive on time; a tick the observer
+    missed (a gap in the tick numbers) is no interval."""
+    ticks = [(k, k * 0.002 + (3e-4 if k % 10 == 5 else 0.0), k * 0.002 + 1e-4) for k in range(200) if k != 77]
+    f = loop_figures(ticks, [], 1, period=0.002)
+    assert f["jitter_median_us"] == pytest.approx(0, abs=1)  # receipts on time
+    assert f["sim_jitter_median_us"] == pytest.approx(0, abs=1)
+    assert f["sim_jitter_p99_us"] == pytest.approx(300, abs=1)
+    assert loop_figures(ticks, [], 1)["sim_jitter_p99_us"] is None  # lockstep: no period
+
+
 def test_loop_figures_incomplete_ticks_and_no_period():
     ticks = [(k, float(k), k + 0.5) for k in range(4)]
     replies = [(0, "a", 0.7), (0, "b", 0.9), (1, "a", 1.6)]  # tick 1 lacks b, ticks 2 and 3 lack both

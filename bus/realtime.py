@@ -1,0 +1,72 @@
+"""Real-time scheduling for a loop process, opt-in: SCHED_FIFO at a given priority, as robot controllers run
+their control thread (ros2_control's ``thread_priority``, cyclictest).
+
+Under the normal scheduler a loop thread that wakes on time may still wait behind other runnable processes
+for milliseconds on a busy machine; a SCHED_FIFO thread preempts them.  On Linux the policy applies to the
+calling thread and to the threads it creates afterwards, so a process asks for it first, before its zenoh
+session starts its runtime threads: the threads that receive and send its samples are then real-time too.
+
+Where it is refused (no privilege, no RT budget, not Linux) the process says so in one line on stderr and
+runs under the normal scheduler.  A real-time thread must never spin: every loop that asks for this blocks
+each tick (``pause``), and the kernel's RT throttling (``sched_rt_runtime_us``) is the last guard.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+LOWEST, HIGHEST = 1, 99  # SCHED_FIFO priorities on Linux
+MIN_PAUSE_S = 2e-4  # a real-time loop that did not block in a tick sleeps this long: at most about half a core
+
+
+def check_priority(priority: int, flag: str = "--rt-priority") -> int:
+    """0 (off) or a SCHED_FIFO priority; anything else is refused with the valid range."""
+    if (
+        isinstance(priority, bool)
+        or not isinstance(priority, int)
+        or not (priority == 0 or LOWEST <= priority <= HIGHEST)
+    ):
+        raise ValueError(f"{flag} must be 0 (off) or a SCHED_FIFO priority {LOWEST}..{HIGHEST}, not {priority!r}")
+    return priority
+
+
+def request(priority: int, who: str) -> bool:
+    """SCHED_FIFO at ``priority`` for the calling thread and the threads it starts from now on; True if granted.
+    0 asks for nothing; a refusal is said on stderr and the process goes on under the normal scheduler."""
+    if not check_priority(priority):
+        return False
+    if not hasattr(os, "sched_setscheduler"):
+        print(f"{who}: real-time priority {priority} unavailable on this system: normal scheduling", file=sys.stderr)
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:  # EPERM without CAP_SYS_NICE or an RT budget (containers, cgroups)
+        print(f"{who}: real-time priority {priority} refused ({exc.strerror}): normal scheduling", file=sys.stderr)
+        return False
+    return True
+
+
+def is_fifo(pid: int) -> bool:
+    """Whether process ``pid``'s main thread runs under SCHED_FIFO (False where it cannot be read)."""
+    try:
+        return os.sched_getscheduler(pid) == os.SCHED_FIFO
+    except (AttributeError, OSError):
+        return False
+
+
+def add_flag(parser: argparse.ArgumentParser) -> None:
+    """``--rt-priority N`` on a process's own command line (``arph up`` passes its value on)."""
+
+    def priority(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an int: {text!r}") from None
+        try:
+            return check_priority(value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parser.add_argument("--rt-priority", type=priority, default=0, help="SCHED_FIFO priority (0: normal scheduling)")
