@@ -54,7 +54,9 @@ class SwarmSpec:
     tls_ca: str | None = None  # CA of the router's TLS certificate (the children verify it)
     tls_cert: str | None = None  # embedded router: certificate chain and key of a tls/ endpoint
     tls_key: str | None = None
-    rt_priority: int = 0  # the simulator and the agents under SCHED_FIFO at this priority (0: off)
+    rt_priority: int = (
+        0  # the simulator, the agents and the router's threads under SCHED_FIFO at this priority (0: off)
+    )
 
     def clock_args(self) -> list[str]:
         clock = ["--lockstep"] if self.lockstep else ["--rate", str(self.rate)]
@@ -171,7 +173,8 @@ class Supervisor:
         with (
             access.swarm_security(self.spec, self.run_user) as security,
             Node("supervisor", "supervisor", s, mode=mode, connect=self.spec.connect,
-                 listen=[] if self.spec.connect else self.spec.listen, watch_parent=False, security=security) as node,
+                 listen=[] if self.spec.connect else self.spec.listen, watch_parent=False, security=security,
+                 runtime_priority=self.spec.rt_priority) as node,
         ):  # fmt: skip
             self.node = node
             if stop is not None:

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from arph.bus import keys
+from arph.bus import keys, realtime
 from arph.bus.messages import DropCounter, Message, Status, decode_or_drop, encode
 from arph.bus.session import config, fast_publisher, open_session
 
@@ -55,8 +55,10 @@ class Node:
         status_period: float = 0.1,
         watch_parent: bool = True,
         security: Mapping[str, Any] | None = None,
+        runtime_priority: int = 0,
     ):
         self.name = keys.check_name(name)
+        self.runtime_priority = runtime_priority  # SCHED_FIFO for zenoh's threads only (a router's process)
         self.role = role
         self.swarm = keys.check_name(swarm)
         # credentials, TLS files and (router) admitted users and rules: see session.config and bus/access.py
@@ -72,7 +74,8 @@ class Node:
     def __enter__(self) -> Node:
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
-        self.session = open_session(self.conf)
+        with realtime.threads_started_within(self.runtime_priority, f"{self.name} bus threads"):
+            self.session = open_session(self.conf)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(self.swarm, self.name)))
         self._status = fast_publisher(self.session, keys.status(self.swarm, self.name))
         return self

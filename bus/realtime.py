@@ -14,8 +14,10 @@ each tick (``pause``), and the kernel's RT throttling (``sched_rt_runtime_us``) 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
+from collections.abc import Iterator
 
 LOWEST, HIGHEST = 1, 99  # SCHED_FIFO priorities on Linux
 MIN_PAUSE_S = 2e-4  # a real-time loop that did not block in a tick sleeps this long: at most about half a core
@@ -46,6 +48,19 @@ def request(priority: int, who: str) -> bool:
         print(f"{who}: real-time priority {priority} refused ({exc.strerror}): normal scheduling", file=sys.stderr)
         return False
     return True
+
+
+@contextlib.contextmanager
+def threads_started_within(priority: int, who: str) -> Iterator[bool]:
+    """SCHED_FIFO for the threads started inside the block only, the calling thread back to normal after it:
+    a router's process opens its session inside, so zenoh's runtime threads (shared by every session of the
+    process, started at the first open) carry the bus in real time while its Python loop does not."""
+    granted = request(priority, who)
+    try:
+        yield granted
+    finally:
+        if granted:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def is_fifo(pid: int) -> bool:

@@ -382,13 +382,17 @@ def _window(rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every:
     return ticks, replies, usage.read()
 
 
-def measure_swarm(arm: str, model: Arm, clock: list[str], seconds: float, period: float | None) -> dict:
-    """One swarm of ``arm`` (name or file, ``model`` loaded) under one clock: loop figures, CPU% and RSS."""
-    with _swarm(arm, clock) as (endpoint, name, proc):
+def measure_swarm(
+    arm: str, model: Arm, clock: list[str], seconds: float, period: float | None, rt_priority: int = 0
+) -> dict:
+    """One swarm of ``arm`` (name or file, ``model`` loaded) under one clock: loop figures, CPU% and RSS
+    (with ``rt_priority``: ``arph up --rt-priority``)."""
+    with _swarm(arm, [*clock, *(["--rt-priority", str(rt_priority)] if rt_priority else [])]) as (endpoint, name, proc):
         session = open_session(config("client", connect=[endpoint]))
         # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
         # pose/ee instead would make the simulator build and publish a sample that only the observer wants
-        rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
+        with realtime.threads_started_within(rt_priority, "observer"):  # its callback threads: receipt times
+            rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
         goals = [Goal(p=list(g) + [0.0] * (model.dim - 2)) for g in GOALS]
         turn = [0]
 
@@ -416,7 +420,8 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
     endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
     router = zenoh.open(_zconfig("router", endpoint))
     observer = zenoh.open(_zconfig("client", endpoint))  # watches through the router, as it watches arph
-    rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
+    with realtime.threads_started_within(rt_priority, "observer"):  # as measure_swarm's
+        rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
     base = [sys.executable, "-m", "arph.cli.perf"]
     where = ["--connect", endpoint, "--prefix", prefix, *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
     argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
@@ -454,6 +459,15 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
     return figures
 
 
+def realtime_bus_threads(priority: int) -> None:
+    """Start this process's zenoh runtime threads under SCHED_FIFO: they are shared by all its sessions and
+    started at the first open, so a throwaway session is opened and closed with this thread real-time for the
+    moment.  Then the raw baseline's router (in this process) is real-time as arph's is under ``arph up
+    --rt-priority`` (``Node(runtime_priority=...)``), and so are both observers."""
+    with realtime.threads_started_within(priority, "bench"):
+        open_session(config("peer")).close()
+
+
 def _ratio(a: float | None, b: float | None) -> float | None:
     return round(a / b, 3) if a and b else None
 
@@ -480,12 +494,12 @@ def loop(
         raise fail(str(exc)) from None
 
     clocks: dict[str, dict] = {}
-    rt = ["--rt-priority", str(rt_priority)] if rt_priority else []  # arph's loop processes and raw's alike
     if rt_priority:
-        console.print(f"SCHED_FIFO priority {rt_priority} for the simulator and agents of both (see the rt marks)")
+        console.print(f"SCHED_FIFO priority {rt_priority} for both: simulator, agents, router threads (rt marks)")
+        realtime_bus_threads(rt_priority)
     try:
         console.print(f"lockstep swarm of {model.name} ({model.n} agents, model mode): {seconds:g} s ...")
-        clocks["lockstep"] = measure_swarm(arm, model, ["--lockstep", *rt], seconds, None)
+        clocks["lockstep"] = measure_swarm(arm, model, ["--lockstep"], seconds, None, rt_priority)
         console.print(f"raw zenoh ping-pong (1 + {model.n} processes): {seconds:g} s ...")
         raw = measure_raw(
             model.joints, seconds, None, rt_priority
@@ -493,7 +507,7 @@ def loop(
         raw_rates: dict[str, dict] = {}
         for r in rates:
             console.print(f"{r:g} Hz swarm: {seconds:g} s ...")
-            clocks[f"rate_{r:g}"] = measure_swarm(arm, model, ["--rate", str(r), *rt], seconds, 1.0 / r)
+            clocks[f"rate_{r:g}"] = measure_swarm(arm, model, ["--rate", str(r)], seconds, 1.0 / r, rt_priority)
             console.print(f"raw zenoh at {r:g} Hz (1 + {model.n} processes): {seconds:g} s ...")
             raw_rates[f"rate_{r:g}"] = measure_raw(
                 model.joints, seconds, r, rt_priority
