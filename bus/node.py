@@ -74,7 +74,7 @@ class Node:
     def __enter__(self) -> Node:
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
-        with realtime.threads_started_within(self.runtime_priority, f"{self.name} bus threads"):
+        with realtime.during(self.runtime_priority, f"{self.name} bus threads"):
             self.session = open_session(self.conf)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(self.swarm, self.name)))
         self._status = fast_publisher(self.session, keys.status(self.swarm, self.name))

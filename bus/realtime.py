@@ -51,10 +51,11 @@ def request(priority: int, who: str) -> bool:
 
 
 @contextlib.contextmanager
-def threads_started_within(priority: int, who: str) -> Iterator[bool]:
-    """SCHED_FIFO for the threads started inside the block only, the calling thread back to normal after it:
-    a router's process opens its session inside, so zenoh's runtime threads (shared by every session of the
-    process, started at the first open) carry the bus in real time while its Python loop does not."""
+def during(priority: int, who: str) -> Iterator[bool]:
+    """SCHED_FIFO for the calling thread during the block and for the threads it starts meanwhile, which keep
+    it; the calling thread is back to normal after.  A router's process opens its session inside, so zenoh's
+    runtime threads (shared by every session of the process, started at the first open) carry the bus in real
+    time while its Python loop does not."""
     granted = request(priority, who)
     try:
         yield granted

@@ -167,6 +167,10 @@ def run(args: argparse.Namespace) -> None:
             for j in range(arm.n):
                 if board[j].listened:
                     board[j](Blackboard(q=enc[j], tick=k, t=now, g=g))
+            # The heartbeat (a status every status_period) while the agents think, not between the clock's
+            # wake-up and the next publish: there it delayed one tick in fifty at 500 Hz.
+            rate.tick()
+            node.heartbeat(k, "running", lambda: status_info(world, rate, alive, arm))
 
             if args.lockstep:
                 # Live: a liveliness token, or an answer to the previous tick (so an agent whose
@@ -191,8 +195,6 @@ def run(args: argparse.Namespace) -> None:
                 dq, vw = inbox.take(k, k - STALE_TICKS)
             with lock:
                 world.step(dq, vw)
-            rate.tick()
-            node.heartbeat(k, "running", lambda: status_info(world, rate, alive, arm))
         node.heartbeat(world.tick, "stopped", status_info(world, rate, alive, arm), force=True)
 
 
