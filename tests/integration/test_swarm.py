@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
 import psutil
 import pytest
 
+from arph.bus import realtime
 from arph.sim.arm import load_arm
 from arph.sim.workspace import random_reachable_goals
 
@@ -82,6 +85,30 @@ def test_real_time_frozen_agent_does_not_slow_the_simulator(swarm_factory):
     after = swarm.status()["rate_hz"]
     print(f"\nsimulator rate {before} Hz normal, {after} Hz with joint5 frozen")
     assert after == pytest.approx(before, rel=0.10)
+
+
+def _fifo_granted() -> bool:
+    """Whether this system grants SCHED_FIFO, asked on a thread of its own (the test's threads stay as they are)."""
+    seen: list[bool] = []
+    worker = threading.Thread(target=lambda: seen.append(realtime.request(1, "test")))
+    worker.start()
+    worker.join()
+    return seen[0]
+
+
+def test_rt_priority_runs_the_loop_processes_real_time(swarm_factory):
+    """``arph up --rt-priority``: the simulator and the agents under SCHED_FIFO, the router's zenoh threads too,
+    the supervisor's own loop not; the lockstep swarm (the tightest loop) still reaches its goal."""
+    if not hasattr(os, "sched_getscheduler") or not _fifo_granted():
+        pytest.skip("SCHED_FIFO is not granted here")
+    swarm = swarm_factory("--mode", "model", "--lockstep", "--rt-priority", "5")
+    swarm.reach(_goal({}, seed=6))
+    loop = swarm.pids()
+    assert len(loop) == 1 + ARM.n and all(realtime.is_fifo(pid) for pid in loop)
+    assert os.sched_getparam(loop[0]).sched_priority == 5
+    router = [int(t) for t in os.listdir(f"/proc/{swarm.proc.pid}/task")]
+    assert not realtime.is_fifo(swarm.proc.pid)  # the supervisor's main thread
+    assert any(realtime.is_fifo(tid) for tid in router)  # its zenoh threads
 
 
 def test_no_swarm_clear_message_nonzero_fast():
