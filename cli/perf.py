@@ -368,24 +368,18 @@ def _children(proc: subprocess.Popen) -> list[psutil.Process]:
         return []
 
 
-def _window(
-    rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every: Callable[[], None] | None, rt_priority: int
-) -> tuple:
-    """Warm up, then record ``seconds``, calling ``every`` each GOAL_PERIOD_S; what was seen and the usage.
-    With ``rt_priority`` this thread is real-time meanwhile (it only sleeps and puts goals), like the observer's
-    callback threads: one of its own holding the GIL must not wait behind real-time threads while they wait
-    for it (a priority inversion that backs the observer up by tens of ms)."""
-    with realtime.during(rt_priority, "bench"):
-        time.sleep(WARMUP_S)
-        rec.clear()
-        usage = usage_of()
-        end = time.monotonic() + seconds
-        while (left := end - time.monotonic()) > 0:
-            if every is not None:
-                every()
-            time.sleep(min(GOAL_PERIOD_S, left))
-        ticks, replies = rec.snapshot()
-        return ticks, replies, usage.read()
+def _window(rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every: Callable[[], None] | None) -> tuple:
+    """Warm up, then record ``seconds``, calling ``every`` each GOAL_PERIOD_S; what was seen and the usage."""
+    time.sleep(WARMUP_S)
+    rec.clear()
+    usage = usage_of()
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        if every is not None:
+            every()
+        time.sleep(min(GOAL_PERIOD_S, left))
+    ticks, replies = rec.snapshot()
+    return ticks, replies, usage.read()
 
 
 def measure_swarm(
@@ -397,8 +391,7 @@ def measure_swarm(
         session = open_session(config("client", connect=[endpoint]))
         # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
         # pose/ee instead would make the simulator build and publish a sample that only the observer wants
-        with realtime.during(rt_priority, "observer"):  # its callback threads: receipt times
-            rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
+        rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
         goals = [Goal(p=list(g) + [0.0] * (model.dim - 2)) for g in GOALS]
         turn = [0]
 
@@ -409,7 +402,7 @@ def measure_swarm(
         try:
             next_goal()
             procs = _swarm_processes(psutil.Process(proc.pid))
-            ticks, replies, usage = _window(rec, lambda: Usage(procs), seconds, next_goal, rt_priority)
+            ticks, replies, usage = _window(rec, lambda: Usage(procs), seconds, next_goal)
         finally:
             rec.close()
             session.close()
@@ -426,8 +419,7 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
     endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
     router = zenoh.open(_zconfig("router", endpoint))
     observer = zenoh.open(_zconfig("client", endpoint))  # watches through the router, as it watches arph
-    with realtime.during(rt_priority, "observer"):  # as measure_swarm's
-        rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
+    rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
     base = [sys.executable, "-m", "arph.cli.perf"]
     where = ["--connect", endpoint, "--prefix", prefix, *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
     argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
@@ -445,7 +437,7 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
                 raise RuntimeError("the raw ping-pong did not start")
             time.sleep(0.02)
         pids = {who: psutil.Process(p.pid) for who, p in procs.items()}
-        ticks, replies, usage = _window(rec, lambda: Usage(pids), seconds, None, rt_priority)
+        ticks, replies, usage = _window(rec, lambda: Usage(pids), seconds, None)
     finally:
         rec.close()
         for p in procs.values():
@@ -469,7 +461,9 @@ def realtime_bus_threads(priority: int) -> None:
     """Start this process's zenoh runtime threads under SCHED_FIFO: they are shared by all its sessions and
     started at the first open, so a throwaway session is opened and closed with this thread real-time for the
     moment.  Then the raw baseline's router (in this process) is real-time as arph's is under ``arph up
-    --rt-priority`` (``Node(runtime_priority=...)``), and so are both observers."""
+    --rt-priority`` (``Node(runtime_priority=...)``), and both observers' zenoh threads are.  Their Python
+    callback threads are not: under SCHED_FIFO two of them contending for the GIL on a busy machine starve
+    one another (the reply thread fell 0.04-0.4 s behind in lockstep, the latency with it)."""
     with realtime.during(priority, "bench"):
         open_session(config("peer")).close()
 
