@@ -22,6 +22,8 @@ def test_loop_reports_ticks_and_ratio(tmp_path):
     assert lock["ticks_per_s"] > 0 and raw["ticks_per_s"] > 0
     assert lock["latency_median_us"] > 0 and lock["latency_p99_us"] >= lock["latency_median_us"]
     assert data["clocks"]["rate_500"]["jitter_median_us"] is not None
+    assert data["clocks"]["rate_500"]["sim_jitter_p99_us"] is not None  # the simulator's own, from the ticks' t
+    assert data["rt_priority"] == 0 and not any(p["fifo"] for p in lock["processes"].values())
     assert data["ratio_arph_over_raw"]["ticks_per_s"] > 0
     paced = data["raw_rates"]["rate_500"]  # the jitter floor: bare zenoh paced like the simulator
     assert paced["ticks_per_s"] > 0 and paced["jitter_p99_us"] is not None
