@@ -54,9 +54,7 @@ class SwarmSpec:
     tls_ca: str | None = None  # CA of the router's TLS certificate (the children verify it)
     tls_cert: str | None = None  # embedded router: certificate chain and key of a tls/ endpoint
     tls_key: str | None = None
-    rt_priority: int = (
-        0  # the simulator, the agents and the router's threads under SCHED_FIFO at this priority (0: off)
-    )
+    rt_priority: int = 0  # SCHED_FIFO priority of the simulator, the agents and the router's threads (0: off)
 
     def clock_args(self) -> list[str]:
         clock = ["--lockstep"] if self.lockstep else ["--rate", str(self.rate)]

@@ -8,7 +8,8 @@ session starts its runtime threads: the threads that receive and send its sample
 
 Where it is refused (no privilege, no RT budget, not Linux) the process says so in one line on stderr and
 runs under the normal scheduler.  A real-time thread must never spin: every loop that asks for this blocks
-each tick (``pause``), and the kernel's RT throttling (``sched_rt_runtime_us``) is the last guard.
+each tick (a tick that did not block sleeps ``MIN_PAUSE_S``), and the kernel's RT throttling
+(``sched_rt_runtime_us``) is the last guard.
 """
 
 from __future__ import annotations

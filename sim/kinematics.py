@@ -54,7 +54,7 @@ class PlanarChain:
         """``fk`` of one configuration (floats) in plain Python: the same IEEE operations in the same order,
         so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
         ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
-        where numpy's cost per call is most of the work (~1.5 µs here against ~8 µs)."""
+        where numpy's cost per call is most of the work (planar5: ~0.7 µs against ~7–9 µs)."""
         lengths, ox, oy = self._floats
         theta = q[0]
         x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
