@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from arph.agents.base import BaseAgent
-from arph.agents.msma import AGENTS, MsmaParams, agent_for
+from arph.agents.msma import AGENTS, ModelJointAgent, MsmaParams, agent_for
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
 from arph.bus import access, keys
@@ -51,12 +51,12 @@ class BatchOfOne:
     def reset(self) -> None:
         self.agent.reset(1)
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None):
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None):
         """A joint's step (float), or the base agent's (v, w)."""
         obs = Observation(
             goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
             ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
-            base=None if not base else np.array([base]),
+            base=None if not base else np.array([base]), base_cmd=None if base_cmd is None else np.array([base_cmd]),
         )  # fmt: skip
         out = self.agent.act(obs)[0]
         return float(out) if np.ndim(out) == 0 else tuple(float(x) for x in out)
@@ -73,7 +73,7 @@ class BatchOfOne:
 class Scalar(ScalarModelAgent):
     """The scalar model agent behind the same face as ``BatchOfOne``."""
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None) -> float:
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None) -> float:
         return super().act(goal, episode, tick, q)
 
     def telemetry(self) -> dict:
@@ -108,7 +108,7 @@ class Episode:
         if self.goal is not None and self.goal.seq == g and p and tuple(p) != self.goal.p:
             self.goal = dataclasses.replace(self.goal, p=tuple(p))
 
-    def answer(self, tick: int, g: int, q=None, ee=None, base=None):
+    def answer(self, tick: int, g: int, q=None, ee=None, base=None, base_cmd=None):
         """My answer to a tick of goal ``g`` (a joint's step, the base's (v, w)); None (no motion) without
         a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
         where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
@@ -118,7 +118,7 @@ class Episode:
             return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
-        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base)
+        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, base_cmd=base_cmd)
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # np: ~1 µs more
         return out if finite else None
 
@@ -128,6 +128,39 @@ def goal_of(m: State) -> Goal | None:
     return Goal(p=m.goal, seq=m.g, since=m.since) if m.g and m.goal else None
 
 
+class BaseWatch:
+    """The base agent's latest command, read off ``cmd/base`` by a model-mode joint agent of a mobile arm:
+    the base answers each tick first, and the joint judges its step against where that command takes the
+    platform this tick, instead of guessing the base's motion (the two carried the gripper twice)."""
+
+    def __init__(self, node: Node, body: MobileArm, dt: float):
+        self.body, self.dt = body, dt
+        self.wait_s = BASE_WAIT * dt
+        self.cond = threading.Condition()
+        self.cmd: BaseCommand | None = None
+        node.subscribe(keys.cmd(node.swarm, keys.BASE), BaseCommand, self._put)
+
+    def _put(self, cmd: BaseCommand, key: str) -> None:
+        with self.cond:
+            if self.cmd is None or cmd.tick >= self.cmd.tick:
+                self.cmd = cmd
+                self.cond.notify_all()
+
+    def drive(self, tick: int, vw: Sequence[float]) -> tuple[float, float] | None:
+        """The (v, w) the platform drives during ``tick``: the base's command for it within the platform's
+        limits from ``vw`` (the state's).  Waited for only while the base keeps up (it answered the tick
+        before), so a dead or frozen base agent costs one wait; None when it does not come in time."""
+        with self.cond:
+            if self.cmd is not None and self.cmd.tick >= tick - 1:
+                self.cond.wait_for(lambda: self.cmd.tick >= tick, self.wait_s)
+            cmd = self.cmd
+        if cmd is None or cmd.tick != tick or len(vw) != 2:
+            return None
+        v, w = self.body.limit(cmd.lin, cmd.ang, vw[0], vw[1], self.dt)
+        return float(v), float(w)
+
+
+BASE_WAIT = 0.5  # of a tick: how long a mobile arm's joint agent waits for the base's command of the tick
 STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat falls silent
 LOST_S = 1.0  # no tick for this long: the agent says it lost the simulator (the link, or the swarm, is down)
 
@@ -170,6 +203,9 @@ def run(args: argparse.Namespace) -> None:
         # blind joints see the end effector only; the base agent (hybrid) reads the whole tick, as model joints do
         blind = args.mode == "blind" and not is_base
         read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
+        # a model joint agent of a mobile arm judges its step against the base's command (holding ones need not)
+        judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
+        watch = BaseWatch(node, body, dt) if judges else None
 
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
@@ -185,7 +221,8 @@ def run(args: argparse.Namespace) -> None:
                 v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
                 send(BaseCommand(lin=v, ang=w, tick=m.tick))
             else:
-                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base) or 0.0
+                base_cmd = None if watch is None else watch.drive(m.tick, m.vw)
+                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, base_cmd=base_cmd) or 0.0
                 send(Command(dq=dq, tick=m.tick))
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))

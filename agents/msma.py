@@ -87,6 +87,7 @@ class _Agent(StateArrays):
         self.group = np.ndim(joint) == 1  # model mode: several joints' agents in one pass (ModelTeam)
         self.joint = np.asarray(joint) if self.group else joint
         self.params = params
+        self.dt = dt
         self.max_step = arm.max_speed[self.joint] * dt if self.group else float(arm.max_speed[joint] * dt)
         self.reset(0)
 
@@ -171,12 +172,15 @@ class ModelJointAgent(_Agent):
         return trial
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
-        """Where the base will be next tick if it keeps its last motion (mobile arms only):
-        the agent judges its own step against that, not against a base that stands still."""
+        """Where the base will be next tick (mobile arms only): the agent judges its own step against
+        that, not against a base that stands still.  Exact when the base's command for this tick is
+        known (``Observation.base_cmd``); else the base is expected to keep its last motion."""
         if obs.base is None:
             return None
         ahead = obs.base if self.base_prev.shape != obs.base.shape else 2 * obs.base - self.base_prev
         self.base_prev = obs.base.copy()
+        if obs.base_cmd is not None:
+            ahead = self.body.drive(obs.base, obs.base_cmd[:, 0], obs.base_cmd[:, 1], self.dt)
         return ahead
 
     def _others_ahead(self, obs: Observation, moved: np.ndarray) -> np.ndarray:

@@ -33,6 +33,9 @@ class Observation:
     ee: np.ndarray | None = None
     q: np.ndarray | None = None
     base: np.ndarray | None = None  # (B, 3) base pose x, y, heading (mobile manipulators)
+    # (B, 2) the (v, w) the platform drives this tick, as the base agent commanded it and the platform's
+    # limits allow: the joint agents of a mobile arm read the base's command off the bus before deciding.
+    base_cmd: np.ndarray | None = None
 
 
 class Controller(Protocol):

@@ -259,7 +259,8 @@ class State(Message):
     g: int = spec(nonneg(integer), default=0)  # the goal sequence number in effect at this tick ...
     goal: tuple[float, ...] = spec(vector(0, 2, 3), default=())  # ... that goal (empty before the first) ...
     since: int = spec(nonneg(integer), default=0)  # ... and the tick from which it holds (as the goal queryable says)
-    base: tuple[float, ...] = spec(vector(0, 3), default=())  # mobile arms: the base pose x, y, heading
+    base: tuple[float, ...] = spec(vector(0, 3), default=())  # mobile arms: the base pose x, y, heading ...
+    vw: tuple[float, ...] = spec(vector(0, 2), default=())  # ... and the (v, w) that drove it to this tick
 
 
 @dataclass(frozen=True)

@@ -151,10 +151,11 @@ def run(args: argparse.Namespace) -> None:
                 goal = () if world.goal is None else tuple(world.goal.tolist())
                 since = world.goal_since
                 base = () if world.base is None else tuple(world.base.tolist())
+                vw = () if world.base is None else tuple(world.vw.tolist())
             now = time.time()
             # The agents' feed first; then the contract keys, each built only if someone listens.
             if state.listened:
-                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base))
+                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base, vw=vw))
             if pose.listened:
                 pose(EePose(p=ee, tick=k, t=now, g=g, goal=goal))
             if base_pose is not None and base_pose.listened:

@@ -96,7 +96,7 @@ def run_track(
     elif method == "mim":
         mim = MimController(body, dt)
 
-        def act(i, q, base, target):
+        def act(i, q, base, target, vw):
             return mim.act(q, base, target, np.asarray(shift) / dt)
 
     else:
@@ -113,19 +113,22 @@ def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: i
 
 
 def _msma(body: MobileArm, mode: str, dt: float, seed: int):
-    """The MSMA team and the base agent as one step function: (tick, q, base, target) -> (v, w, dq)."""
+    """The MSMA team and the base agent as one step function: (tick, q, base, target, the platform's (v, w)
+    now) -> (v, w, dq).  The base agent answers first and the joint agents are shown what its command
+    drives this tick, as in the swarm, where they read it off ``cmd/base`` (``agents/host.py``)."""
     team = msma_team(body.arm, mode, dt, MsmaParams(seed=seed), body=body)
     team.reset(1)
     base_agent = BaseAgent(body, dt)
     base_agent.reset(1)
 
-    def act(i: int, q: np.ndarray, base: np.ndarray, target: np.ndarray):
+    def act(i: int, q: np.ndarray, base: np.ndarray, target: np.ndarray, vw: np.ndarray):
         obs = Observation(
             goal=target[None], episode=np.zeros(1, int), tick=np.array([i]),
             ee=body.fk(q, base)[None], q=q[None], base=base[None],
         )  # fmt: skip
-        dq = team.act(obs)[0]
         v, w = base_agent.act(obs)[0]
+        obs.base_cmd = np.array([body.limit(v, w, *vw, dt)], dtype=float)
+        dq = team.act(obs)[0]
         return v, w, dq
 
     return act
@@ -138,7 +141,7 @@ def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=
     v_prev = w_prev = 0.0
     rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
     for i, target in enumerate(targets):
-        v, w, dq = act(i, q, base, target)
+        v, w, dq = act(i, q, base, target, np.array([v_prev, w_prev]))
         v, w = body.limit(v, w, v_prev, w_prev, dt)
         q = advance(arm, q, dq, dt, lock_mask, lock_at)
         base = body.drive(base, np.float64(v), np.float64(w), dt)
