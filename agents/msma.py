@@ -227,12 +227,14 @@ class ModelJointAgent(_Agent):
         move = np.clip(np.where(better, side, inside) - qj, -self.max_step, self.max_step)
         # Rprop on my correction (the side I took relative to where keeping going would put me):
         # the same side again means my speed is still off the same way, a longer step; a reversal
-        # or a hold, a shorter one.  While the goal moves, a side taken after a hold keeps its step
-        # (the hold has shortened it already: shortening it again collapsed the step while millimetres
-        # of error stood).  For a goal that stands still the centre is where I am.
+        # or a hold, a shorter one.  While the goal moves, a side taken after a hold or a reversal
+        # keeps its step: tracking, the correction swings about the speed that works as the goal and
+        # the base change pace, and shortening the step at each swing (and again after the hold)
+        # collapsed it to hundredths of a degree while millimetres of error grew.  A hold still
+        # shortens it.  For a goal that stands still the centre is where I am.
         direction = np.where(better, np.sign(side - center), 0.0)
         kept = better & (direction == self.last)
-        factor = np.where(kept, p.grow, np.where(better & moved & (self.last == 0), 1.0, p.shrink))
+        factor = np.where(kept, p.grow, np.where(better & moved, 1.0, p.shrink))
         self.step = np.clip(self.step * factor, p.min_step, self.max_step)
         self.last = direction
 

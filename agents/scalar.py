@@ -106,7 +106,7 @@ class ScalarModelAgent:
         move = _clip((side if better else inside) - qj, -ms, ms)
         direction = _sign(side - center) if better else 0.0
         kept = better and direction == self.last
-        factor = p.grow if kept else 1.0 if better and moved and self.last == 0.0 else p.shrink
+        factor = p.grow if kept else 1.0 if better and moved else p.shrink
         self.step = _clip(step * factor, p.min_step, ms)
         self.last = direction
 

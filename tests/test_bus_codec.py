@@ -35,6 +35,7 @@ SAMPLES = [
     EePose(p=(0.1, 0.2, 0.3), tick=1, t=0.01),
     State(tick=4, t=0.04, q=(0.1, -0.2, 0.3, 0.0, 1.5), ee=(0.5, 0.3), g=2, goal=(0.4, 0.5), since=1),
     State(tick=0, t=0.0, q=(0.0,), ee=(0.1, 0.2, 0.3)),
+    State(tick=5, t=0.3, q=(0.0, 2.1), ee=(0.1, 0.2, 0.3), base=(0.0, -0.15, 1.57), vw=(0.03, -0.09)),
     BasePose(p=(1.0, -2.0, math.pi), tick=7, t=0.7),
     Goal(p=(0.4, 0.5)),
     Goal(p=(0.4, 0.5, 0.6)),
@@ -113,6 +114,12 @@ def test_vector_fast_path_keeps_the_checks_verdict():
     assert s.q == (1e308, 1e308, 1.0) and all(type(x) is float for x in s.q + s.ee)
 
 
+def test_a_state_without_the_platforms_motion_decodes():
+    """``vw`` came after ``base``: a sample from a simulator that does not send it still decodes (empty)."""
+    wire = {"v": 1, "tick": 3, "t": 0.1, "q": [0.0], "ee": [0.0, 0.0, 0.0], "base": [0.0, 0.0, 0.0]}
+    assert decode(State, msgpack.packb(wire)).vw == ()
+
+
 def test_extra_keys_ignored():
     data = msgpack.packb({"v": 1, "p": [0, 0], "future": {"x": float("nan")}, "more": [1, 2]})
     assert decode(Goal, data) == Goal(p=(0.0, 0.0))
@@ -161,6 +168,8 @@ def test_extra_keys_ignored():
         (State, {"ee": [1.0]}, "2 or 3"),
         (State, {"goal": [1.0]}, "0 or 2 or 3"),
         (State, {"since": -1}, ">= 0"),
+        (State, {"vw": [0.1]}, "0 or 2"),
+        (State, {"vw": [0.1, float("nan")]}, "finite"),
         (State, {"q": _DELETE}, "missing field 'q'"),
     ],
 )

@@ -132,3 +132,78 @@ def test_a_far_goal_the_base_brings_within_reach(goal):
 def test_swarm_track_is_msma_only():
     result = CliRunner().invoke(app, ["bench", "track", "--swarm", "--method", "mim"])
     assert result.exit_code != 0 and "MIM is a central controller" in result.output
+
+
+def test_joint_agents_counter_the_motion_of_the_base_they_are_shown():
+    """A still goal at the gripper and the base's command for this tick driving forward: the joint agents,
+    shown it, move to keep the gripper there; not shown it (the base at rest so far), they hold."""
+    from arph.agents.msma import MsmaParams, msma_team
+    from arph.agents.policy import Observation
+    from arph.sim.joints import advance
+
+    dt = 0.06
+    q, base = start(BODY, {})
+    ee = BODY.fk(q, base)
+    vw = np.array([0.03, -0.05])
+    after = BODY.drive(base, *vw, dt)
+
+    def one_tick(base_cmd):
+        team = msma_team(BODY.arm, "model", dt, MsmaParams(), body=BODY)
+        team.reset(1)
+        obs = Observation(goal=ee[None], episode=np.zeros(1, int), tick=np.zeros(1, int), q=q[None],
+                          base=base[None], base_cmd=base_cmd)  # fmt: skip
+        return advance(BODY.arm, q, team.act(obs)[0], dt)
+
+    np.testing.assert_array_equal(one_tick(None), q)
+    countered = one_tick(vw[None])
+    assert np.linalg.norm(BODY.fk(countered, after) - ee) < np.linalg.norm(BODY.fk(q, after) - ee)
+
+
+def test_the_batch_shows_the_joint_agents_where_the_platform_goes(monkeypatch):
+    """In the batch, as in the swarm, the base answers first and every joint agent's view of the base next
+    tick is where the platform really ends the tick (its command within the platform's limits)."""
+    from arph.agents.msma import ModelJointAgent
+
+    seen = []
+    ahead = ModelJointAgent._base_ahead
+
+    def record(self, obs):
+        out = ahead(self, obs)
+        if self.joint == 0:
+            seen.append(out[0].copy())
+        return out
+
+    monkeypatch.setattr(ModelJointAgent, "_base_ahead", record)
+    r = run_track(BODY, "msma", {0: np.radians(-30)}, steps=40)
+    assert len(seen) == 41  # the lead tick, then one per step
+    np.testing.assert_allclose(np.array(seen[1:]), r.base, atol=1e-12)
+    assert np.ptp(r.base[:, 2]) > 0.01  # the platform did turn
+
+
+def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
+    import threading
+    import time
+
+    from arph.agents.host import BaseWatch
+    from arph.bus.messages import BaseCommand
+
+    class Bus:
+        swarm = "s"
+
+        def subscribe(self, key, cls, handler):
+            assert key.endswith("cmd/base") and cls is BaseCommand
+            self.put = handler
+
+    bus, dt = Bus(), 0.06
+    watch = BaseWatch(bus, BODY, dt)
+    assert watch.drive(0, (0.0, 0.0)) is None  # nothing heard from the base: no command, no wait
+    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=0), "cmd/base")
+    assert watch.drive(0, (0.0, 0.0)) == pytest.approx(BODY.limit(1.0, 0.0, 0.0, 0.0, dt))  # within the limits
+    threading.Timer(0.005, bus.put, (BaseCommand(lin=0.0, ang=0.5, tick=1), "cmd/base")).start()
+    assert watch.drive(1, (0.03, 0.0)) == pytest.approx(BODY.limit(0.0, 0.5, 0.03, 0.0, dt))  # waited for it
+    started = time.monotonic()
+    assert watch.drive(2, (0.0, 0.0)) is None  # it answered the tick before: waited half a tick, in vain
+    assert time.monotonic() - started >= 0.5 * dt * 0.9
+    started = time.monotonic()
+    assert watch.drive(4, (0.0, 0.0)) is None  # it fell behind (dead, frozen): no wait
+    assert time.monotonic() - started < 0.5 * dt * 0.5
