@@ -133,9 +133,8 @@ class BaseWatch:
     the base answers each tick first, and the joint judges its step against where that command takes the
     platform this tick, instead of guessing the base's motion (the two carried the gripper twice)."""
 
-    def __init__(self, node: Node, body: MobileArm, dt: float):
-        self.body, self.dt = body, dt
-        self.wait_s = BASE_WAIT * dt
+    def __init__(self, node: Node, body: MobileArm, dt: float, wait_s: float):
+        self.body, self.dt, self.wait_s = body, dt, wait_s
         self.cond = threading.Condition()
         self.cmd: BaseCommand | None = None
         node.subscribe(keys.cmd(node.swarm, keys.BASE), BaseCommand, self._put)
@@ -148,8 +147,8 @@ class BaseWatch:
 
     def drive(self, tick: int, vw: Sequence[float]) -> tuple[float, float] | None:
         """The (v, w) the platform drives during ``tick``: the base's command for it within the platform's
-        limits from ``vw`` (the state's).  Waited for only while the base keeps up (it answered the tick
-        before), so a dead or frozen base agent costs one wait; None when it does not come in time."""
+        limits from ``vw`` (the state's).  Waited for (``wait_s``) only while the base keeps up (it answered
+        the tick before), so a dead or frozen base agent costs one wait; None when it does not come in time."""
         with self.cond:
             if self.cmd is not None and self.cmd.tick >= tick - 1:
                 self.cond.wait_for(lambda: self.cmd.tick >= tick, self.wait_s)
@@ -160,7 +159,10 @@ class BaseWatch:
         return float(v), float(w)
 
 
-BASE_WAIT = 0.5  # of a tick: how long a mobile arm's joint agent waits for the base's command of the tick
+# How long a mobile arm's joint agent waits for the base's command of the tick: half a tick in real time;
+# in lockstep, where the simulator waits for everyone anyway (50 ms by default), long enough for a loaded host.
+BASE_WAIT = 0.5
+BASE_WAIT_LOCKSTEP_S = 0.02
 STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat falls silent
 LOST_S = 1.0  # no tick for this long: the agent says it lost the simulator (the link, or the swarm, is down)
 
@@ -205,7 +207,8 @@ def run(args: argparse.Namespace) -> None:
         read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
         # a model joint agent of a mobile arm judges its step against the base's command (holding ones need not)
         judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
-        watch = BaseWatch(node, body, dt) if judges else None
+        wait_s = BASE_WAIT_LOCKSTEP_S if args.lockstep else BASE_WAIT * dt
+        watch = BaseWatch(node, body, dt, wait_s) if judges else None
 
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()

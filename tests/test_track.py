@@ -195,7 +195,7 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
             self.put = handler
 
     bus, dt = Bus(), 0.06
-    watch = BaseWatch(bus, BODY, dt)
+    watch = BaseWatch(bus, BODY, dt, 0.5 * dt)
     assert watch.drive(0, (0.0, 0.0)) is None  # nothing heard from the base: no command, no wait
     bus.put(BaseCommand(lin=1.0, ang=0.0, tick=0), "cmd/base")
     assert watch.drive(0, (0.0, 0.0)) == pytest.approx(BODY.limit(1.0, 0.0, 0.0, 0.0, dt))  # within the limits
