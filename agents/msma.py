@@ -78,6 +78,12 @@ class MsmaParams:
     seed: int = 0
 
 
+def _clip(x, lo, hi) -> np.ndarray:
+    """``np.clip`` without its Python layers (a few µs a call, a tenth of a small batch's tick):
+    the same values for the bounds used here, none of which is zero."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 class _Agent(StateArrays):
     """What both modes share: identity, per-tick step limit, the stuck watch."""
 
@@ -88,6 +94,8 @@ class _Agent(StateArrays):
         self.joint = np.asarray(joint) if self.group else joint
         self.params = params
         self.max_step = arm.max_speed[self.joint] * dt if self.group else float(arm.max_speed[joint] * dt)
+        self.collapsed_below = params.collapse * self.max_step
+        self.lo, self.hi = arm.lower[self.joint], arm.upper[self.joint]
         self.reset(0)
 
     def _mine(self, x: np.ndarray) -> np.ndarray:
@@ -110,9 +118,12 @@ class _Agent(StateArrays):
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
         self.idle = np.where(better, 0, self.idle + 1)
-        collapsed = self.step < p.collapse * self.max_step
+        waiting = self.idle > p.patience
+        if not waiting.any():  # the common case, decided in one call instead of six
+            return waiting
+        collapsed = self.step < self.collapsed_below
         return (
-            (self.idle > p.patience)
+            waiting
             & (collapsed | (self.idle > p.patience * p.crawl))
             & (d > p.hold_m)
             & (self.explored < p.max_explorations)
@@ -179,7 +190,7 @@ class ModelJointAgent(_Agent):
         self.base_prev = obs.base.copy()
         return ahead
 
-    def _others_ahead(self, obs: Observation, moved: np.ndarray) -> np.ndarray:
+    def _others_ahead(self, obs: Observation, moved: np.ndarray, tracking: bool | None = None) -> np.ndarray:
         """The blackboard next tick if every joint keeps its last motion, while the goal moves:
         the others are tracking too, and my step is judged against where they are going
         (against where they stand, I would also take on the part of the goal's motion they
@@ -188,10 +199,10 @@ class ModelJointAgent(_Agent):
         q = obs.q
         prev = q if self.q_prev.shape != q.shape else self.q_prev
         self.q_prev = q.copy()
-        return np.where(moved[:, None], 2 * q - prev, q)
+        return np.where(moved[:, None], 2 * q - prev, q) if tracking or (tracking is None and moved.any()) else q
 
     def act(self, obs: Observation) -> np.ndarray:
-        p, j = self.params, self.joint
+        p, j, ms = self.params, self.joint, self.max_step
         q = obs.q
         qj = q[:, j]
         base = self._base_ahead(obs)
@@ -204,11 +215,13 @@ class ModelJointAgent(_Agent):
         # +-step (the paper's "keep going", a velocity rather than a position to hold).
         moved_ep = self._goal_moved(obs)
         moved = self._mine(moved_ep)
-        lo, hi = self.arm.lower[j], self.arm.upper[j]
-        center = np.clip(qj + np.where(moved, self.velocity, 0.0), lo, hi)
-        up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
-        trials = self._trials(self._others_ahead(obs, moved_ep), [up, down, center] if tracking else [up, down])
+        lo, hi = self.lo, self.hi
+        center = _clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
+        up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
+        trials = self._trials(
+            self._others_ahead(obs, moved_ep, tracking), [up, down, center] if tracking else [up, down]
+        )
         d_plus, d_minus, *d_moved = self._distance(trials, goal, base)
         d_center = np.where(moved, d_moved[0], d0) if tracking else d0
         side = np.where(d_plus <= d_minus, up, down)
@@ -216,11 +229,9 @@ class ModelJointAgent(_Agent):
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
         # vertex of the parabola through the three distances (damped: the others move too).
         curve = d_plus - 2 * d_center + d_minus
-        vertex = np.clip(
-            0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step
-        )
-        inside = np.clip(center + p.settle * vertex, lo, hi)
-        move = np.clip(np.where(better, side, inside) - qj, -self.max_step, self.max_step)
+        vertex = _clip(0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
+        inside = _clip(center + p.settle * vertex, lo, hi)
+        move = _clip(np.where(better, side, inside) - qj, -ms, ms)
         # Rprop on my correction (the side I took relative to where keeping going would put me):
         # the same side again means my speed is still off the same way, a longer step; a reversal
         # or a hold, a shorter one.  While the goal moves, a side taken after a hold keeps its step
@@ -228,28 +239,36 @@ class ModelJointAgent(_Agent):
         # of error stood).  For a goal that stands still the centre is where I am.
         direction = np.where(better, np.sign(side - center), 0.0)
         kept = better & (direction == self.last)
-        factor = np.where(kept, p.grow, np.where(better & moved & (self.last == 0), 1.0, p.shrink))
-        self.step = np.clip(self.step * factor, p.min_step, self.max_step)
+        held = better & moved & (self.last == 0) if tracking else False
+        factor = np.where(kept, p.grow, np.where(held, 1.0, p.shrink))
+        self.step = _clip(self.step * factor, p.min_step, ms)
         self.last = direction
 
+        # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
+        # explores or has spent the budget): numpy's cost per call is most of a tick at small B.
         stuck = self._watch(d0, moved)
         start = stuck & np.isnan(self.target)
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
-        self.explored = self.explored + start
+            self.explored = self.explored + start
         exploring = ~np.isnan(self.target)
-        toward = np.clip(self.target - qj, -self.max_step, self.max_step)
-        arrived = exploring & (np.abs(self.target - qj) <= self.max_step)
-        move = np.where(exploring, toward, move)
-        self.target = np.where(arrived, np.nan, self.target)
-        self.idle = np.where(exploring, 0, self.idle)
-        self.mark = np.where(arrived, np.inf, self.mark)
-        self.step = np.where(arrived, p.step0 * self.max_step, self.step)
+        if exploring.any():
+            away = self.target - qj
+            arrived = np.abs(away) <= ms  # False where not exploring (nan)
+            move = np.where(exploring, _clip(away, -ms, ms), move)
+            self.idle = np.where(exploring, 0, self.idle)
+            if arrived.any():
+                self.target = np.where(arrived, np.nan, self.target)
+                self.mark = np.where(arrived, np.inf, self.mark)
+                self.step = np.where(arrived, p.step0 * ms, self.step)
 
         # Budget spent: go back to my joint value at the best distance seen.
-        spent = (self.explored >= p.max_explorations) & ~exploring & (self.idle > p.patience) & (d0 > self.best)
-        move = np.where(spent, np.clip(self.best_q - qj, -self.max_step, self.max_step), move)
-        move = np.where((d0 <= p.hold_m) & ~moved, 0.0, move)
+        spent = self.explored >= p.max_explorations
+        if spent.any():
+            spent &= ~exploring & (self.idle > p.patience) & (d0 > self.best)
+            move = np.where(spent, _clip(self.best_q - qj, -ms, ms), move)
+        hold = (d0 <= p.hold_m) & ~moved if tracking else d0 <= p.hold_m
+        move = np.where(hold, 0.0, move)
         self.velocity = move
         return move
 

@@ -32,13 +32,18 @@ class PlanarChain:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         theta = np.add.accumulate(q, axis=-1)  # np.cumsum, without its wrapper
-        # Each row summed on its own, left to right: a matmul's BLAS kernel adds in an order that
-        # depends on how many rows it is given, so one goal's run would depend on the batch beside it.
-        x = np.add.reduce(np.cos(theta) * self.lengths, axis=-1) + self.origin[0]
-        y = np.add.reduce(np.sin(theta) * self.lengths, axis=-1) + self.origin[1]
-        out = np.empty(np.shape(x) + (2,), dtype=np.result_type(x, y))  # np.stack costs a third of fk at B = 1
-        out[..., 0] = x
-        out[..., 1] = y
+        # cos and sin side by side in one array: one multiply and one sum for both (half the time
+        # of two at a large batch). Each row summed on its own, left to right: a matmul's BLAS kernel
+        # adds in an order that depends on how many rows it is given, so one goal's run would depend
+        # on the batch beside it.
+        trig = np.empty((2,) + np.shape(theta), dtype=np.result_type(theta, 0.0))
+        np.cos(theta, out=trig[0])
+        np.sin(theta, out=trig[1])
+        trig *= self.lengths
+        x, y = np.add.reduce(trig, axis=-1)
+        out = np.empty(np.shape(x) + (2,), dtype=x.dtype)  # np.stack costs a third of fk at B = 1
+        out[..., 0] = x + self.origin[0]
+        out[..., 1] = y + self.origin[1]
         return out
 
     def points(self, q: np.ndarray) -> np.ndarray:
