@@ -52,7 +52,7 @@ import numpy as np
 
 from arph.agents import chance
 from arph.agents.policy import Observation, StateArrays, Team
-from arph.sim.arm import Arm
+from arph.sim.arm import Arm, clip
 
 
 @dataclass(frozen=True)
@@ -76,12 +76,6 @@ class MsmaParams:
     crawl: int = 10  # a crawl without collapse is given this many times the patience
     max_explorations: int = 100
     seed: int = 0
-
-
-def _clip(x, lo, hi) -> np.ndarray:
-    """``np.clip`` without its Python layers (a few µs a call, a tenth of a small batch's tick):
-    the same values for the bounds used here, none of which is zero."""
-    return np.minimum(np.maximum(x, lo), hi)
 
 
 class _Agent(StateArrays):
@@ -217,7 +211,7 @@ class ModelJointAgent(_Agent):
         moved = self._mine(moved_ep)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
         lo, hi = self.lo, self.hi
-        center = _clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
+        center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
         up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
         trials = self._trials(
             self._others_ahead(obs, moved_ep, tracking), [up, down, center] if tracking else [up, down]
@@ -229,9 +223,9 @@ class ModelJointAgent(_Agent):
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
         # vertex of the parabola through the three distances (damped: the others move too).
         curve = d_plus - 2 * d_center + d_minus
-        vertex = _clip(0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
-        inside = _clip(center + p.settle * vertex, lo, hi)
-        move = _clip(np.where(better, side, inside) - qj, -ms, ms)
+        vertex = clip(0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
+        inside = clip(center + p.settle * vertex, lo, hi)
+        move = clip(np.where(better, side, inside) - qj, -ms, ms)
         # Rprop on my correction (the side I took relative to where keeping going would put me):
         # the same side again means my speed is still off the same way, a longer step; a reversal
         # or a hold, a shorter one.  While the goal moves, a side taken after a hold keeps its step
@@ -241,7 +235,7 @@ class ModelJointAgent(_Agent):
         kept = better & (direction == self.last)
         held = better & moved & (self.last == 0) if tracking else False
         factor = np.where(kept, p.grow, np.where(held, 1.0, p.shrink))
-        self.step = _clip(self.step * factor, p.min_step, ms)
+        self.step = clip(self.step * factor, p.min_step, ms)
         self.last = direction
 
         # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
@@ -255,7 +249,7 @@ class ModelJointAgent(_Agent):
         if exploring.any():
             away = self.target - qj
             arrived = np.abs(away) <= ms  # False where not exploring (nan)
-            move = np.where(exploring, _clip(away, -ms, ms), move)
+            move = np.where(exploring, clip(away, -ms, ms), move)
             self.idle = np.where(exploring, 0, self.idle)
             if arrived.any():
                 self.target = np.where(arrived, np.nan, self.target)
@@ -266,7 +260,7 @@ class ModelJointAgent(_Agent):
         spent = self.explored >= p.max_explorations
         if spent.any():
             spent &= ~exploring & (self.idle > p.patience) & (d0 > self.best)
-            move = np.where(spent, _clip(self.best_q - qj, -ms, ms), move)
+            move = np.where(spent, clip(self.best_q - qj, -ms, ms), move)
         hold = (d0 <= p.hold_m) & ~moved if tracking else d0 <= p.hold_m
         move = np.where(hold, 0.0, move)
         self.velocity = move

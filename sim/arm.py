@@ -17,6 +17,12 @@ import numpy as np
 from arph.sim.kinematics import PlanarChain, SpatialChain
 
 
+def clip(x, lo, hi) -> np.ndarray:
+    """``np.clip`` without its Python layers: ~1 µs a call instead of ~3, which counts at a small batch
+    (tens of calls a tick).  Equal values; only a zero on a zero bound may come out with the other sign."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 class ArmError(ValueError):
     """A robot model that cannot be used, with a message meant for people."""
 
@@ -60,7 +66,7 @@ class Arm:
             raise ArmError(f"unknown joint {joint!r} for arm {self.name}; valid: {', '.join(self.joints)}") from None
 
     def clip(self, q: np.ndarray) -> np.ndarray:
-        return np.clip(q, self.lower, self.upper)
+        return clip(q, self.lower, self.upper)
 
     def zero(self) -> np.ndarray:
         """The start pose: every joint at 0, or at the nearest limit if 0 is outside."""

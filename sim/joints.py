@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from arph.sim.arm import Arm
+from arph.sim.arm import Arm, clip
 
 
 def advance(
@@ -29,10 +29,10 @@ def advance(
     """
     limit = arm.max_speed * dt
     dq = np.asarray(dq)  # nan_to_num only when needed: it is half of a tick's cost at one arm
-    step = np.clip(dq if np.isfinite(dq).all() else np.nan_to_num(dq), -limit, limit)
+    step = clip(dq if np.isfinite(dq).all() else np.nan_to_num(dq), -limit, limit)
     if noise is not None:
         step = step + noise
     if locked is not None and locked.any():
-        toward = np.clip(locked_at - q, -limit, limit)
+        toward = clip(locked_at - q, -limit, limit)
         step = np.where(locked, toward, step)
     return arm.clip(q + step)
