@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from arph.agents.methods import METHODS, MethodError, controller
@@ -65,21 +66,7 @@ def coverage(
 
     names = {model.joints[j]: round(float(np.degrees(a)), 6) for j, a in locked.items()}
     console.print(f"[bold]{method}[/] on {model.name}, mode {mode}, broken {names or 'none'}: {source}")
-    with Progress(
-        TextColumn("goals reached"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("tick {task.fields[tick]}"),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-    ) as progress:
-        task = progress.add_task("run", total=len(targets), tick=0)
-
-        def on_tick(tick: int, active: int) -> None:
-            if tick % 20 == 0:
-                progress.update(task, completed=len(targets) - active, tick=tick)
-
+    with _progress(len(targets)) as on_tick:
         result = run_batch(
             model, ctl, targets, sensing=mode, locked=locked, tolerance=tolerance, max_ticks=max_ticks, on_tick=on_tick
         )
@@ -88,6 +75,27 @@ def coverage(
     if json_out is not None:
         json_out.write_text(json.dumps(_json(model.name, mode, method, tolerance, names, result)))
         console.print(f"wrote {json_out}")
+
+
+@contextlib.contextmanager
+def _progress(total: int) -> Iterator[Callable[[int, int], None] | None]:
+    """A transient progress bar on a terminal; elsewhere (a pipe, a file) it would print nothing,
+    so neither rich.progress is imported nor the harness called back every tick (the batch's
+    start-up is part of what it costs, ``arph bench compare --process``)."""
+    if not console.is_terminal:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn("goals reached"), BarColumn(), MofNCompleteColumn(), TextColumn("tick {task.fields[tick]}"))
+    with Progress(*columns, TimeElapsedColumn(), console=console, transient=True) as progress:
+        task = progress.add_task("run", total=total, tick=0)
+
+        def on_tick(tick: int, active: int) -> None:
+            if tick % 20 == 0:
+                progress.update(task, completed=total - active, tick=tick)
+
+        yield on_tick
 
 
 def _table(summary: dict, mode: str, method: str) -> Table:
