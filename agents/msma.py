@@ -90,6 +90,7 @@ class _Agent(StateArrays):
         self.max_step = arm.max_speed[self.joint] * dt if self.group else float(arm.max_speed[joint] * dt)
         self.collapsed_below = params.collapse * self.max_step
         self.lo, self.hi = arm.lower[self.joint], arm.upper[self.joint]
+        self.slot = np.arange(len(joint)) if self.group else None  # an agent's column in a group
         self.reset(0)
 
     def _mine(self, x: np.ndarray) -> np.ndarray:
@@ -160,20 +161,26 @@ class ModelJointAgent(_Agent):
         diff = ee - goal
         return np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1), without its overhead
 
-    def _trials(self, q: np.ndarray, values: list[np.ndarray]) -> np.ndarray:
-        """The blackboard ``q`` (B, n) with my joint at each of ``values`` in turn, all in one array
-        for one call of the forward model: (len(values), B, n), or (len(values), B, K, n) in a group."""
+    def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
+        """The distance now, then with my joint at each of ``values`` in turn and the others as in
+        ``ahead``, all from one call of the forward model.  Alone: (B,) each.  In a group, one row of
+        configurations per episode, [now, values[0] of every agent, values[1] of every agent, ...]:
+        the distance now (B, 1), then (B, K) per value (as many rows as one agent per joint would
+        compute, in one call instead of two per agent)."""
+        q, j = obs.q, self.joint
         if not self.group:
-            trial = np.repeat(q[None], len(values), axis=0)
+            trial = np.repeat(ahead[None], len(values), axis=0)
             for t, v in zip(trial, values, strict=True):
-                t[:, self.joint] = v
-            return trial
-        k = len(self.joint)
-        trial = np.repeat(np.repeat(q[None, :, None, :], len(values), axis=0), k, axis=2)
-        mine = (slice(None), np.arange(k), self.joint)
-        for t, v in zip(trial, values, strict=True):
-            t[mine] = v
-        return trial
+                t[:, j] = v
+            return [self._distance(q, obs.goal, base), *self._distance(trial, obs.goal, base)]
+        k = len(j)
+        rows = np.empty((len(q), 1 + len(values) * k, q.shape[1]))
+        rows[:, 0] = q
+        rows[:, 1:] = ahead[:, None]
+        for i, v in enumerate(values):
+            rows[:, 1 + i * k + self.slot, j] = v
+        d = self._distance(rows, obs.goal[:, None])
+        return [d[:, :1]] + [d[:, 1 + i * k : 1 + (i + 1) * k] for i in range(len(values))]
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
         """Where the base will be next tick if it keeps its last motion (mobile arms only):
@@ -197,14 +204,8 @@ class ModelJointAgent(_Agent):
 
     def act(self, obs: Observation) -> np.ndarray:
         p, j, ms = self.params, self.joint, self.max_step
-        q = obs.q
-        qj = q[:, j]
+        qj = obs.q[:, j]
         base = self._base_ahead(obs)
-        d0 = self._mine(self._distance(q, obs.goal, base))
-        goal = self._mine(obs.goal)
-        self.best_q = np.where(d0 < self.best, qj, self.best_q)
-        self.best = np.minimum(self.best, d0)
-
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).
         moved_ep = self._goal_moved(obs)
@@ -213,10 +214,12 @@ class ModelJointAgent(_Agent):
         lo, hi = self.lo, self.hi
         center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
         up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
-        trials = self._trials(
-            self._others_ahead(obs, moved_ep, tracking), [up, down, center] if tracking else [up, down]
+        ahead = self._others_ahead(obs, moved_ep, tracking)
+        d0, d_plus, d_minus, *d_moved = self._distances(
+            obs, ahead, [up, down, center] if tracking else [up, down], base
         )
-        d_plus, d_minus, *d_moved = self._distance(trials, goal, base)
+        self.best_q = np.where(d0 < self.best, qj, self.best_q)
+        self.best = np.minimum(self.best, d0)
         d_center = np.where(moved, d_moved[0], d0) if tracking else d0
         side = np.where(d_plus <= d_minus, up, down)
         better = np.minimum(d_plus, d_minus) < d_center
