@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.util
 import json
 import signal
 import struct
@@ -43,11 +42,12 @@ from arph.agents.msma import MsmaParams
 from arph.bus import keys
 from arph.bus.messages import Goal, encode
 from arph.bus.session import config, free_port, open_session
-from arph.cli import parse
+from arph.cli import ikpy_peer, parse
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
+from arph.cli.ikpy_peer import has_ikpy
 from arph.sim.arm import Arm, ArmError, load_arm
-from arph.sim.harness import DT, run_batch, start_pose
+from arph.sim.harness import DT, run_batch
 from arph.sim.workspace import random_reachable_goals
 
 console = Console()
@@ -537,40 +537,9 @@ BATCH_METHODS = (("msma-model", "msma", "model"), ("msma-blind", "msma", "blind"
                  ("dls", "dls", "model"))  # fmt: skip
 
 
-def has_ikpy() -> bool:
-    return importlib.util.find_spec("ikpy") is not None
-
-
-def ikpy_chain(model: Arm, locked: dict[int, float]):
-    """planar5 as an IKPy chain: revolute joints about z, link lengths along x, the locked joints inactive."""
-    from ikpy.chain import Chain  # optional peer: only when installed (it pulls in sympy and scipy)
-    from ikpy.link import OriginLink, URDFLink
-
-    lengths = np.asarray(model.chain.lengths, dtype=float)
-    links = [OriginLink()]
-    for j, name in enumerate(model.joints):
-        offset = [0.0 if j == 0 else float(lengths[j - 1]), 0.0, 0.0]
-        bounds = (float(model.lower[j]), float(model.upper[j]))
-        links.append(URDFLink(name, origin_translation=offset, origin_orientation=[0, 0, 0], rotation=[0, 0, 1],
-                              bounds=bounds))  # fmt: skip
-    links.append(URDFLink("tool", origin_translation=[float(lengths[-1]), 0, 0], origin_orientation=[0, 0, 0],
-                          joint_type="fixed"))  # fmt: skip
-    mask = [False] + [j not in locked for j in range(model.n)] + [False]
-    return Chain(links, active_links_mask=mask, name=model.name)
-
-
 def run_ikpy(model: Arm, locked: dict[int, float], goals: np.ndarray) -> dict:
     """IKPy from the start pose for every goal; reached is judged by OUR forward kinematics of its answer."""
-    started = time.perf_counter()
-    chain = ikpy_chain(model, locked)
-    setup = time.perf_counter() - started
-    initial = np.concatenate([[0.0], start_pose(model, locked), [0.0]])
-    solved = time.perf_counter()
-    q = np.array([chain.inverse_kinematics(target_position=[g[0], g[1], 0.0], initial_position=initial)[1:-1]
-                  for g in goals])  # fmt: skip
-    seconds = time.perf_counter() - solved
-    for j, angle in locked.items():
-        q[:, j] = angle
+    q, setup, seconds = ikpy_peer.solve(model, locked, goals)
     reached = np.linalg.norm(model.fk(q) - goals, axis=-1) < TOLERANCE_M
     return _method_row(reached, None, seconds, len(goals)) | {"setup_s": round(setup, 3)}
 
@@ -583,12 +552,21 @@ def _method_row(reached: np.ndarray, ticks: np.ndarray | None, seconds: float, n
 
 def _process_seconds(arm: str, method: str, mode: str, broken: list[str], n: int, seed: int, max_ticks: int) -> float:
     """Wall time of ``arph bench coverage`` on the same goals as its own process: start-up included."""
-    argv = [sys.executable, "-m", "arph.cli.app", "bench", "coverage", "--arm", arm, "--method", method, "--mode",
-            mode, "--random", str(n), "--seed", str(seed), "--max-ticks", str(max_ticks)]  # fmt: skip
-    for b in broken:
-        argv += ["--broken", b]
+    argv = ["-m", "arph.cli.app", "bench", "coverage", "--arm", arm, "--method", method, "--mode", mode,
+            "--random", str(n), "--seed", str(seed), "--max-ticks", str(max_ticks)]  # fmt: skip
+    return _wall(argv + [a for b in broken for a in ("--broken", b)])
+
+
+def _ikpy_process_seconds(arm: str, broken: list[str], n: int, seed: int) -> float:
+    """Wall time of IKPy on the same goals as its own process (``python -m arph.cli.ikpy_peer``)."""
+    argv = ["-m", "arph.cli.ikpy_peer", "--arm", arm, "--goals", str(n), "--seed", str(seed)]
+    return _wall(argv + [a for b in broken for a in ("--broken", b)])
+
+
+def _wall(argv: list[str]) -> float:
     started = time.perf_counter()
-    subprocess.run(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    subprocess.run([sys.executable, *argv], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, check=True)  # fmt: skip
     return round(time.perf_counter() - started, 3)
 
 
@@ -632,15 +610,27 @@ def compare(
         notes.append(f"IKPy: only planar arms are built here, not {model.name}: skipped")
     else:
         methods["ikpy"] = run_ikpy(model, locked, targets)
-    ratio = _ratio(methods.get("ikpy", {}).get("per_goal_ms"), methods["msma-model"]["per_goal_ms"])
+        if process:
+            methods["ikpy"]["process_s"] = _ikpy_process_seconds(arm, broken, goals, seed)
+    ikpy, msma = methods.get("ikpy", {}), methods["msma-model"]
+    ratio = _ratio(ikpy.get("per_goal_ms"), msma["per_goal_ms"])
+    # The target's ratio: IKPy's solve alone against msma-model's whole process, start-up included.
+    strict = _ratio(ikpy.get("per_goal_ms"), msma.get("process_s", 0) * 1e3 / goals)
+    both = _ratio(ikpy.get("process_s"), msma.get("process_s"))  # each as its own process
     console.print(_compare_table(methods, goals, max_ticks))
     if ratio is not None:
         console.print(f"IKPy per-goal time / msma-model per-goal time: [bold]{ratio:.2f}[/]")
+    if strict is not None:
+        console.print(f"IKPy per-goal time / msma-model's whole process per goal: [bold]{strict:.2f}[/]")
+    if both is not None:
+        console.print(f"both as their own processes, IKPy / msma-model: [bold]{both:.2f}[/]")
     for note in notes:
         console.print(note)
     if json_out is not None:
         result = {"arm": model.name, "broken": names, "goals": goals, "seed": seed, "tolerance_m": TOLERANCE_M,
-                  "max_ticks": max_ticks, "methods": methods, "ikpy_over_msma_model": ratio, "notes": notes}  # fmt: skip
+                  "max_ticks": max_ticks, "methods": methods, "ikpy_over_msma_model": ratio,
+                  "ikpy_over_msma_model_process": strict, "ikpy_process_over_msma_model_process": both,
+                  "notes": notes}  # fmt: skip
         json_out.write_text(json.dumps(result, indent=1))
         console.print(f"wrote {json_out}")
 

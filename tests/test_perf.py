@@ -48,6 +48,21 @@ def test_compare_without_ikpy_says_so(tmp_path, monkeypatch):
     assert set(data["methods"]) == set(METHODS) and data["ikpy_over_msma_model"] is None
 
 
+def test_compare_process_times_every_method_and_ikpy_as_its_own_process(tmp_path):
+    out = tmp_path / "compare.json"
+    args = ["bench", "compare", "--goals", "5", "--max-ticks", "300", "--process", "--json", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert all(data["methods"][name]["process_s"] > 0 for name in METHODS)
+    if perf.has_ikpy():
+        assert data["methods"]["ikpy"]["process_s"] > 0
+        assert data["ikpy_over_msma_model_process"] > 0 and data["ikpy_process_over_msma_model_process"] > 0
+        assert "whole process" in result.output
+    else:
+        assert data["ikpy_over_msma_model_process"] is None
+
+
 def test_compare_rejects_a_bad_joint():
     result = runner.invoke(app, ["bench", "compare", "--goals", "5", "--broken", "joint9=10"])
     assert result.exit_code == 2
@@ -56,7 +71,7 @@ def test_compare_rejects_a_bad_joint():
 
 def test_ikpy_chain_has_our_forward_kinematics():
     pytest.importorskip("ikpy")
-    from arph.cli.perf import ikpy_chain
+    from arph.cli.ikpy_peer import ikpy_chain
 
     locked = {1: np.radians(30)}
     chain = ikpy_chain(ARM, locked)

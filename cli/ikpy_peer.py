@@ -1,0 +1,81 @@
+"""IKPy, the optional peer of ``arph bench compare``: a planar arm as an IKPy chain and its solve.
+
+Run as ``python -m arph.cli.ikpy_peer --arm A --broken NAME=DEG ... --goals N --seed S`` it is the
+same solve as its own process (Python, numpy and IKPy's start-up included), on the same goals as
+``arph bench coverage --random N --seed S``: ``compare --process`` times it beside the coverage
+process, so IKPy is seen both ways.  It imports only what that solve needs (no zenoh, no typer).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import time
+
+import numpy as np
+
+from arph.sim.arm import Arm
+
+
+def has_ikpy() -> bool:
+    return importlib.util.find_spec("ikpy") is not None
+
+
+def ikpy_chain(model: Arm, locked: dict[int, float]):
+    """planar5 as an IKPy chain: revolute joints about z, link lengths along x, the locked joints inactive."""
+    from ikpy.chain import Chain  # optional peer: only when installed (it pulls in sympy and scipy)
+    from ikpy.link import OriginLink, URDFLink
+
+    lengths = np.asarray(model.chain.lengths, dtype=float)
+    links = [OriginLink()]
+    for j, name in enumerate(model.joints):
+        offset = [0.0 if j == 0 else float(lengths[j - 1]), 0.0, 0.0]
+        bounds = (float(model.lower[j]), float(model.upper[j]))
+        links.append(URDFLink(name, origin_translation=offset, origin_orientation=[0, 0, 0], rotation=[0, 0, 1],
+                              bounds=bounds))  # fmt: skip
+    links.append(URDFLink("tool", origin_translation=[float(lengths[-1]), 0, 0], origin_orientation=[0, 0, 0],
+                          joint_type="fixed"))  # fmt: skip
+    mask = [False] + [j not in locked for j in range(model.n)] + [False]
+    return Chain(links, active_links_mask=mask, name=model.name)
+
+
+def solve(model: Arm, locked: dict[int, float], goals: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """IKPy from the start pose for every goal: joint values (B, n), chain set-up seconds, solve seconds."""
+    from arph.sim.harness import start_pose
+
+    started = time.perf_counter()
+    chain = ikpy_chain(model, locked)
+    setup = time.perf_counter() - started
+    initial = np.concatenate([[0.0], start_pose(model, locked), [0.0]])
+    solved = time.perf_counter()
+    q = np.array([chain.inverse_kinematics(target_position=[g[0], g[1], 0.0], initial_position=initial)[1:-1]
+                  for g in goals])  # fmt: skip
+    seconds = time.perf_counter() - solved
+    for j, angle in locked.items():
+        q[:, j] = angle
+    return q, setup, seconds
+
+
+def _main(argv: list[str] | None = None) -> None:
+    from arph.cli import parse
+    from arph.sim.arm import load_arm
+    from arph.sim.workspace import random_reachable_goals
+
+    p = argparse.ArgumentParser(prog="python -m arph.cli.ikpy_peer", description="IKPy on random reachable goals")
+    p.add_argument("--arm", default="planar5")
+    p.add_argument("--broken", action="append", default=[])
+    p.add_argument("--goals", type=int, default=500)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tolerance", type=float, default=1e-3)
+    args = p.parse_args(argv)
+    model = load_arm(args.arm)
+    locked = parse.broken(model, args.broken)
+    goals = random_reachable_goals(model, locked, args.goals, args.seed)
+    q, _, _ = solve(model, locked, goals)
+    reached = np.linalg.norm(model.fk(q) - goals, axis=-1) < args.tolerance
+    print(json.dumps({"goals": len(goals), "reached": int(reached.sum())}))
+
+
+if __name__ == "__main__":
+    _main()
