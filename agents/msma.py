@@ -244,11 +244,11 @@ class ModelJointAgent(_Agent):
         # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
         # explores or has spent the budget): numpy's cost per call is most of a tick at small B.
         stuck = self._watch(d0, moved)
-        start = stuck & np.isnan(self.target)
+        start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
             self.explored = self.explored + start
-        exploring = ~np.isnan(self.target)
+        exploring = self.target == self.target  # not nan
         if exploring.any():
             away = self.target - qj
             arrived = np.abs(away) <= ms  # False where not exploring (nan)
