@@ -8,6 +8,7 @@ and the swarm's modules (zenoh, the dashboard, ...) would take longer to import 
 from __future__ import annotations
 
 import functools
+import os
 import sys
 
 import typer
@@ -68,7 +69,13 @@ def __getattr__(name: str):
 
 
 def main() -> None:
-    (lean() if tuple(sys.argv[1:3]) == LEAN else full())()
+    if tuple(sys.argv[1:3]) == LEAN:
+        # The batch is elementwise numpy on one thread: OpenBLAS's thread pool would only cost its
+        # start-up (~50 ms here, more on a busy 2-core machine, where its threads spin beside ours).
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is first imported (bench)
+        lean()()
+    else:
+        full()()
 
 
 if __name__ == "__main__":

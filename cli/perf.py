@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import signal
 import struct
 import subprocess
@@ -560,13 +561,15 @@ def _process_seconds(arm: str, method: str, mode: str, broken: list[str], n: int
 def _ikpy_process_seconds(arm: str, broken: list[str], n: int, seed: int) -> float:
     """Wall time of IKPy on the same goals as its own process (``python -m arph.cli.ikpy_peer``)."""
     argv = ["-m", "arph.cli.ikpy_peer", "--arm", arm, "--goals", str(n), "--seed", str(seed)]
-    return _wall(argv + [a for b in broken for a in ("--broken", b)])
+    # one OpenBLAS thread, as ``arph bench coverage`` sets for itself: the same start-up terms
+    env = {"OPENBLAS_NUM_THREADS": "1"} | dict(os.environ)
+    return _wall(argv + [a for b in broken for a in ("--broken", b)], env)
 
 
-def _wall(argv: list[str]) -> float:
+def _wall(argv: list[str], env: dict[str, str] | None = None) -> float:
     started = time.perf_counter()
     subprocess.run([sys.executable, *argv], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, check=True)  # fmt: skip
+                   stderr=subprocess.DEVNULL, check=True, env=env)  # fmt: skip
     return round(time.perf_counter() - started, 3)
 
 
