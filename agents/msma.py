@@ -200,7 +200,9 @@ class ModelJointAgent(_Agent):
         q = obs.q
         prev = q if self.q_prev.shape != q.shape else self.q_prev
         self.q_prev = q.copy()
-        return np.where(moved[:, None], 2 * q - prev, q) if tracking or (tracking is None and moved.any()) else q
+        if tracking is None:  # ``moved.any()``, when the caller has not worked it out already
+            tracking = bool(moved.any())
+        return np.where(moved[:, None], 2 * q - prev, q) if tracking else q
 
     def act(self, obs: Observation) -> np.ndarray:
         p, j, ms = self.params, self.joint, self.max_step
