@@ -52,7 +52,7 @@ import numpy as np
 
 from arph.agents import chance
 from arph.agents.policy import Observation, StateArrays, Team
-from arph.sim.arm import Arm
+from arph.sim.arm import Arm, clip
 
 
 @dataclass(frozen=True)
@@ -89,6 +89,9 @@ class _Agent(StateArrays):
         self.params = params
         self.dt = dt
         self.max_step = arm.max_speed[self.joint] * dt if self.group else float(arm.max_speed[joint] * dt)
+        self.collapsed_below = params.collapse * self.max_step
+        self.lo, self.hi = arm.lower[self.joint], arm.upper[self.joint]
+        self.slot = np.arange(len(joint)) if self.group else None  # an agent's column in a group
         self.reset(0)
 
     def _mine(self, x: np.ndarray) -> np.ndarray:
@@ -111,9 +114,12 @@ class _Agent(StateArrays):
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
         self.idle = np.where(better, 0, self.idle + 1)
-        collapsed = self.step < p.collapse * self.max_step
+        waiting = self.idle > p.patience
+        if not waiting.any():  # the common case, decided in one call instead of six
+            return waiting
+        collapsed = self.step < self.collapsed_below
         return (
-            (self.idle > p.patience)
+            waiting
             & (collapsed | (self.idle > p.patience * p.crawl))
             & (d > p.hold_m)
             & (self.explored < p.max_explorations)
@@ -156,20 +162,26 @@ class ModelJointAgent(_Agent):
         diff = ee - goal
         return np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1), without its overhead
 
-    def _trials(self, q: np.ndarray, values: list[np.ndarray]) -> np.ndarray:
-        """The blackboard ``q`` (B, n) with my joint at each of ``values`` in turn, all in one array
-        for one call of the forward model: (len(values), B, n), or (len(values), B, K, n) in a group."""
+    def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
+        """The distance now, then with my joint at each of ``values`` in turn and the others as in
+        ``ahead``, all from one call of the forward model.  Alone: (B,) each.  In a group, one row of
+        configurations per episode, [now, values[0] of every agent, values[1] of every agent, ...]:
+        the distance now (B, 1), then (B, K) per value (as many rows as one agent per joint would
+        compute, in one call instead of two per agent)."""
+        q, j = obs.q, self.joint
         if not self.group:
-            trial = np.repeat(q[None], len(values), axis=0)
+            trial = np.repeat(ahead[None], len(values), axis=0)
             for t, v in zip(trial, values, strict=True):
-                t[:, self.joint] = v
-            return trial
-        k = len(self.joint)
-        trial = np.repeat(np.repeat(q[None, :, None, :], len(values), axis=0), k, axis=2)
-        mine = (slice(None), np.arange(k), self.joint)
-        for t, v in zip(trial, values, strict=True):
-            t[mine] = v
-        return trial
+                t[:, j] = v
+            return [self._distance(q, obs.goal, base), *self._distance(trial, obs.goal, base)]
+        k = len(j)
+        rows = np.empty((len(q), 1 + len(values) * k, q.shape[1]))
+        rows[:, 0] = q
+        rows[:, 1:] = ahead[:, None]
+        for i, v in enumerate(values):
+            rows[:, 1 + i * k + self.slot, j] = v
+        d = self._distance(rows, obs.goal[:, None])
+        return [d[:, :1]] + [d[:, 1 + i * k : 1 + (i + 1) * k] for i in range(len(values))]
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
         """Where the base will be next tick (mobile arms only): the agent judges its own step against
@@ -183,7 +195,7 @@ class ModelJointAgent(_Agent):
             ahead = self.body.drive(obs.base, obs.base_cmd[:, 0], obs.base_cmd[:, 1], self.dt)
         return ahead
 
-    def _others_ahead(self, obs: Observation, moved: np.ndarray) -> np.ndarray:
+    def _others_ahead(self, obs: Observation, moved: np.ndarray, tracking: bool | None = None) -> np.ndarray:
         """The blackboard next tick if every joint keeps its last motion, while the goal moves:
         the others are tracking too, and my step is judged against where they are going
         (against where they stand, I would also take on the part of the goal's motion they
@@ -192,39 +204,37 @@ class ModelJointAgent(_Agent):
         q = obs.q
         prev = q if self.q_prev.shape != q.shape else self.q_prev
         self.q_prev = q.copy()
-        return np.where(moved[:, None], 2 * q - prev, q)
+        if tracking is None:  # ``moved.any()``, when the caller has not worked it out already
+            tracking = bool(moved.any())
+        return np.where(moved[:, None], 2 * q - prev, q) if tracking else q
 
     def act(self, obs: Observation) -> np.ndarray:
-        p, j = self.params, self.joint
-        q = obs.q
-        qj = q[:, j]
+        p, j, ms = self.params, self.joint, self.max_step
+        qj = obs.q[:, j]
         base = self._base_ahead(obs)
-        d0 = self._mine(self._distance(q, obs.goal, base))
-        goal = self._mine(obs.goal)
-        self.best_q = np.where(d0 < self.best, qj, self.best_q)
-        self.best = np.minimum(self.best, d0)
-
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).
         moved_ep = self._goal_moved(obs)
         moved = self._mine(moved_ep)
-        lo, hi = self.arm.lower[j], self.arm.upper[j]
-        center = np.clip(qj + np.where(moved, self.velocity, 0.0), lo, hi)
-        up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
-        trials = self._trials(self._others_ahead(obs, moved_ep), [up, down, center] if tracking else [up, down])
-        d_plus, d_minus, *d_moved = self._distance(trials, goal, base)
+        lo, hi = self.lo, self.hi
+        center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
+        up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
+        ahead = self._others_ahead(obs, moved_ep, tracking)
+        d0, d_plus, d_minus, *d_moved = self._distances(
+            obs, ahead, [up, down, center] if tracking else [up, down], base
+        )
+        self.best_q = np.where(d0 < self.best, qj, self.best_q)
+        self.best = np.minimum(self.best, d0)
         d_center = np.where(moved, d_moved[0], d0) if tracking else d0
         side = np.where(d_plus <= d_minus, up, down)
         better = np.minimum(d_plus, d_minus) < d_center
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
         # vertex of the parabola through the three distances (damped: the others move too).
         curve = d_plus - 2 * d_center + d_minus
-        vertex = np.clip(
-            0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step
-        )
-        inside = np.clip(center + p.settle * vertex, lo, hi)
-        move = np.clip(np.where(better, side, inside) - qj, -self.max_step, self.max_step)
+        vertex = clip(0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
+        inside = clip(center + p.settle * vertex, lo, hi)
+        move = clip(np.where(better, side, inside) - qj, -ms, ms)
         # Rprop on my correction (the side I took relative to where keeping going would put me):
         # the same side again means my speed is still off the same way, a longer step; a reversal
         # or a hold, a shorter one.  While the goal moves, a side taken after a hold or a reversal
@@ -234,28 +244,36 @@ class ModelJointAgent(_Agent):
         # shortens it.  For a goal that stands still the centre is where I am.
         direction = np.where(better, np.sign(side - center), 0.0)
         kept = better & (direction == self.last)
-        factor = np.where(kept, p.grow, np.where(better & moved, 1.0, p.shrink))
-        self.step = np.clip(self.step * factor, p.min_step, self.max_step)
+        held = better & moved if tracking else False  # while the goal moves, a reversal or a side after a hold
+        factor = np.where(kept, p.grow, np.where(held, 1.0, p.shrink))
+        self.step = clip(self.step * factor, p.min_step, ms)
         self.last = direction
 
+        # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
+        # explores or has spent the budget): numpy's cost per call is most of a tick at small B.
         stuck = self._watch(d0, moved)
-        start = stuck & np.isnan(self.target)
+        start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
-        self.explored = self.explored + start
-        exploring = ~np.isnan(self.target)
-        toward = np.clip(self.target - qj, -self.max_step, self.max_step)
-        arrived = exploring & (np.abs(self.target - qj) <= self.max_step)
-        move = np.where(exploring, toward, move)
-        self.target = np.where(arrived, np.nan, self.target)
-        self.idle = np.where(exploring, 0, self.idle)
-        self.mark = np.where(arrived, np.inf, self.mark)
-        self.step = np.where(arrived, p.step0 * self.max_step, self.step)
+            self.explored = self.explored + start
+        exploring = self.target == self.target  # not nan
+        if exploring.any():
+            away = self.target - qj
+            arrived = np.abs(away) <= ms  # False where not exploring (nan)
+            move = np.where(exploring, clip(away, -ms, ms), move)
+            self.idle = np.where(exploring, 0, self.idle)
+            if arrived.any():
+                self.target = np.where(arrived, np.nan, self.target)
+                self.mark = np.where(arrived, np.inf, self.mark)
+                self.step = np.where(arrived, p.step0 * ms, self.step)
 
         # Budget spent: go back to my joint value at the best distance seen.
-        spent = (self.explored >= p.max_explorations) & ~exploring & (self.idle > p.patience) & (d0 > self.best)
-        move = np.where(spent, np.clip(self.best_q - qj, -self.max_step, self.max_step), move)
-        move = np.where((d0 <= p.hold_m) & ~moved, 0.0, move)
+        spent = self.explored >= p.max_explorations
+        if spent.any():
+            spent &= ~exploring & (self.idle > p.patience) & (d0 > self.best)
+            move = np.where(spent, clip(self.best_q - qj, -ms, ms), move)
+        hold = (d0 <= p.hold_m) & ~moved if tracking else d0 <= p.hold_m
+        move = np.where(hold, 0.0, move)
         self.velocity = move
         return move
 
