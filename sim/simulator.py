@@ -39,27 +39,41 @@ from arph.sim.mobile import load_robot
 from arph.sim.world import World
 
 STALE_TICKS = 3  # real time: a command answering a tick older than this is ignored (deadman)
+LOCKSTEP_WATCH_S = 0.1  # lockstep: how often the main thread looks up from the deadline watch (to stop)
+
+
+AWAITING, MAIN, BUSY = "awaiting", "main", "busy"  # lockstep: whose turn it is to run the next tick
 
 
 class Inbox:
-    """The latest command per joint (and, last, of the base), written by zenoh callbacks, taken by the tick loop."""
+    """The latest command per joint (and, last, of the base), written by zenoh callbacks, taken by the tick loop.
+
+    Lockstep: the callback that delivers the last awaited answer runs the next tick itself (one thread
+    hop fewer than waking the main thread, the hop a tick's latency is made of); the main thread only
+    claims a tick whose deadline passed, or one with nobody to wait for (``claim``)."""
 
     def __init__(self, n: int, base: bool = False):
         self.n = n
         self.lock = threading.Condition()
         self.commands: list[Command | BaseCommand | None] = [None] * (n + base)
         self.answered_at = [-1] * (n + base)  # last tick each joint (and the base) answered
-        self._awaited: set[int] = set()  # wait_for: the joints that have not answered yet ...
-        self._tick = 0  # ... the tick they are to answer
+        self._awaited: set[int] = set()  # expect: the joints that have not answered yet ...
+        self._tick = 0  # ... the tick they are to answer ...
+        self._deadline = 0.0  # ... until when
+        self._turn = BUSY  # AWAITING: the last answer's callback or the deadline runs the next tick
+        self._watching = False  # the main thread waits for a busy tick to end
 
-    def put(self, j: int, cmd: Command | BaseCommand) -> None:
+    def put(self, j: int, cmd: Command | BaseCommand) -> bool:
+        """Keep ``cmd``; True when it was the last awaited answer: the caller now runs the next tick."""
         with self.lock:
             self.commands[j] = cmd
             self.answered_at[j] = max(self.answered_at[j], cmd.tick)
-            if j in self._awaited and cmd.tick >= self._tick:
+            if self._turn is AWAITING and j in self._awaited and cmd.tick >= self._tick:
                 self._awaited.discard(j)
-                if not self._awaited:  # wake the tick loop once, when the last one is in
-                    self.lock.notify_all()
+                if not self._awaited:
+                    self._turn = BUSY
+                    return True
+            return False
 
     def take(self, tick: int, oldest: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Joint steps, and the base's (v, w) (None: no fresh one), of the commands answering ticks
@@ -75,15 +89,41 @@ class Inbox:
                 self.commands[j] = None
             return dq, vw
 
-    def wait_for(self, joints: set[int], tick: int, deadline: float) -> set[int]:
-        """Block until every joint in ``joints`` answered ``tick`` or the deadline passed; the late ones."""
+    def expect(self, joints: set[int], tick: int, deadline: float) -> bool:
+        """After publishing ``tick``: await the answers of ``joints`` until ``deadline``. True when none is
+        missing: the caller runs the next tick itself."""
         with self.lock:
-            self._tick = tick
+            self._tick, self._deadline = tick, deadline
             self._awaited = {j for j in joints if self.answered_at[j] < tick}
-            while self._awaited and (left := deadline - time.monotonic()) > 0:
-                self.lock.wait(left)
-            late, self._awaited = self._awaited, set()
-            return late
+            if self._watching:
+                self.lock.notify_all()
+            if not self._awaited:
+                return True
+            self._turn = AWAITING
+            return False
+
+    def hand_over(self) -> None:
+        """A callback's tick had nobody to wait for: the main thread runs the next one (a callback must not loop)."""
+        with self.lock:
+            self._turn = MAIN
+            self.lock.notify_all()
+
+    def claim(self, limit: float) -> set[int] | None:
+        """Main thread: wait at most ``limit`` s for a tick to run, handed over or past its deadline;
+        the joints that did not answer it (None: no tick to run yet)."""
+        with self.lock:
+            end = time.monotonic() + limit
+            while True:
+                now = time.monotonic()
+                if self._turn is MAIN or (self._turn is AWAITING and now >= self._deadline):
+                    self._turn = BUSY
+                    late, self._awaited = self._awaited, set()
+                    return late
+                if now >= end:
+                    return None
+                self._watching = self._turn is BUSY  # expect() wakes us with the tick's deadline
+                self.lock.wait((min(end, self._deadline) if self._turn is AWAITING else end) - now)
+                self._watching = False
 
 
 def run(args: argparse.Namespace) -> None:
@@ -97,13 +137,21 @@ def run(args: argparse.Namespace) -> None:
     alive: set[int] = set()
     pending_goal: list[tuple[np.ndarray, bool]] = []
     lock = threading.Lock()
+    failed: list[Exception] = []  # lockstep: an error in a tick a command callback ran
     rt = realtime.request(args.rt_priority, "simulator")
 
     with Node("simulator", "simulator", args.swarm, connect=args.connect, security=access.bus_security(args)) as node:
         s = args.swarm
 
         def on_cmd(cmd: Command | BaseCommand, key: str) -> None:
-            inbox.put(answering.index(keys.last(key)), cmd)
+            if inbox.put(answering.index(keys.last(key)), cmd):
+                try:
+                    idle = next_tick(set())
+                except Exception as e:  # raised in the main thread, as a tick's error was before
+                    failed.append(e)
+                    idle = True
+                if idle:
+                    inbox.hand_over()
 
         def on_fault(f: Fault, key: str) -> None:
             name = keys.last(key)
@@ -144,9 +192,11 @@ def run(args: argparse.Namespace) -> None:
         base_pose = node.publisher(keys.base_pose(s)) if body is not None else None
 
         waited: set[int] = set(range(len(answering)))  # lockstep: who we still wait for
-        period_start = time.monotonic()
+        tick_lock = threading.Lock()  # lockstep: one tick at a time, whichever thread runs it
         rate = RateMeter()
-        while node.running():
+
+        def publish() -> int:
+            """Publish the tick the world is at; its number."""
             with lock:
                 for p, follow in pending_goal:
                     world.set_goal(p, follow)
@@ -172,28 +222,58 @@ def run(args: argparse.Namespace) -> None:
             # wake-up and the next publish: there it delayed one tick in fifty at 500 Hz.
             rate.tick()
             node.heartbeat(k, "running", lambda: status_info(world, rate, alive, arm))
+            return k
 
-            if args.lockstep:
-                # Live: a liveliness token, or an answer to the previous tick (so an agent whose
-                # token event was missed is still waited for).
-                live = alive | {j for j in range(len(answering)) if inbox.answered_at[j] >= k - 1}
-                if rt and not live & waited:  # nobody to wait for: a real-time loop must still block
-                    time.sleep(realtime.MIN_PAUSE_S)
-                late = inbox.wait_for(live & waited, k, time.monotonic() + args.deadline)
+        def publish_and_expect() -> bool:
+            """Lockstep: publish the tick and await its answers; True when there is nobody to wait for."""
+            k = publish()
+            # Live: a liveliness token, or an answer to the previous tick (so an agent whose
+            # token event was missed is still waited for).
+            live = alive | {j for j in range(len(answering)) if inbox.answered_at[j] >= k - 1}
+            return inbox.expect(live & waited, k, time.monotonic() + args.deadline)
+
+        def next_tick(late: set[int]) -> bool:
+            """Lockstep: apply the answers to the tick (``late``: who missed it), publish the next one and
+            await its answers; True when there is nobody to wait for."""
+            nonlocal waited
+            with tick_lock:
+                if node.stop.is_set():  # closing: the publishers may be gone
+                    return False
+                k = world.tick
                 # Wait again for an agent as soon as it answers the tick before: a late agent is
                 # always one tick behind when it recovers, and would never catch up otherwise.
                 waited = (waited - late) | {j for j in alive if inbox.answered_at[j] >= k - 1}
                 dq, vw = inbox.take(k, k)
-            else:
-                period_start += dt
-                pause = period_start - time.monotonic()
-                if pause > 0:
-                    node.stop.wait(pause)
-                else:
-                    period_start = time.monotonic()  # overrun: do not try to catch up
+                with lock:
+                    world.step(dq, vw)
+                return publish_and_expect()
+
+        if args.lockstep:
+            with tick_lock:
+                mine = publish_and_expect()
+            while node.running():
+                if failed:
+                    raise failed[0]
+                if mine:  # nobody to wait for: a real-time loop must still block
                     if rt:
                         time.sleep(realtime.MIN_PAUSE_S)
-                dq, vw = inbox.take(k, k - STALE_TICKS)
+                    mine = next_tick(set())
+                elif (late := inbox.claim(LOCKSTEP_WATCH_S)) is not None:
+                    mine = next_tick(late)
+            with tick_lock:  # a callback's tick in progress ends before the session closes
+                pass
+        period_start = time.monotonic()
+        while not args.lockstep and node.running():
+            k = publish()
+            period_start += dt
+            pause = period_start - time.monotonic()
+            if pause > 0:
+                node.stop.wait(pause)
+            else:
+                period_start = time.monotonic()  # overrun: do not try to catch up
+                if rt:
+                    time.sleep(realtime.MIN_PAUSE_S)
+            dq, vw = inbox.take(k, k - STALE_TICKS)
             with lock:
                 world.step(dq, vw)
         node.heartbeat(world.tick, "stopped", status_info(world, rate, alive, arm), force=True)

@@ -182,7 +182,11 @@ def _drive_inbox(puts, tick, back) -> None:
         inbox.put(j, cmd)
     dq, _ = inbox.take(tick, back)
     assert dq.shape == (ARM.n,) and np.isfinite(dq).all()
-    assert inbox.wait_for(set(range(ARM.n)), tick, time.monotonic()) <= set(range(ARM.n))
+    if not inbox.expect(set(range(ARM.n)), tick, time.monotonic()):  # lockstep: a tick awaits answers
+        ours = [inbox.put(j, cmd) for j, cmd in puts]
+        assert sum(ours) <= 1  # one caller at most is handed the next tick
+        if not any(ours):
+            assert inbox.claim(0.0) <= set(range(ARM.n))  # the deadline passed: the main thread's
     inbox.take(tick, tick - STALE_TICKS)
 
 
