@@ -94,13 +94,20 @@ class Node:
             self.stop.set()
         return not self.stop.is_set()
 
-    def subscribe(self, key: str, cls: type[M], handler: Callable[[M, str], None]) -> None:
-        """Decode every sample on ``key`` as ``cls``; a bad one is dropped and counted, never raised."""
+    def subscribe(self, key: str, cls: type[M] | Mapping[str, type[M]], handler: Callable[[M, str], None]) -> None:
+        """Decode every sample on ``key`` as ``cls``; a bad one is dropped and counted, never raised.
+        ``cls`` may map a key's last chunk to its class: one subscription (one callback thread) for
+        several keys; a sample on a key it does not name is dropped and counted too."""
 
         def on_sample(sample: zenoh.Sample) -> None:
-            msg = decode_or_drop(cls, sample.payload.to_bytes(), self.drops, str(sample.key_expr))
+            where = str(sample.key_expr)
+            kind = cls if isinstance(cls, type) else cls.get(keys.last(where))
+            if kind is None:
+                self.drops.count(where, f"{where}: no such sender")
+                return
+            msg = decode_or_drop(kind, sample.payload.to_bytes(), self.drops, where)
             if msg is not None:
-                handler(msg, str(sample.key_expr))
+                handler(msg, where)
 
         self._declared.append(self.session.declare_subscriber(key, on_sample))
 

@@ -178,10 +178,10 @@ def run(args: argparse.Namespace) -> None:
                     goal = Goal(p=world.goal.tolist(), seq=world.goal_seq, since=world.goal_since)
                     query.reply(keys.goal(s), encode(goal))
 
-        for name in arm.joints:  # one subscription per commander: a joint's Command, the base's BaseCommand
-            node.subscribe(keys.cmd(s, name), Command, on_cmd)
-        if body is not None:
-            node.subscribe(keys.cmd(s, keys.BASE), BaseCommand, on_cmd)
+        # One subscription for every commander (a joint's Command, the base's BaseCommand): one callback
+        # thread, which takes the answers in turn, instead of one per commander contending for the GIL.
+        commands = dict.fromkeys(arm.joints, Command) | ({keys.BASE: BaseCommand} if body is not None else {})
+        node.subscribe(keys.cmd(s), commands, on_cmd)
         node.subscribe(keys.fault(s), Fault, on_fault)
         node.subscribe(keys.goal(s), Goal, on_goal)
         node.declare(node.session.liveliness().declare_subscriber(keys.alive(s), on_alive, history=True))
