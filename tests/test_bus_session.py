@@ -3,6 +3,7 @@
 import contextlib
 import json
 import queue
+import signal
 import time
 
 import pytest
@@ -158,3 +159,39 @@ def test_liveliness_token_seen_by_router(pair):
         assert _wait(events) == (zenoh.SampleKind.DELETE, "arph/t1/alive/joint3")
     finally:
         sub.undeclare()
+
+
+@pytest.mark.integration
+def test_one_subscription_decodes_each_key_as_its_class_and_counts_strangers():
+    """The simulator's one command subscription: a joint's Command, the base's BaseCommand, any other
+    sender on the wildcard dropped and counted."""
+    from arph.bus.messages import BaseCommand, Command
+    from arph.bus.node import Node
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = open_session(config("router", listen=[endpoint]))
+    got: queue.Queue = queue.Queue()
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}  # Node sets its own
+    try:
+        with Node("sim", "simulator", "t3", connect=[endpoint], watch_parent=False) as node:
+            node.subscribe(keys.cmd("t3"), {"joint1": Command, keys.BASE: BaseCommand}, lambda m, k: got.put((m, k)))
+            sent = {
+                keys.cmd("t3", "joint1"): Command(dq=0.1, tick=3),
+                keys.cmd("t3", keys.BASE): BaseCommand(0.2, 0.3, 3),
+            }
+            heard: dict = {}
+            deadline = time.monotonic() + 2.0
+            while len(heard) < 2 and time.monotonic() < deadline:  # the first puts can race the declaration
+                for key, msg in sent.items():
+                    router.put(key, encode(msg))
+                router.put(keys.cmd("t3", "stranger"), encode(Command(dq=0.0, tick=3)))
+                with contextlib.suppress(queue.Empty):
+                    while True:
+                        m, k = got.get(timeout=0.1)
+                        heard[k] = m
+            assert heard == sent
+            assert node.drops.by_reason().get(keys.cmd("t3", "stranger"), 0) >= 1
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        router.close()
