@@ -9,7 +9,8 @@ tick k and advances the joints.
 Clocks: ``--rate HZ`` (real time: the latest unconsumed command wins, a missing one is
 no motion) or ``--lockstep`` (tick k+1 starts once every live agent has answered k, or
 after ``--deadline``; an agent that missed a deadline is not waited for again until
-it answers, so a dead or frozen agent costs one deadline, not a stall).  Deadman: a
+it answers, so a dead or frozen agent costs one deadline, not a stall).  In lockstep the thread that
+delivers the last awaited answer runs the next tick (``Inbox``); the main thread watches the deadline.  Deadman: a
 command is applied once; a joint whose agent went silent does not move.
 
 The simulator owns the goal's timeline: a goal put on ``goal`` by anyone is adopted at
