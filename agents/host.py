@@ -137,23 +137,27 @@ class BaseWatch:
         self.body, self.dt, self.wait_s = body, dt, wait_s
         self.cond = threading.Condition()
         self.cmd: BaseCommand | None = None
+        self.lagging = False  # the last wait timed out
         node.subscribe(keys.cmd(node.swarm, keys.BASE), BaseCommand, self._put)
 
     def _put(self, cmd: BaseCommand, key: str) -> None:
-        with self.cond:
-            if self.cmd is None or cmd.tick >= self.cmd.tick:
-                self.cmd = cmd
-                self.cond.notify_all()
+        with self.cond:  # the newest arrival (one publisher, in order): ticks go back when the simulator restarts
+            self.cmd = cmd
+            self.cond.notify_all()
 
     def drive(self, tick: int, vw: Sequence[float]) -> tuple[float, float] | None:
         """The (v, w) the platform drives during ``tick``: the base's command for it within the platform's
         limits from ``vw`` (the state's).  Waited for (``wait_s``) only while the base keeps up (it answered
-        the tick before), so a dead or frozen base agent costs one wait; None when it does not come in time."""
+        the tick before, and the last wait did not time out), so a dead, frozen or slow base agent costs one
+        wait until it is on time again; None when it does not come in time."""
+        if len(vw) != 2:
+            return None
         with self.cond:
-            if self.cmd is not None and self.cmd.tick >= tick - 1:
+            if not self.lagging and self.cmd is not None and self.cmd.tick >= tick - 1:
                 self.cond.wait_for(lambda: self.cmd.tick >= tick, self.wait_s)
             cmd = self.cmd
-        if cmd is None or cmd.tick != tick or len(vw) != 2:
+            self.lagging = cmd is None or cmd.tick < tick  # waited in vain: not again until it is here first
+        if cmd is None or cmd.tick != tick:
             return None
         v, w = self.body.limit(cmd.lin, cmd.ang, vw[0], vw[1], self.dt)
         return float(v), float(w)

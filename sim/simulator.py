@@ -230,7 +230,7 @@ def run(args: argparse.Namespace) -> None:
             k = publish()
             # Live: a liveliness token, or an answer to the previous tick (so an agent whose
             # token event was missed is still waited for).
-            live = alive | {j for j in range(len(answering)) if inbox.answered_at[j] >= k - 1}
+            live = alive.copy() | {j for j in range(len(answering)) if inbox.answered_at[j] >= k - 1}
             return inbox.expect(live & waited, k, time.monotonic() + args.deadline)
 
         def next_tick(late: set[int]) -> bool:
@@ -243,7 +243,7 @@ def run(args: argparse.Namespace) -> None:
                 k = world.tick
                 # Wait again for an agent as soon as it answers the tick before: a late agent is
                 # always one tick behind when it recovers, and would never catch up otherwise.
-                waited = (waited - late) | {j for j in alive if inbox.answered_at[j] >= k - 1}
+                waited = (waited - late) | {j for j in alive.copy() if inbox.answered_at[j] >= k - 1}
                 dq, vw = inbox.take(k, k)
                 with lock:
                     world.step(dq, vw)
@@ -252,17 +252,17 @@ def run(args: argparse.Namespace) -> None:
         if args.lockstep:
             with tick_lock:
                 mine = publish_and_expect()
-            while node.running():
-                if failed:
-                    raise failed[0]
+            while node.running() and not failed:
                 if mine:  # nobody to wait for: a real-time loop must still block
                     if rt:
                         time.sleep(realtime.MIN_PAUSE_S)
                     mine = next_tick(set())
-                elif (late := inbox.claim(LOCKSTEP_WATCH_S)) is not None:
+                elif (late := inbox.claim(LOCKSTEP_WATCH_S)) is not None and not failed:
                     mine = next_tick(late)
             with tick_lock:  # a callback's tick in progress ends before the session closes
                 pass
+            if failed:  # no tick after the one that failed
+                raise failed[0]
         period_start = time.monotonic()
         while not args.lockstep and node.running():
             k = publish()

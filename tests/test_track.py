@@ -207,3 +207,13 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
     started = time.monotonic()
     assert watch.drive(4, (0.0, 0.0)) is None  # it fell behind (dead, frozen): no wait
     assert time.monotonic() - started < 0.5 * dt * 0.5
+    bus.put(BaseCommand(lin=0.0, ang=0.0, tick=4), "cmd/base")  # a slow base: it answers, but after the wait
+    started = time.monotonic()
+    assert watch.drive(5, (0.0, 0.0)) is None  # the last wait was in vain: not again, though it answered 4
+    assert time.monotonic() - started < 0.5 * dt * 0.5
+    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=6), "cmd/base")  # on time again: here before the joint asks
+    assert watch.drive(6, (0.0, 0.0)) is not None
+    threading.Timer(0.005, bus.put, (BaseCommand(lin=1.0, ang=0.0, tick=7), "cmd/base")).start()
+    assert watch.drive(7, (0.0, 0.0)) is not None  # and waited for once more
+    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=0), "cmd/base")  # the simulator restarted: ticks go back
+    assert watch.drive(0, (0.0, 0.0)) is not None
