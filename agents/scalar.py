@@ -13,13 +13,12 @@ random episodes, so a change to the rule in ``msma.py`` that is not made here to
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from arph.agents import chance
 from arph.agents.msma import ModelJointAgent
-from arph.sim.arm import Arm
 
 INF, NAN = math.inf, math.nan
 
@@ -32,22 +31,13 @@ def _sign(x: float) -> float:
     return 1.0 if x > 0 else -1.0 if x < 0 else 0.0
 
 
-def forward_model(arm: Arm) -> Callable[[Sequence[float]], Sequence[float]]:
-    """The arm's end effector for one configuration of floats: Python floats for a planar chain
-    (``fk_one``), else its ``fk`` on a (1, n) array."""
-    one = getattr(arm.chain, "fk_one", None)
-    if one is not None:
-        return one
-    return lambda q: arm.fk(np.array([q], dtype=float))[0].tolist()
-
-
 class ScalarModelAgent:
     """The state and rule of a ``ModelJointAgent`` for a batch of one, as floats."""
 
     def __init__(self, agent: ModelJointAgent):
         if type(agent) is not ModelJointAgent or agent.body is not None:
             raise TypeError("the scalar path covers the fixed-base model-mode agent only")
-        self.fk = forward_model(agent.arm)
+        self.fk = agent.arm.forward_model()
         self.joint = agent.joint
         self.params = agent.params
         self.max_step = agent.max_step

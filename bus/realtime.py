@@ -56,13 +56,14 @@ def during(priority: int, who: str) -> Iterator[bool]:
     """SCHED_FIFO for the calling thread during the block and for the threads it starts meanwhile, which keep
     it; the calling thread is back to normal after.  A router's process opens its session inside, so zenoh's
     runtime threads (shared by every session of the process, started at the first open) carry the bus in real
-    time while its Python loop does not."""
+    time while its Python loop does not; the calling thread gets back the policy it had."""
+    before = (os.sched_getscheduler(0), os.sched_getparam(0)) if priority and hasattr(os, "sched_getparam") else None
     granted = request(priority, who)
     try:
         yield granted
     finally:
-        if granted:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        if granted and before is not None:
+            os.sched_setscheduler(0, *before)
 
 
 def is_fifo(pid: int) -> bool:

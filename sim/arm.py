@@ -8,6 +8,7 @@ Angles are radians inside; the model files say degrees because people write them
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -47,6 +48,13 @@ class Arm:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         return self.chain.fk(q)
+
+    def forward_model(self) -> Callable[[Sequence[float]], Sequence[float]]:
+        """The end effector of one configuration of floats, for a process that asks about one at a time:
+        a planar chain's ``fk_one`` (``fk``'s row bit for bit, without numpy's cost per call), else ``fk``
+        on a (1, n) array."""
+        one = getattr(self.chain, "fk_one", None)
+        return one if one is not None else (lambda q: self.fk(np.array([q], dtype=float))[0].tolist())
 
     def positions(self) -> tuple[int, ...]:
         """Indices of the joints that place the end effector (the others, e.g. a wrist, hold)."""

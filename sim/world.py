@@ -43,6 +43,7 @@ class World:
         self.arm = arm
         self.dt = dt
         self.body = body
+        self._fk_one = getattr(arm.chain, "fk_one", None) if body is None else None  # planar: floats
         home_q, self.base = body.home() if body is not None else (arm.zero(), None)
         self.vw = np.zeros(2)  # the base's (v, w) now
         self.q = home_q if q is None else arm.clip(np.asarray(q, dtype=float))
@@ -111,8 +112,7 @@ class World:
         its ``fk_one`` (the same values as ``fk``, without numpy's cost per call on one configuration)."""
         q = self.q.tolist()
         enc = q if self._dead is None else self.encoders().tolist()
-        one = getattr(self.arm.chain, "fk_one", None) if self.body is None else None
-        return enc, list(one(q)) if one is not None else self.ee().tolist()
+        return enc, list(self._fk_one(q)) if self._fk_one is not None else self.ee().tolist()
 
     def beyond_reach(self) -> float:
         """How far the goal lies beyond the arm's reach (m): a mobile base can close it, a fixed arm cannot."""

@@ -68,3 +68,23 @@ def test_the_process_flag_parses_and_refuses():
     for bad in ("100", "x"):
         with pytest.raises(SystemExit):
             p.parse_args(["--rt-priority", bad])
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling calls")
+def test_during_gives_the_thread_back_the_policy_it_had():
+    """Granted or refused, after the block the thread runs as it did before it (here: the normal scheduler)."""
+    import threading
+
+    seen = {}
+
+    def worker():
+        before = os.sched_getscheduler(0)
+        with realtime.during(1, "test") as granted:
+            seen["inside"] = os.sched_getscheduler(0) == os.SCHED_FIFO
+        seen["granted"], seen["after"], seen["before"] = granted, os.sched_getscheduler(0), before
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen["inside"] == seen["granted"]
+    assert seen["after"] == seen["before"]
