@@ -57,6 +57,14 @@ def solve(model: Arm, locked: dict[int, float], goals: np.ndarray) -> tuple[np.n
     return q, setup, seconds
 
 
+TOLERANCE_M = 1e-3  # reached: within 1 mm, by our forward kinematics of the answer (``compare``'s too)
+
+
+def reached(model: Arm, q: np.ndarray, goals: np.ndarray, tolerance: float = TOLERANCE_M) -> np.ndarray:
+    """Which answers ``q`` put the end effector within ``tolerance`` of their goal, by OUR forward kinematics."""
+    return np.linalg.norm(model.fk(q) - goals, axis=-1) < tolerance
+
+
 def _main(argv: list[str] | None = None) -> None:
     from arph.cli import parse
     from arph.sim.arm import load_arm
@@ -67,14 +75,13 @@ def _main(argv: list[str] | None = None) -> None:
     p.add_argument("--broken", action="append", default=[])
     p.add_argument("--goals", type=int, default=500)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--tolerance", type=float, default=1e-3)
+    p.add_argument("--tolerance", type=float, default=TOLERANCE_M)
     args = p.parse_args(argv)
     model = load_arm(args.arm)
     locked = parse.broken(model, args.broken)
     goals = random_reachable_goals(model, locked, args.goals, args.seed)
     q, _, _ = solve(model, locked, goals)
-    reached = np.linalg.norm(model.fk(q) - goals, axis=-1) < args.tolerance
-    print(json.dumps({"goals": len(goals), "reached": int(reached.sum())}))
+    print(json.dumps({"goals": len(goals), "reached": int(reached(model, q, goals, args.tolerance).sum())}))
 
 
 if __name__ == "__main__":

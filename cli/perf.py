@@ -46,7 +46,7 @@ from arph.bus.session import config, free_port, open_session
 from arph.cli import ikpy_peer, parse
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
-from arph.cli.ikpy_peer import has_ikpy
+from arph.cli.ikpy_peer import TOLERANCE_M, has_ikpy
 from arph.cli.options import RtPriority
 from arph.sim.arm import Arm, ArmError, load_arm
 from arph.sim.harness import DT, run_batch
@@ -60,7 +60,6 @@ GOAL_PERIOD_S = 0.5  # loop: switch between the two goals this often, so the age
 GOALS = ((0.5, 0.3), (-0.3, 0.5))  # planar5: both reachable, far apart (the first two coordinates of spatial arms)
 WARMUP_S = 0.5
 START_TIMEOUT_S = 60.0
-TOLERANCE_M = 1e-3
 
 
 # --- the raw baseline: bare zenoh ping-pong, self-contained ---------------------------------------------------------
@@ -590,8 +589,7 @@ BATCH_METHODS = (("msma-model", "msma", "model"), ("msma-blind", "msma", "blind"
 def run_ikpy(model: Arm, locked: dict[int, float], goals: np.ndarray) -> dict:
     """IKPy from the start pose for every goal; reached is judged by OUR forward kinematics of its answer."""
     q, setup, seconds = ikpy_peer.solve(model, locked, goals)
-    reached = np.linalg.norm(model.fk(q) - goals, axis=-1) < TOLERANCE_M
-    return _method_row(reached, None, seconds, len(goals)) | {"setup_s": round(setup, 3)}
+    return _method_row(ikpy_peer.reached(model, q, goals), None, seconds, len(goals)) | {"setup_s": round(setup, 3)}
 
 
 def _method_row(reached: np.ndarray, ticks: np.ndarray | None, seconds: float, n: int) -> dict:
