@@ -164,7 +164,8 @@ class BaseWatch:
 
 
 # How long a mobile arm's joint agent waits for the base's command of the tick: half a tick in real time;
-# in lockstep, where the simulator waits for everyone anyway (50 ms by default), long enough for a loaded host.
+# in lockstep, where the simulator waits for everyone anyway (``--deadline``, 50 ms by default), long enough for a
+# loaded host, and at most half the deadline, so that one late base does not make the joints late too.
 BASE_WAIT = 0.5
 BASE_WAIT_LOCKSTEP_S = 0.02
 STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat falls silent
@@ -212,7 +213,7 @@ def run(args: argparse.Namespace) -> None:
         read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
         # a model joint agent of a mobile arm judges its step against the base's command (holding ones need not)
         judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
-        wait_s = BASE_WAIT_LOCKSTEP_S if args.lockstep else BASE_WAIT * dt
+        wait_s = min(BASE_WAIT_LOCKSTEP_S, BASE_WAIT * args.deadline) if args.lockstep else BASE_WAIT * dt
         watch = BaseWatch(node, body, dt, wait_s) if judges else None
 
         def answer_one(m: State | EePose) -> None:
@@ -288,6 +289,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--mode", choices=sorted(AGENTS), default="model")
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--lockstep", action="store_true")
+    p.add_argument("--deadline", type=float, default=0.05, help="lockstep: the simulator's wait for a late agent (s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--standalone", action="store_true", help="started by hand (arph agent): outlive the parent")
     access.add_bus_flags(p)

@@ -57,11 +57,11 @@ class SwarmSpec:
     rt_priority: int = 0  # SCHED_FIFO priority of the simulator, the agents and the router's threads (0: off)
 
     def clock_args(self) -> list[str]:
-        clock = ["--lockstep"] if self.lockstep else ["--rate", str(self.rate)]
+        clock = ["--lockstep", "--deadline", str(self.deadline)] if self.lockstep else ["--rate", str(self.rate)]
         return clock + (["--rt-priority", str(self.rt_priority)] if self.rt_priority else [])
 
     def simulator_args(self) -> list[str]:
-        return ["--seed", str(self.seed), "--deadline", str(self.deadline)]
+        return ["--seed", str(self.seed)]
 
 
 class Child:
