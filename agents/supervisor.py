@@ -428,7 +428,7 @@ class Supervisor:
             return {
                 "swarm": self.spec.swarm, "arm": self.robot, "mode": self.spec.mode,
                 "clock": "lockstep" if self.spec.lockstep else f"{self.spec.rate:g} Hz",
-                "lockstep": self.spec.lockstep, "rate": self.spec.rate, "seed": self.spec.seed,
+                "lockstep": self.spec.lockstep, "deadline": self.spec.deadline, "rate": self.spec.rate, "seed": self.spec.seed,
                 "tick": self.tick, "rate_hz": self.sim_info.get("rate_hz"), "goal": goal, "ee": ee,
                 "distance": dist, "q": self.sim_info.get("q") or self.q, "joints": list(self.arm.joints),
                 "agents": agents,

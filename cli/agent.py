@@ -69,7 +69,8 @@ def agent(
         os.environ[access.PASSWORD_ENV] = password  # the host reads it from the environment, never argv
     args = argparse.Namespace(
         joint=name, swarm=swarm, connect=[connect], arm=arm, mode=mode, rate=float(status.get("rate", 100.0)),
-        lockstep=bool(status.get("lockstep", False)), seed=status.get("seed", 0) if seed is None else seed,
+        lockstep=bool(status.get("lockstep", False)), deadline=float(status.get("deadline", 0.05)),
+        seed=status.get("seed", 0) if seed is None else seed,
         standalone=True, user=user, tls_ca=tls_ca, rt_priority=rt_priority,
     )  # fmt: skip
     typer.echo(f"{name}: joining swarm {swarm!r} at {connect} ({arm}, {mode}); Ctrl-C to stop")
