@@ -25,7 +25,7 @@ import psutil
 import zenoh
 
 from arph.agents.lifecycle import RestartPolicy, State, Watch
-from arph.bus import access, keys, memory
+from arph.bus import access, keys, memory, realtime
 from arph.bus.messages import Fault, Goal, Reply, Request, Status, decode, encode
 from arph.bus.node import Node
 from arph.sim.arm import ArmError
@@ -58,7 +58,7 @@ class SwarmSpec:
 
     def clock_args(self) -> list[str]:
         clock = ["--lockstep", "--deadline", str(self.deadline)] if self.lockstep else ["--rate", str(self.rate)]
-        return clock + (["--rt-priority", str(self.rt_priority)] if self.rt_priority else [])
+        return clock + realtime.argv(self.rt_priority)
 
     def simulator_args(self) -> list[str]:
         return ["--seed", str(self.seed)]

@@ -74,6 +74,11 @@ def is_fifo(pid: int) -> bool:
         return False
 
 
+def argv(priority: int) -> list[str]:
+    """``--rt-priority N`` for a child process's command line (nothing when off)."""
+    return ["--rt-priority", str(priority)] if priority else []
+
+
 def add_flag(parser: argparse.ArgumentParser) -> None:
     """``--rt-priority N`` on a process's own command line (``arph up`` passes its value on)."""
 

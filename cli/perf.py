@@ -387,7 +387,7 @@ def measure_swarm(
 ) -> dict:
     """One swarm of ``arm`` (name or file, ``model`` loaded) under one clock: loop figures, CPU% and RSS
     (with ``rt_priority``: ``arph up --rt-priority``)."""
-    with _swarm(arm, [*clock, *(["--rt-priority", str(rt_priority)] if rt_priority else [])]) as (endpoint, name, proc):
+    with _swarm(arm, [*clock, *realtime.argv(rt_priority)]) as (endpoint, name, proc):
         session = open_session(config("client", connect=[endpoint]))
         # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
         # pose/ee instead would make the simulator build and publish a sample that only the observer wants
@@ -421,7 +421,7 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
     observer = zenoh.open(_zconfig("client", endpoint))  # watches through the router, as it watches arph
     rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
     base = [sys.executable, "-m", "arph.cli.perf"]
-    where = ["--connect", endpoint, "--prefix", prefix, *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
+    where = ["--connect", endpoint, "--prefix", prefix, *realtime.argv(rt_priority)]
     argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
                            *(["--rate", str(rate)] if rate else [])]}  # fmt: skip
     argvs |= {name: [*base, "pingpong-agent", *where, "--index", str(i)] for i, name in enumerate(names)}
