@@ -65,7 +65,9 @@ class MsmaParams:
     min_step: float = 1e-5
     grow: float = 1.5
     shrink: float = 0.5  # model mode: on reversal or hold
-    settle: float = 0.5  # model mode: the share of the way to the bracketed best value taken
+    settle: float = 0.5  # model mode: the share of the way to the bracketed best value taken ...
+    settle_seen: float = 1.0  # ... when the joints before me this tick are shown to me (a sequential team)
+    follow: float = 0.5  # model mode: share of each new sighting in the estimate of how far a joint follows its command
     blind_grow: float = 1.5  # blind mode: on success ...
     blind_shrink: float = 0.85  # ... and on failure (the 1/5 rule)
     spread: float = 2.0  # blind mode: each probe's length is my step times 2**U(-spread, spread)
@@ -140,6 +142,7 @@ class ModelJointAgent(_Agent):
 
     _fields = (
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
+        "cmd_prev", "follows",
     )  # fmt: skip
 
     def reset(self, batch: int) -> None:
@@ -156,6 +159,8 @@ class ModelJointAgent(_Agent):
         self.seen = np.zeros((batch, 0))
         self.base_prev = np.zeros((batch, 0))
         self.q_prev = np.zeros((batch, 0))
+        self.cmd_prev = np.zeros((batch, 0))  # last tick's commands of the joints before me (nan: not shown)
+        self.follows = np.zeros((batch, 0))  # how far each joint has been seen to carry out its command
 
     def _distance(self, q: np.ndarray, goal: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
         ee = self.arm.fk(q) if base is None else self.body.fk(q, base)
@@ -200,13 +205,33 @@ class ModelJointAgent(_Agent):
         the others are tracking too, and my step is judged against where they are going
         (against where they stand, I would also take on the part of the goal's motion they
         carry).  Read from the blackboard's history only; a joint that does not move (held,
-        or broken) is simply expected to stay."""
+        or broken) is simply expected to stay.  Where a joint's command for this tick is shown to
+        me (``Observation.dq_cmd``, the joints that decide before me), it is expected to make that
+        step, scaled by how far it has been seen to carry out its commands (``_follows``)."""
         q = obs.q
         prev = q if self.q_prev.shape != q.shape else self.q_prev
         self.q_prev = q.copy()
         if tracking is None:  # ``moved.any()``, when the caller has not worked it out already
             tracking = bool(moved.any())
-        return np.where(moved[:, None], 2 * q - prev, q) if tracking else q
+        ahead = np.where(moved[:, None], 2 * q - prev, q) if tracking else q
+        if obs.dq_cmd is None:
+            return ahead
+        follows = self._follows(obs.dq_cmd, q - prev)
+        return np.where(np.isfinite(obs.dq_cmd), q + follows * np.nan_to_num(obs.dq_cmd), ahead)
+
+    def _follows(self, cmd: np.ndarray, moved: np.ndarray) -> np.ndarray:
+        """(B, n) the share of its command each joint is expected to carry out: what it did of its last
+        command shown to me (``moved`` on the blackboard), smoothed; 1 until seen.  A broken joint, or
+        one at its limit, comes to 0, and its command is then no sign of where it goes (nobody is told
+        of faults: this is what the blackboard shows)."""
+        if self.follows.shape != cmd.shape:
+            self.cmd_prev, self.follows = np.full(cmd.shape, np.nan), np.ones(cmd.shape)
+        shown = np.isfinite(self.cmd_prev) & (self.cmd_prev != 0)
+        done = clip(moved / np.where(shown, self.cmd_prev, 1.0), 0.0, 1.0)
+        a = self.params.follow
+        self.follows = np.where(shown, (1 - a) * self.follows + a * done, self.follows)
+        self.cmd_prev = cmd.copy()
+        return self.follows
 
     def act(self, obs: Observation) -> np.ndarray:
         p, j, ms = self.params, self.joint, self.max_step
@@ -230,10 +255,16 @@ class ModelJointAgent(_Agent):
         side = np.where(d_plus <= d_minus, up, down)
         better = np.minimum(d_plus, d_minus) < d_center
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
-        # vertex of the parabola through the three distances (damped: the others move too).
-        curve = d_plus - 2 * d_center + d_minus
-        vertex = clip(0.5 * self.step * (d_minus - d_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
-        inside = clip(center + p.settle * vertex, lo, hi)
+        # vertex of the parabola through the three squared distances (exact where the arm is
+        # locally linear in my joint, where the distances themselves make a V, not a parabola),
+        # damped while the others' steps are unknown (they move too); shown those of the joints
+        # before me (a sequential team), I take the whole way, and the ones after me see it.
+        sq_plus, sq_center, sq_minus = d_plus * d_plus, d_center * d_center, d_minus * d_minus
+        curve = sq_plus - 2 * sq_center + sq_minus
+        slope = 0.5 * (sq_minus - sq_plus) / np.where(curve > 0, curve, np.inf)
+        vertex = clip(self.step * slope, -self.step, self.step)
+        settle = p.settle if obs.dq_cmd is None else p.settle_seen
+        inside = clip(center + settle * vertex, lo, hi)
         move = clip(np.where(better, side, inside) - qj, -ms, ms)
         # Rprop on my correction (the side I took relative to where keeping going would put me):
         # the same side again means my speed is still off the same way, a longer step; a reversal
@@ -403,7 +434,10 @@ def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, bo
 
 
 def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams = MsmaParams(), body=None) -> Team | ModelTeam:
-    """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass)."""
+    """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass).  On a
+    mobile base, model mode, the agents decide in turn, each shown the steps of the joints before it,
+    as the swarm's agents read them off the bus (``agents/host.py``); its ticks are long enough."""
     if mode == "model" and body is None:
         return ModelTeam(arm, dt, params)
-    return Team([agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)])
+    agents = [agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)]
+    return Team(agents, sequential=mode == "model")

@@ -9,7 +9,7 @@ deciding one column; the comparators (MD, DLS) are central and decide them all.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -36,6 +36,8 @@ class Observation:
     # (B, 2) the (v, w) the platform drives this tick, as the base agent commanded it and the platform's
     # limits allow: the joint agents of a mobile arm read the base's command off the bus before deciding.
     base_cmd: np.ndarray | None = None
+    # (B, n) the steps the joints that decide before me this tick commanded, nan where not known.
+    dq_cmd: np.ndarray | None = None
 
 
 class Controller(Protocol):
@@ -63,18 +65,26 @@ class JointAgent(Protocol):
 class Team:
     """Independent joint agents side by side: the MSMA controller.
 
-    It only stacks their answers; no agent sees another's state or output.
+    It only stacks their answers; no agent sees another's state.  ``sequential``: the agents decide
+    in turn, each shown the steps those before it chose for this tick (``Observation.dq_cmd``), as
+    the agents of a mobile arm read each other's commands off the bus; else none sees another's.
     """
 
-    def __init__(self, agents: list[JointAgent]):
+    def __init__(self, agents: list[JointAgent], sequential: bool = False):
         self.agents = agents
+        self.sequential = sequential
 
     def reset(self, batch: int) -> None:
         for agent in self.agents:
             agent.reset(batch)
 
     def act(self, obs: Observation) -> np.ndarray:
-        return np.stack([agent.act(obs) for agent in self.agents], axis=-1)
+        if not self.sequential:
+            return np.stack([agent.act(obs) for agent in self.agents], axis=-1)
+        shown = replace(obs, dq_cmd=np.full((len(obs.goal), len(self.agents)), np.nan))
+        for j, agent in enumerate(self.agents):
+            shown.dq_cmd[:, j] = agent.act(shown)
+        return shown.dq_cmd
 
     def keep(self, mask: np.ndarray) -> None:
         for agent in self.agents:
