@@ -51,12 +51,15 @@ class BatchOfOne:
     def reset(self) -> None:
         self.agent.reset(1)
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None):
+    def act(
+        self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None, dq_cmd=None
+    ):
         """A joint's step (float), or the base agent's (v, w)."""
         obs = Observation(
             goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
             ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
             base=None if not base else np.array([base]), base_cmd=None if base_cmd is None else np.array([base_cmd]),
+            dq_cmd=None if dq_cmd is None else np.array([dq_cmd], dtype=float),
         )  # fmt: skip
         out = self.agent.act(obs)[0]
         return float(out) if np.ndim(out) == 0 else tuple(float(x) for x in out)
@@ -73,7 +76,9 @@ class BatchOfOne:
 class Scalar(ScalarModelAgent):
     """The scalar model agent behind the same face as ``BatchOfOne``."""
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None) -> float:
+    def act(
+        self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None, dq_cmd=None
+    ) -> float:
         return super().act(goal, episode, tick, q)
 
     def telemetry(self) -> dict:
@@ -108,7 +113,7 @@ class Episode:
         if self.goal is not None and self.goal.seq == g and p and tuple(p) != self.goal.p:
             self.goal = dataclasses.replace(self.goal, p=tuple(p))
 
-    def answer(self, tick: int, g: int, q=None, ee=None, base=None, base_cmd=None):
+    def answer(self, tick: int, g: int, q=None, ee=None, base=None, base_cmd=None, dq_cmd=None):
         """My answer to a tick of goal ``g`` (a joint's step, the base's (v, w)); None (no motion) without
         a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
         where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
@@ -118,7 +123,9 @@ class Episode:
             return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
-        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, base_cmd=base_cmd)
+        out = self.policy.act(
+            goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, base_cmd=base_cmd, dq_cmd=dq_cmd
+        )
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # np: ~1 µs more
         return out if finite else None
 
@@ -128,42 +135,82 @@ def goal_of(m: State) -> Goal | None:
     return Goal(p=m.goal, seq=m.g, since=m.since) if m.g and m.goal else None
 
 
-class BaseWatch:
-    """The base agent's latest command, read off ``cmd/base`` by a model-mode joint agent of a mobile arm:
-    the base answers each tick first, and the joint judges its step against where that command takes the
-    platform this tick, instead of guessing the base's motion (the two carried the gripper twice)."""
+class CommandWatch:
+    """One agent's latest command (``cmd/<name>``), waited for tick by tick by a model-mode joint agent of a
+    mobile arm, which judges its step against what the agents that answer before it (the base, the joints
+    before it) command this tick instead of guessing their motion (``Team(sequential=True)`` in the batch).
+    Waited for only while that agent keeps up: it answered the tick before, and its last command came
+    before the wait for it ended (whether or not that wait was made), so a dead, frozen or slow agent
+    costs one wait, then none until it is on time again."""
 
-    def __init__(self, node: Node, body: MobileArm, dt: float, wait_s: float):
-        self.body, self.dt, self.wait_s = body, dt, wait_s
+    def __init__(self, node: Node, name: str, kind: type[Command] | type[BaseCommand], wait_s: float):
+        self.wait_s = wait_s
         self.cond = threading.Condition()
-        self.cmd: BaseCommand | None = None
-        self.lagging = False  # the last wait timed out
-        node.subscribe(keys.cmd(node.swarm, keys.BASE), BaseCommand, self._put)
+        self.cmd: Command | BaseCommand | None = None
+        self.lagging = False  # the last wait timed out, and no command has come in time since
+        self.asked = (-1, 0.0)  # the tick last asked for, and when its wait ended (monotonic)
+        node.subscribe(keys.cmd(node.swarm, name), kind, self._put)
 
-    def _put(self, cmd: BaseCommand, key: str) -> None:
+    def _put(self, cmd, key: str) -> None:
         with self.cond:  # the newest arrival (one publisher, in order): ticks go back when the simulator restarts
             self.cmd = cmd
+            if cmd.tick == self.asked[0] and time.monotonic() <= self.asked[1]:
+                self.lagging = False  # it would have been in time
             self.cond.notify_all()
 
-    def drive(self, tick: int, vw: Sequence[float]) -> tuple[float, float] | None:
-        """The (v, w) the platform drives during ``tick``: the base's command for it within the platform's
-        limits from ``vw`` (the state's).  Waited for (``wait_s``) only while the base keeps up (it answered
-        the tick before, and the last wait did not time out), so a dead, frozen or slow base agent costs one
-        wait until it is on time again; None when it does not come in time."""
-        if len(vw) != 2:
-            return None
+    def get(self, tick: int, until: float | None = None) -> Command | BaseCommand | None:
+        """The command for ``tick``, waited for until ``until`` (monotonic; ``wait_s`` from now by default);
+        None when it does not come in time."""
+        until = time.monotonic() + self.wait_s if until is None else until
         with self.cond:
+            self.asked = (tick, until)
             if not self.lagging and self.cmd is not None and self.cmd.tick >= tick - 1:
-                self.cond.wait_for(lambda: self.cmd.tick >= tick, self.wait_s)
+                self.cond.wait_for(lambda: self.cmd.tick >= tick, max(until - time.monotonic(), 0.0))
             cmd = self.cmd
-            self.lagging = cmd is None or cmd.tick < tick  # waited in vain: not again until it is here first
-        if cmd is None or cmd.tick != tick:
+            self.lagging = cmd is None or cmd.tick < tick  # waited in vain: not again until it is on time
+        return cmd if cmd is not None and cmd.tick == tick else None
+
+
+class BaseWatch(CommandWatch):
+    """The base agent's command: the base answers each tick first, and the joint judges its step against
+    where that command takes the platform this tick (the two carried the gripper twice when it guessed)."""
+
+    def __init__(self, node: Node, body: MobileArm, dt: float, wait_s: float):
+        self.body, self.dt = body, dt
+        super().__init__(node, keys.BASE, BaseCommand, wait_s)
+
+    def drive(self, tick: int, vw: Sequence[float], until: float | None = None) -> tuple[float, float] | None:
+        """The (v, w) the platform drives during ``tick``: the base's command for it within the platform's
+        limits from ``vw`` (the state's); None when it does not come in time."""
+        cmd = self.get(tick, until) if len(vw) == 2 else None
+        if cmd is None:
             return None
         v, w = self.body.limit(cmd.lin, cmd.ang, vw[0], vw[1], self.dt)
         return float(v), float(w)
 
 
-# How long a mobile arm's joint agent waits for the base's command of the tick: half a tick in real time;
+class TurnWatch:
+    """What a mobile arm's model-mode joint agent is shown before it decides, within one wait: the base's
+    command for the tick, and the steps of the position joints before mine (nan: not in time)."""
+
+    def __init__(self, node: Node, body: MobileArm, joint: int, dt: float, wait_s: float):
+        self.n, self.wait_s = body.arm.n, wait_s
+        self.base = BaseWatch(node, body, dt, wait_s)
+        before = [j for j in body.arm.positions() if j < joint]
+        self.joints = {j: CommandWatch(node, body.arm.joints[j], Command, wait_s) for j in before}
+
+    def shown(self, tick: int, vw: Sequence[float]) -> tuple[tuple[float, float] | None, list[float]]:
+        until = time.monotonic() + self.wait_s
+        base_cmd = self.base.drive(tick, vw, until)
+        dq_cmd = [math.nan] * self.n
+        for j, watch in self.joints.items():
+            if (cmd := watch.get(tick, until)) is not None:
+                dq_cmd[j] = cmd.dq
+        return base_cmd, dq_cmd
+
+
+# How long a mobile arm's joint agent waits for the commands of the tick of the agents that answer before it (the
+# base, the joints before it; one wait for all): half a tick in real time;
 # in lockstep, where the simulator waits for everyone anyway (``--deadline``, 50 ms by default), long enough for a
 # loaded host, and at most half the deadline, so that one late base does not make the joints late too.
 BASE_WAIT = 0.5
@@ -211,10 +258,11 @@ def run(args: argparse.Namespace) -> None:
         # blind joints see the end effector only; the base agent (hybrid) reads the whole tick, as model joints do
         blind = args.mode == "blind" and not is_base
         read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
-        # a model joint agent of a mobile arm judges its step against the base's command (holding ones need not)
+        # a model joint agent of a mobile arm judges its step against the commands of the base and of the joints
+        # before it (holding ones need not)
         judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
         wait_s = min(BASE_WAIT_LOCKSTEP_S, BASE_WAIT * args.deadline) if args.lockstep else BASE_WAIT * dt
-        watch = BaseWatch(node, body, dt, wait_s) if judges else None
+        watch = TurnWatch(node, body, arm.index(args.joint), dt, wait_s) if judges else None
 
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
@@ -230,8 +278,8 @@ def run(args: argparse.Namespace) -> None:
                 v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
                 send(BaseCommand(lin=v, ang=w, tick=m.tick))
             else:
-                base_cmd = None if watch is None else watch.drive(m.tick, m.vw)
-                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, base_cmd=base_cmd) or 0.0
+                base_cmd, dq_cmd = (None, None) if watch is None else watch.shown(m.tick, m.vw)
+                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, base_cmd=base_cmd, dq_cmd=dq_cmd) or 0.0
                 send(Command(dq=dq, tick=m.tick))
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))

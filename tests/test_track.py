@@ -207,6 +207,7 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
     started = time.monotonic()
     assert watch.drive(4, (0.0, 0.0)) is None  # it fell behind (dead, frozen): no wait
     assert time.monotonic() - started < 0.5 * dt * 0.5
+    time.sleep(0.5 * dt * 1.2)
     bus.put(BaseCommand(lin=0.0, ang=0.0, tick=4), "cmd/base")  # a slow base: it answers, but after the wait
     started = time.monotonic()
     assert watch.drive(5, (0.0, 0.0)) is None  # the last wait was in vain: not again, though it answered 4
@@ -217,3 +218,85 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
     assert watch.drive(7, (0.0, 0.0)) is not None  # and waited for once more
     bus.put(BaseCommand(lin=1.0, ang=0.0, tick=0), "cmd/base")  # the simulator restarted: ticks go back
     assert watch.drive(0, (0.0, 0.0)) is not None
+    assert watch.drive(1, (0.0, 0.0)) is None  # waited in vain: lagging
+    assert watch.drive(2, (0.0, 0.0)) is None  # not waited for ...
+    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=2), "cmd/base")  # ... but it came within the wait it would have had
+    threading.Timer(0.005, bus.put, (BaseCommand(lin=1.0, ang=0.0, tick=3), "cmd/base")).start()
+    assert watch.drive(3, (0.0, 0.0)) is not None  # on time again: waited for
+
+
+def _first_step(sequential: bool) -> float:
+    """The gripper's distance to a goal moved one step along the line, after one tick of the model team."""
+    from arph.agents.msma import MsmaParams, agent_for
+    from arph.agents.policy import Observation, Team
+    from arph.sim.joints import advance
+
+    dt = 0.06
+    q, base = start(BODY, {})
+    goal = BODY.fk(q, base) + SHIFT
+    team = Team([agent_for(BODY.arm, j, "model", dt, MsmaParams(), BODY) for j in range(BODY.arm.n)], sequential)
+    team.reset(1)
+    obs = Observation(goal=goal[None], episode=np.zeros(1, int), tick=np.zeros(1, int), q=q[None], base=base[None])
+    return float(np.linalg.norm(BODY.fk(advance(BODY.arm, q, team.act(obs)[0], dt), base) - goal))
+
+
+def test_joint_agents_deciding_in_turn_take_up_more_of_a_jump_than_deciding_at_once():
+    """Each shown the steps of the joints before it, an agent corrects what they leave instead of the whole
+    error again (so it takes the whole way to its best value), and the gripper lands closer."""
+    assert _first_step(True) < 0.8 * _first_step(False)
+
+
+def test_a_joint_is_shown_the_steps_before_it_and_learns_that_a_broken_one_does_not_follow(monkeypatch):
+    """In the batch, the mobile arm's agents decide in turn: joint k sees the steps of joints < k (nan after);
+    a broken shoulder's commands are seen not to move it, so the others stop counting on them."""
+    from arph.agents.msma import ModelJointAgent
+
+    shown, follows = [], {}
+    ahead = ModelJointAgent._others_ahead
+
+    def record(self, obs, *args):
+        out = ahead(self, obs, *args)
+        shown.append((self.joint, np.isfinite(obs.dq_cmd[0]).copy()))
+        follows[self.joint] = self.follows[0].copy()
+        return out
+
+    monkeypatch.setattr(ModelJointAgent, "_others_ahead", record)
+    run_track(BODY, "msma", {0: np.radians(-60)}, steps=30)
+    for joint, finite in shown[:3]:
+        assert finite.tolist() == [k < joint for k in range(BODY.arm.n)]
+    assert follows[2][0] < 0.1 and follows[2][1] > 0.9  # the broken shoulder, the free upper arm
+
+
+def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_joints_before_it():
+    """The swarm's side of deciding in turn: joint3 (index 2) waits, within one wait, for the base's command
+    and joint1's and joint2's steps of its tick; a joint whose step does not come in time is not shown."""
+    import threading
+
+    from arph.agents.host import TurnWatch
+    from arph.bus.messages import BaseCommand, Command
+
+    class Bus:
+        swarm = "s"
+        handlers: dict = {}
+
+        def subscribe(self, key, cls, handler):
+            self.handlers[key.rsplit("/", 1)[-1]] = handler
+
+    bus, dt = Bus(), 0.06
+    watch = TurnWatch(bus, BODY, 2, dt, 0.5 * dt)
+    assert sorted(bus.handlers) == ["base", "joint1", "joint2"]  # not the joints after it, nor the wrist
+
+    def answer(tick, dq2):
+        bus.handlers["base"](BaseCommand(lin=0.0, ang=0.0, tick=tick), "base")
+        bus.handlers["joint1"](Command(dq=0.01, tick=tick), "joint1")
+        if dq2 is not None:
+            bus.handlers["joint2"](Command(dq=dq2, tick=tick), "joint2")
+
+    answer(0, -0.02)
+    base_cmd, dq_cmd = watch.shown(0, (0.0, 0.0))
+    assert base_cmd == (0.0, 0.0) and dq_cmd[:2] == [0.01, -0.02] and np.isnan(dq_cmd[2:]).all()
+    answer(1, None)  # joint2 answers a little later
+    threading.Timer(0.005, bus.handlers["joint2"], (Command(dq=0.03, tick=1), "joint2")).start()
+    assert watch.shown(1, (0.0, 0.0))[1][:2] == [0.01, 0.03]  # waited for joint2's step
+    _, dq_cmd = watch.shown(2, (0.0, 0.0))
+    assert np.isnan(dq_cmd).all()  # nobody answered tick 2 in time
