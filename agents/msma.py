@@ -255,15 +255,18 @@ class ModelJointAgent(_Agent):
         side = np.where(d_plus <= d_minus, up, down)
         better = np.minimum(d_plus, d_minus) < d_center
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
-        # vertex of the parabola through the three squared distances (exact where the arm is
-        # locally linear in my joint, where the distances themselves make a V, not a parabola),
-        # damped while the others' steps are unknown (they move too); shown those of the joints
-        # before me (a sequential team), I take the whole way, and the ones after me see it.
-        sq_plus, sq_center, sq_minus = d_plus * d_plus, d_center * d_center, d_minus * d_minus
-        curve = sq_plus - 2 * sq_center + sq_minus
-        slope = 0.5 * (sq_minus - sq_plus) / np.where(curve > 0, curve, np.inf)
-        vertex = clip(self.step * slope, -self.step, self.step)
-        settle = p.settle if obs.dq_cmd is None else p.settle_seen
+        # vertex of the parabola through the three distances (damped: the others move too).  Shown
+        # the steps of the joints before me (a sequential team), I take the whole way, and the ones
+        # after me see it; the parabola is then through the squared distances, exact where the arm
+        # is locally linear in my joint (the distances themselves make a V there, whose vertex
+        # falls short, a damping the team that decides at once needs: exact, it tracks worse).
+        seen = obs.dq_cmd is not None
+        f_plus, f_center, f_minus = (
+            (d * d for d in (d_plus, d_center, d_minus)) if seen else (d_plus, d_center, d_minus)
+        )
+        curve = f_plus - 2 * f_center + f_minus
+        vertex = clip(0.5 * self.step * (f_minus - f_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
+        settle = p.settle_seen if seen else p.settle
         inside = clip(center + settle * vertex, lo, hi)
         move = clip(np.where(better, side, inside) - qj, -ms, ms)
         # Rprop on my correction (the side I took relative to where keeping going would put me):

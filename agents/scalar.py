@@ -101,10 +101,8 @@ class ScalarModelAgent:
         d_minus = self._trial(others, goal, down)
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center
-        sq_plus, sq_center, sq_minus = d_plus * d_plus, d_center * d_center, d_minus * d_minus
-        curve = sq_plus - 2 * sq_center + sq_minus
-        slope = 0.5 * (sq_minus - sq_plus) / (curve if curve > 0 else INF)
-        vertex = _clip(step * slope, -step, step)
+        curve = d_plus - 2 * d_center + d_minus
+        vertex = _clip(0.5 * step * (d_minus - d_plus) / (curve if curve > 0 else INF), -step, step)
         inside = _clip(center + p.settle * vertex, lo, hi)
         move = _clip((side if better else inside) - qj, -ms, ms)
         direction = _sign(side - center) if better else 0.0
