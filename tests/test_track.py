@@ -35,7 +35,7 @@ def test_msma_follows_the_line_forward_only_without_stretching(broken):
     assert s["base_backward_m"] == 0.0  # never backwards: the obstacle sensors face the front
     assert s["base_forward_m"] > 1.0
     assert s["j23_deg_min"] > 20.0  # the arm is never stretched
-    assert s["max_error_m"] < 0.008  # issue 4 asks < 1 mm / < 3 mm; see README for where we stand
+    assert s["max_error_m"] < 0.005  # issue 4 asks < 1 mm / < 3 mm; see README for where we stand
     assert s["rms_error_m"] < 0.0015
     for j, angle in broken.items():
         assert np.all(r.q[:, j] == angle)
