@@ -6,7 +6,8 @@ goal in effect), runs the pure policy with a batch of one, and answers each tick
 ``cmd/<joint>``.  A blind agent asks the simulator's ``goal`` queryable for the goal when a
 tick says the goal changed.  The model agent's policy is the scalar twin of the batch rule
 (``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
-batch rule itself (``agents/msma.py``).
+batch rule itself (``agents/msma.py``).  A model agent of a mobile arm is first shown the commands of
+the tick of the agents that answer before it (the base, the joints before it: ``TurnWatch``).
 
 One thread answers: it blocks on the newest tick (only the latest unread one is kept, so an
 agent that fell behind answers the present tick, which lockstep needs to take it back),

@@ -41,7 +41,10 @@ budget is spent a model agent returns to its joint value at the best distance se
 so an unreachable goal ends as close as the team got, not mid-sweep.
 
 Every agent moves at once at a step of the same size, so the motion is spread over
-all joints rather than done link by link (contrast ``agents/md.py``).
+all joints rather than done link by link (contrast ``agents/md.py``).  On a mobile base
+(model mode, 60 ms ticks) they decide in turn within the tick, each shown the steps the
+joints before it chose (Gauss-Seidel rather than Jacobi): it still decides its own joint
+alone, reactively, but against the others' real motion rather than against them holding.
 """
 
 from __future__ import annotations
