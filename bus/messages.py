@@ -6,6 +6,13 @@ garbled or hostile sample can be counted and dropped instead of crashing an agen
 the control loop with NaN. Validation is driven by one field-spec per dataclass field (the
 ``check`` in its metadata); constructing a message runs the same checks, so a sender cannot
 publish what a receiver would reject. Units: radians, metres, seconds.
+
+The hot messages (every class whose fields are all numbers, short strings, bools or number
+vectors: ``State``, ``Command``...) also have a fast path: each check names its msgspec type
+(``wire``) and msgspec decodes a payload into a struct of those types in C. It only ever
+accepts: anything it refuses, or that it cannot be sure of, takes the checks above, which give
+the verdict and the reason. So a payload is accepted, with the same values, exactly when the
+checks accept it (``tests/test_bus_codec.py`` holds the two paths to that).
 """
 
 from __future__ import annotations
@@ -13,12 +20,15 @@ from __future__ import annotations
 import functools
 import math
 import numbers
+import operator
+import sys
 import threading
 from collections.abc import Callable
 from dataclasses import MISSING, dataclass, field, fields
-from typing import Any, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import msgpack
+import msgspec
 
 VERSION = 1
 MAX_PAYLOAD = 64 * 1024  # bytes; larger payloads are rejected before unpacking
@@ -68,6 +78,11 @@ def real(value: Any, where: str) -> float:
     return out
 
 
+_FINITE = Annotated[float, msgspec.Meta(ge=-sys.float_info.max, le=sys.float_info.max)]  # NaN fails both
+_INT = Annotated[int, msgspec.Meta(ge=_INT64[0], le=_INT64[1] - 1)]  # msgspec refuses bools for ints, as here
+real.wire = _FINITE  # the msgspec type of what the check accepts: see the fast path below
+
+
 def integer(value: Any, where: str) -> int:
     """An int in the msgpack range; bools are not ints here."""
     if type(value) is int and _INT64[0] <= value < _INT64[1]:  # the common case, first
@@ -80,6 +95,9 @@ def integer(value: Any, where: str) -> int:
     return out
 
 
+integer.wire = _INT
+
+
 def text(value: Any, where: str) -> str:
     if not isinstance(value, str):
         raise _fail(where, "a string", value)
@@ -88,10 +106,20 @@ def text(value: Any, where: str) -> str:
     return value
 
 
+text.wire = Annotated[str, msgspec.Meta(max_length=MAX_STR)]  # in characters, as len()
+
+
 def boolean(value: Any, where: str) -> bool:
     if not isinstance(value, bool):
         raise _fail(where, "a bool", value)
     return value
+
+
+boolean.wire = bool
+_NONNEG = {
+    integer: Annotated[int, msgspec.Meta(ge=0, le=_INT64[1] - 1)],
+    real: Annotated[float, msgspec.Meta(ge=0, le=sys.float_info.max)],
+}
 
 
 def nonneg(check: Check) -> Check:
@@ -101,11 +129,17 @@ def nonneg(check: Check) -> Check:
             raise MessageError(f"{where}: must be >= 0, got {out}")
         return out
 
+    run.wire = _NONNEG.get(check)
     return run
 
 
 def optional(check: Check) -> Check:
-    return lambda value, where: None if value is None else check(value, where)
+    def run(value: Any, where: str) -> Any:
+        return None if value is None else check(value, where)
+
+    inner = getattr(check, "wire", None)
+    run.wire = None if inner is None else inner | None
+    return run
 
 
 def choice(*options: str) -> Check:
@@ -114,6 +148,7 @@ def choice(*options: str) -> Check:
             raise MessageError(f"{where}: {value!r} is not one of {', '.join(options)}")
         return value
 
+    run.wire = Literal[options] if all(len(o) <= MAX_STR for o in options) else None
     return run
 
 
@@ -123,6 +158,11 @@ def _numbers(value: list | tuple, where: str) -> tuple[float, ...]:
     if all(type(x) is float for x in value) and math.isfinite(sum(value)):
         return tuple(value)
     return tuple(real(x, f"{where}[{i}]") for i, x in enumerate(value))
+
+
+def _vector_wire(lengths: tuple[int, ...]) -> Any:
+    """Finite floats, as many as the shortest to the longest of ``lengths`` (the gaps between: ``run.gaps``)."""
+    return Annotated[tuple[_FINITE, ...], msgspec.Meta(min_length=min(lengths), max_length=max(lengths))]
 
 
 def vector(*lengths: int) -> Check:
@@ -136,6 +176,8 @@ def vector(*lengths: int) -> Check:
             raise MessageError(f"{where}: expected {allowed} numbers, got {len(value)}")
         return _numbers(value, where)
 
+    run.wire = _vector_wire(lengths)
+    run.gaps = frozenset(lengths) if len(set(lengths)) <= max(lengths) - min(lengths) else None  # e.g. 0, 2 or 3
     return run
 
 
@@ -149,6 +191,7 @@ def floats(most: int) -> Check:
             raise MessageError(f"{where}: expected 1 to {most} numbers, got {len(value)}")
         return _numbers(value, where)
 
+    run.wire = _vector_wire((1, most))
     return run
 
 
@@ -205,6 +248,12 @@ class Message:
     """Base of all bus messages: validates and normalises every field on construction."""
 
     def __post_init__(self) -> None:
+        wire = _wire(type(self))
+        if wire is not None:  # what a receiver would decode of it, when the fast path is sure (most of the time)
+            values = wire.accept(wire.pack(self))
+            if values is not None:
+                self.__dict__.update(values)
+                return
         for name, check, where in _checks(type(self)):
             object.__setattr__(self, name, check(getattr(self, name), where))
 
@@ -336,6 +385,72 @@ class Reply(Message):
     data: dict[str, Any] = spec(tree, default_factory=dict)
 
 
+# --- the fast path ----------------------------------------------------------------------------------------------
+
+
+_ENCODER = msgspec.msgpack.Encoder()
+_asdict = msgspec.structs.asdict
+
+
+class _Wire:
+    """A message class as a msgspec struct of its checks' types (``"v"`` first, then the fields in order):
+    decodes in C what the checks would accept, and packs a message into the very bytes ``msgpack.packb``
+    makes of its map (the same keys in the same order, floats as float64, ints in their shortest form)."""
+
+    def __init__(self, cls: type, checks: tuple[tuple[str, Check, str], ...]):
+        found = {f.name: f for f in fields(cls)}
+        spec = [("v", Annotated[int, msgspec.Meta(ge=VERSION, le=VERSION)])]
+        for name, check, _ in checks:
+            f = found[name]
+            if f.default is not MISSING:
+                spec.append((name, check.wire, f.default))
+            elif f.default_factory is not MISSING:
+                spec.append((name, check.wire, msgspec.field(default_factory=f.default_factory)))
+            else:
+                spec.append((name, check.wire))
+        # unknown keys go the slow way (which ignores them, however odd they are); gc: structs of numbers
+        self.struct = msgspec.defstruct(f"{cls.__name__}Wire", spec, forbid_unknown_fields=True, gc=False)
+        self.decode = msgspec.msgpack.Decoder(self.struct).decode
+        self.encode = _ENCODER.encode
+        self.names = tuple(name for name, _, _ in checks)
+        get = operator.attrgetter(*self.names)
+        self.values = get if len(self.names) > 1 else lambda m: (get(m),)
+        # vectors whose lengths have gaps (0, 2 or 3): msgspec checks the range, this the gaps
+        self.gaps = tuple((name, check.gaps) for name, check, _ in checks if getattr(check, "gaps", None))
+
+    def pack(self, msg: Message) -> bytes | None:
+        """The payload of ``msg``'s fields as they are (None: a value msgspec does not pack, e.g. a numpy scalar)."""
+        try:
+            return self.encode(self.struct(VERSION, *self.values(msg)))
+        except Exception:
+            return None
+
+    def accept(self, data: Any) -> dict[str, Any] | None:
+        """The fields of a payload the checks certainly accept, normalised as they would; None: ask the checks.
+        Only a fixmap (at most 15 entries) is taken: no limit of ``_UNPACK_LIMITS`` can bind on it before a
+        field's type does (a field holds at most MAX_JOINTS numbers or MAX_STR characters)."""
+        if not data or not 0x80 <= data[0] <= 0x8F:
+            return None
+        try:
+            values = _asdict(self.decode(data))
+        except Exception:  # malformed, a wrong type, an unknown key...: the checks decide, and say why
+            return None
+        for name, lengths in self.gaps:
+            if len(values[name]) not in lengths:
+                return None
+        del values["v"]
+        return values
+
+
+@functools.cache
+def _wire(cls: type) -> _Wire | None:
+    """``cls``'s fast path, or None when a field has no msgspec type (free-form maps: Status, Request, Reply)."""
+    checks = _checks(cls)
+    if not checks or any(getattr(check, "wire", None) is None for _, check, _ in checks):
+        return None
+    return _Wire(cls, checks)
+
+
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     Blackboard, EePose, State, BasePose, Goal, Command, BaseCommand, Fault, Status, Request, Reply,
 )  # fmt: skip
@@ -350,10 +465,13 @@ def encode(msg: Message) -> bytes:
     """Pack a message as a msgpack map with the schema version; raises MessageError if it would be too big."""
     if not isinstance(msg, Message):
         raise MessageError(f"cannot encode {type(msg).__name__}: not a bus message")
-    payload = {"v": VERSION}
-    for name, _, _ in _checks(type(msg)):
-        payload[name] = getattr(msg, name)
-    data = msgpack.packb(payload, use_bin_type=True)
+    wire = _wire(type(msg))
+    data = None if wire is None else wire.pack(msg)
+    if data is None:
+        payload = {"v": VERSION}
+        for name, _, _ in _checks(type(msg)):
+            payload[name] = getattr(msg, name)
+        data = msgpack.packb(payload, use_bin_type=True)
     if len(data) > MAX_PAYLOAD:
         raise MessageError(f"{type(msg).__name__}: encoded size {len(data)} exceeds {MAX_PAYLOAD} bytes")
     return data
@@ -366,6 +484,19 @@ def decode(cls: type[M], data: bytes | bytearray | memoryview) -> M:
         raise MessageError(f"{name}: payload must be bytes, got {type(data).__name__}")
     if len(data) > MAX_PAYLOAD:
         raise MessageError(f"{name}: payload of {len(data)} bytes exceeds {MAX_PAYLOAD}")
+    wire = _wire(cls)
+    values = None if wire is None else wire.accept(data)
+    if values is None:
+        values = _checked(cls, data)
+    # The fields as cls(**values) would hold them, checked once: its __init__ would check them all again.
+    msg = object.__new__(cls)
+    msg.__dict__.update(values)
+    return msg
+
+
+def _checked(cls: type[Message], data: bytes | bytearray | memoryview) -> dict[str, Any]:
+    """The fields of a payload by the checks: every verdict of the codec, and the reason of every refusal."""
+    name = cls.__name__
     try:
         obj = msgpack.unpackb(data, raw=False, strict_map_key=True, **_UNPACK_LIMITS)
     except Exception as exc:  # msgpack raises many types (ValueError, TypeError, UnicodeDecodeError, StackError...)
@@ -389,10 +520,7 @@ def decode(cls: type[M], data: bytes | bytearray | memoryview) -> M:
         raise
     except Exception as exc:  # defensive: a check must never leak another error type
         raise MessageError(f"{name}: invalid payload ({type(exc).__name__})") from exc
-    # The same checks as cls(**values) runs, once: its __init__ would run them all again (half the cost).
-    msg = object.__new__(cls)
-    msg.__dict__.update(values)
-    return msg
+    return values
 
 
 class DropCounter:

@@ -1,9 +1,12 @@
 """The codec is the trust boundary: anything off the wire is either a valid message or a MessageError."""
 
 import math
+import re
 import threading
+from dataclasses import fields
 
 import msgpack
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -24,6 +27,9 @@ from arph.bus.messages import (
     Request,
     State,
     Status,
+    _checked,
+    _checks,
+    _wire,
     decode,
     decode_or_drop,
     encode,
@@ -309,3 +315,130 @@ def near_miss(draw):
 @given(case=near_miss())
 def test_near_miss_payloads(case):
     _check_decode(*case)
+
+
+# --- the fast path (msgspec) against the checks ----------------------------------------------------------------------
+
+FAST = [cls for cls in MESSAGE_TYPES if _wire(cls) is not None]
+hostile = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(min_value=-(2**63), max_value=2**64 - 1),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([-0.0, 5e-324, 1e308, 2**63, 2**63 - 1, -(2**63), 2**64 - 1]),
+    st.text(max_size=300),
+    st.sampled_from(["none", "locked", "é" * 256, "é" * 257]),
+    st.binary(max_size=8),
+)
+vectors = st.lists(hostile | st.floats(-10, 10), max_size=6) | st.lists(st.floats(-10, 10), min_size=0, max_size=66)
+
+
+def _by_checks(cls, data):
+    """The checks' verdict alone: the fields, or the MessageError."""
+    try:
+        return repr(_checked(cls, data))
+    except MessageError as exc:
+        return exc
+
+
+@st.composite
+def wire_payloads(draw):
+    """Raw msgpack maps for a fast-path class: fields kept, dropped, repeated (duplicate keys), replaced by
+    hostile values or vectors, unknown keys (some with non-str keys or values msgpack's limits refuse)."""
+    cls = draw(st.sampled_from(FAST))
+    good = msgpack.unpackb(encode(next(m for m in SAMPLES if type(m) is cls)))
+    pairs = []
+    for k, v in good.items():
+        for _ in range(draw(st.sampled_from([1, 1, 1, 0, 2]))):
+            pairs.append((k, draw(st.just(v) | st.just(v) | hostile | vectors)))
+    if draw(st.integers(0, 4)) == 0:
+        pairs.insert(draw(st.integers(0, len(pairs))), draw(st.sampled_from([
+            ("future", 1), ("future", {1: 2}), (b"tick", 1), (1, 2), ("pad", [0] * 5000), ("x" * 2000, 1),
+        ])))  # fmt: skip
+    body = b"".join(msgpack.packb(k, use_bin_type=True) + msgpack.packb(v, use_bin_type=True) for k, v in pairs)
+    n = len(pairs)
+    head = bytes([0x80 | n]) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+    return cls, head + body + draw(st.sampled_from([b"", b"", b"", b"\x00"]))
+
+
+@settings(max_examples=3000, deadline=None)
+@given(case=wire_payloads())
+def test_the_fast_path_accepts_only_what_the_checks_accept_with_the_same_values(case):
+    cls, data = case
+    fast = _wire(cls).accept(data)
+    if fast is not None:  # repr: -0.0 and 0.0, 1 and 1.0 differ
+        assert repr(fast) == _by_checks(cls, data)
+    verdict = _by_checks(cls, data)
+    try:
+        assert repr(vars(decode(cls, data))) == verdict
+    except MessageError as exc:  # refused: with the checks' reason
+        assert str(exc) == str(verdict)
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [{1: 2}, {"future": {1: 2}}, {"pad": [0] * 5000}, {"x" * 2000: 1}, {f"k{i}": 0 for i in range(1100)}],
+)
+def test_what_msgpack_limits_refuse_stays_refused(extra):
+    """Unknown keys are ignored, but not past the unpacker's limits: the fast path leaves those to the checks."""
+    wire = msgpack.unpackb(encode(Command(dq=0.1, tick=3)))
+    data = msgpack.packb(wire | extra, use_bin_type=True, strict_types=False)
+    with pytest.raises(MessageError, match="not valid msgpack"):
+        decode(Command, data)
+
+
+def test_duplicate_keys_take_the_last_value_as_msgpack_does():
+    head = msgpack.packb("v") + msgpack.packb(1) + msgpack.packb("tick") + msgpack.packb(3)
+    dq = [msgpack.packb("dq") + msgpack.packb(x) for x in (0.5, 0.7, True)]
+    assert decode(Command, b"\x84" + head + dq[0] + dq[1]).dq == 0.7
+    with pytest.raises(MessageError, match="number"):
+        decode(Command, b"\x84" + head + dq[0] + dq[2])
+    assert decode(Command, b"\x84" + head + dq[2] + dq[0]).dq == 0.5
+    # 1100 entries, all known keys: longer than the unpacker's max_map_len, refused however valid each one is
+    with pytest.raises(MessageError, match="not valid msgpack"):
+        decode(Command, b"\xde" + (1100).to_bytes(2, "big") + head + dq[0] * 1098)
+
+
+@st.composite
+def constructions(draw):
+    """Keyword arguments for a fast-path class: the sample's fields, some replaced by hostile values,
+    vectors as lists or tuples, numpy scalars (which msgspec does not pack)."""
+    cls = draw(st.sampled_from(FAST))
+    sample = next(m for m in SAMPLES if type(m) is cls)
+    kw = {}
+    for f in fields(cls):
+        v = getattr(sample, f.name)
+        kw[f.name] = draw(st.just(v) | hostile | vectors | vectors.map(tuple) | st.just(np.float64(0.25))
+                          | st.just(np.int64(3)) | st.just([np.float64(0.5), 1]))  # fmt: skip
+    return cls, kw
+
+
+@settings(max_examples=2000, deadline=None)
+@given(case=constructions())
+def test_construction_takes_the_checks_verdict_and_values(case):
+    cls, kw = case
+    try:
+        expected = repr({name: check(kw[name], where) for name, check, where in _checks(cls)})
+    except MessageError as exc:
+        with pytest.raises(MessageError, match=re.escape(str(exc))):
+            cls(**kw)
+        return
+    assert repr(vars(cls(**kw))) == expected
+
+
+@pytest.mark.parametrize("msg", [m for m in SAMPLES if _wire(type(m)) is not None])
+def test_the_fast_encoder_writes_the_bytes_msgpack_writes(msg):
+    payload = {"v": 1} | {f.name: getattr(msg, f.name) for f in fields(msg)}
+    assert encode(msg) == msgpack.packb(payload, use_bin_type=True)
+
+
+@settings(max_examples=500, deadline=None)
+@given(case=constructions())
+def test_the_fast_encoder_writes_the_bytes_msgpack_writes_for_any_valid_message(case):
+    cls, kw = case
+    try:
+        msg = cls(**kw)
+    except MessageError:
+        return
+    payload = {"v": 1} | {f.name: getattr(msg, f.name) for f in fields(msg)}
+    assert encode(msg) == msgpack.packb(payload, use_bin_type=True)
