@@ -191,7 +191,7 @@ def floats(most: int) -> Check:
             raise MessageError(f"{where}: expected 1 to {most} numbers, got {len(value)}")
         return _numbers(value, where)
 
-    run.wire = _vector_wire((1, most))
+    run.wire, run.gaps = _vector_wire((1, most)), None
     return run
 
 
@@ -249,7 +249,7 @@ class Message:
 
     def __post_init__(self) -> None:
         wire = _wire(type(self))
-        if wire is not None:  # what a receiver would decode of it, when the fast path is sure (most of the time)
+        if wire is not None and wire.vectors:  # what a receiver would decode of it, when the fast path is sure
             values = wire.accept(wire.pack(self))
             if values is not None:
                 self.__dict__.update(values)
@@ -415,6 +415,9 @@ class _Wire:
         self.names = tuple(name for name, _, _ in checks)
         get = operator.attrgetter(*self.names)
         self.values = get if len(self.names) > 1 else lambda m: (get(m),)
+        # Built from vectors, a message is checked by a round trip through msgspec (State: 8 -> 4 us); a few
+        # numbers alone cost less checked in Python (Command: 1.1 us against 1.5).
+        self.vectors = any(hasattr(check, "gaps") for _, check, _ in checks)  # every vector check has gaps (or None)
         # vectors whose lengths have gaps (0, 2 or 3): msgspec checks the range, this the gaps
         self.gaps = tuple((name, check.gaps) for name, check, _ in checks if getattr(check, "gaps", None))
 

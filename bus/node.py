@@ -27,17 +27,27 @@ NEWEST_BACKLOG = 1024  # samples a `newest` reader may fall behind before the ol
 
 class Publication:
     """Puts messages on one key; ``listened`` says whether any subscriber matches it now, so a
-    publisher may skip building a message nobody would receive (zenoh would not send it either)."""
+    publisher may skip building a message nobody would receive (zenoh would not send it either).
+    zenoh tells a matching listener, declared at the first ask, of every change: a tick then reads a
+    bool instead of asking zenoh (a simulator asks for six keys a tick)."""
 
-    def __init__(self, pub: zenoh.Publisher):
+    def __init__(self, pub: zenoh.Publisher, declare: Callable[[Any], Any]):
         self._pub = pub
+        self._declare = declare
+        self._matching: bool | None = None
 
     def __call__(self, msg: Message) -> None:
         self._pub.put(encode(msg))
 
     @property
     def listened(self) -> bool:
-        return self._pub.matching_status.matching
+        if self._matching is None:  # the listener first, then the status: no change between the two is lost
+            self._declare(self._pub.declare_matching_listener(self._changed))
+            self._matching = self._pub.matching_status.matching
+        return self._matching
+
+    def _changed(self, status: zenoh.MatchingStatus) -> None:
+        self._matching = status.matching
 
 
 class Node:
@@ -142,7 +152,7 @@ class Node:
         """A put function for ``key`` that never blocks the caller (congestion: drop)."""
         pub = fast_publisher(self.session, key)
         self._declared.append(pub)
-        return Publication(pub)
+        return Publication(pub, self.declare)
 
     def put(self, key: str, msg: Message) -> None:
         self.session.put(key, encode(msg))

@@ -143,9 +143,10 @@ def run(args: argparse.Namespace) -> None:
 
     with Node("simulator", "simulator", args.swarm, connect=args.connect, security=access.bus_security(args)) as node:
         s = args.swarm
+        slot = {keys.cmd(s, name): i for i, name in enumerate(answering)}  # a command's key -> its inbox slot
 
         def on_cmd(cmd: Command | BaseCommand, key: str) -> None:
-            if inbox.put(answering.index(keys.last(key)), cmd):
+            if inbox.put(slot[key], cmd):
                 try:
                     idle = next_tick(set())
                 except Exception as e:  # raised in the main thread, as a tick's error was before

@@ -195,3 +195,37 @@ def test_one_subscription_decodes_each_key_as_its_class_and_counts_strangers():
         for sig, handler in saved.items():
             signal.signal(sig, handler)
         router.close()
+
+
+@pytest.mark.integration
+def test_listened_follows_the_subscribers_as_they_come_and_go():
+    """The simulator builds a contract sample only while someone listens: ``listened`` must see a subscriber
+    that comes after the first ask, and see it go."""
+    from arph.bus.node import Node
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = open_session(config("router", listen=[endpoint]))
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}  # Node sets its own
+
+    def becomes(pub, value: bool) -> bool:
+        deadline = time.monotonic() + 2.0
+        while pub.listened is not value and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return pub.listened is value
+
+    try:
+        with Node("sim", "simulator", "t4", connect=[endpoint], watch_parent=False) as node:
+            pub = node.publisher(keys.ee("t4"))
+            assert pub.listened is False
+            sub = router.declare_subscriber(keys.ee("t4"), lambda s: None)
+            assert becomes(pub, True)
+            sub.undeclare()
+            assert becomes(pub, False)
+            wide = router.declare_subscriber(keys.all_keys("t4"), lambda s: None)
+            assert becomes(pub, True)
+            wide.undeclare()
+            assert becomes(pub, False)
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        router.close()
