@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated
 
-import msgpack
+import msgspec
 import numpy as np
 import psutil
 import typer
@@ -228,13 +228,24 @@ class Recorder:
                 s.undeclare()
 
 
+class _Stamp(msgspec.Struct, gc=False):
+    """What the observer reads of a ``state`` or ``cmd`` sample; the other fields are skipped unread, as the raw
+    observer reads a 16-byte struct: unpacking every field of every sample was the observer's cost on arph's side."""
+
+    tick: int
+    t: float = 0.0
+
+
+_read_stamp = msgspec.msgpack.Decoder(_Stamp).decode
+
+
 def _read_arph_tick(data: bytes) -> tuple[int, float]:
-    m = msgpack.unpackb(data)
-    return m["tick"], m["t"]
+    m = _read_stamp(data)
+    return m.tick, m.t
 
 
 def _read_arph_reply(data: bytes) -> int:
-    return msgpack.unpackb(data)["tick"]
+    return _read_stamp(data).tick
 
 
 def _read_raw_tick(data: bytes) -> tuple[int, float]:
