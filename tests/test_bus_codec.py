@@ -442,3 +442,26 @@ def test_the_fast_encoder_writes_the_bytes_msgpack_writes_for_any_valid_message(
         return
     payload = {"v": 1} | {f.name: getattr(msg, f.name) for f in fields(msg)}
     assert encode(msg) == msgpack.packb(payload, use_bin_type=True)
+
+
+def test_the_fast_path_is_shared_by_threads():
+    """Every process decodes on zenoh's callback threads and its own: one msgspec encoder and decoder per class
+    serve them all (under the GIL, with no Python code of ours called in between)."""
+    msgs = [State(tick=i, t=i * 0.01, q=(0.1 * i, -0.2), ee=(0.5, 0.3), g=i, goal=(0.4, 0.5)) for i in range(200)]
+    wrong: list = []
+
+    def work(offset: int) -> None:
+        for _ in range(20):
+            for m in msgs[offset::4]:
+                if (
+                    decode(State, encode(m)) != m
+                    or decode(Command, encode(Command(dq=0.1, tick=m.tick))).tick != m.tick
+                ):
+                    wrong.append(m)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert wrong == []
