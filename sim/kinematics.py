@@ -17,6 +17,31 @@ from functools import cached_property
 import numpy as np
 
 
+SCAN_LOOP_ROWS = 64  # from about this many rows on, ``_scan``'s loop over the columns beats np.add.accumulate
+
+
+def _scan(x: np.ndarray, total: bool = False) -> np.ndarray:
+    """Running sums along the last axis, left to right (``total``: only the last), as np.add.accumulate
+    adds them: ``s[i] = s[i - 1] + x[i]``, the same additions in the same order, so the same bits either
+    way.  np.add.accumulate runs its inner loop along that short axis (5 joints), a few ns per element;
+    over many rows one add per column, each over all the rows at once, is 2-4x faster, but costs a call
+    per column, which counts at a small batch (the swarm's one configuration, the batch's last goals)."""
+    x = np.asarray(x)
+    if x.size < SCAN_LOOP_ROWS * x.shape[-1]:
+        s = np.add.accumulate(x, axis=-1)
+        return s[..., -1] if total else s
+    if total:
+        s = x[..., 0].copy()
+        for i in range(1, x.shape[-1]):
+            s += x[..., i]
+        return s
+    s = np.empty(x.shape, dtype=np.result_type(x, 0.0))
+    s[..., 0] = x[..., 0]
+    for i in range(1, x.shape[-1]):
+        np.add(s[..., i - 1], x[..., i], out=s[..., i])
+    return s
+
+
 @dataclass(frozen=True)
 class PlanarChain:
     """N revolute joints in a plane, angles relative to the previous link.
@@ -34,7 +59,7 @@ class PlanarChain:
         return len(self.lengths)
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        theta = np.add.accumulate(q, axis=-1)  # np.cumsum, without its wrapper
+        theta = _scan(q)
         # cos and sin side by side in one array: one multiply and one sum for both (half the time of two
         # at a large batch).  Each row summed on its own, left to right, by a scan: a matmul's BLAS kernel
         # adds in an order that depends on how many rows it is given, so one goal's run would depend on the
@@ -44,7 +69,7 @@ class PlanarChain:
         np.cos(theta, out=trig[0])
         np.sin(theta, out=trig[1])
         trig *= self.lengths
-        x, y = np.add.accumulate(trig, axis=-1)[..., -1]
+        x, y = _scan(trig, total=True)
         out = np.empty(np.shape(x) + (2,), dtype=x.dtype)  # np.stack costs a third of fk at B = 1
         out[..., 0] = x + self.origin[0]
         out[..., 1] = y + self.origin[1]
