@@ -16,7 +16,6 @@ from functools import cached_property
 
 import numpy as np
 
-
 SCAN_LOOP_ROWS = 64  # from about this many rows on, ``_scan``'s loop over the columns beats np.add.accumulate
 
 
