@@ -371,24 +371,51 @@ class HoldAgent(StateArrays):
 AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
 
 
+SCALAR_BELOW = 3  # episodes: with fewer left, ModelTeam runs its agents as their scalar twins
+
+
 class ModelTeam(StateArrays):
     """A fixed-base arm's model-mode team for the batch: its MSMA agents as one ``ModelJointAgent``
     over their joints (same decisions as ``Team`` of one agent each, at a fraction of the numpy
-    calls), the other joints held."""
+    calls), the other joints held.
+
+    Once fewer than ``SCALAR_BELOW`` episodes remain (a batch's last goals, often hundreds of ticks
+    of exploring), each episode's agents go on as ``ScalarModelAgent``s taking over their state: the
+    same rule bit for bit (``tests/test_scalar_agent.py``), without numpy's cost per call, which is
+    then most of a tick (planar5: ~70 us a tick for the group at one episode, ~30 us for five scalars)."""
 
     def __init__(self, arm: Arm, dt: float, params: MsmaParams):
         self.n = arm.n
         self.joints = arm.positions()
         self.agents = ModelJointAgent(arm, self.joints, dt, params)
+        self.twins: list[list] | None = None  # per episode, per agent: the scalar twins, once taken over
 
     def reset(self, batch: int) -> None:
         self.agents.reset(batch)
+        self.twins = None
 
     def keep(self, mask: np.ndarray) -> None:
-        self.agents.keep(mask)
+        if self.twins is None:
+            self.agents.keep(mask)
+        else:
+            self.twins = [row for row, kept in zip(self.twins, mask.tolist(), strict=True) if kept]
 
     def act(self, obs: Observation) -> np.ndarray:
-        moves = self.agents.act(obs)
+        if self.twins is None and len(obs.goal) < SCALAR_BELOW:
+            from arph.agents.scalar import ScalarModelAgent  # it imports this module
+
+            columns = range(len(self.joints))
+            self.twins = [
+                [ScalarModelAgent.taking_over(self.agents, b, k) for k in columns] for b in range(len(obs.goal))
+            ]
+        if self.twins is None:
+            moves = self.agents.act(obs)
+        else:
+            seen = zip(
+                self.twins, obs.goal.tolist(), obs.episode.tolist(), obs.tick.tolist(), obs.q.tolist(), strict=True
+            )
+            moves = np.array([[a.act(goal, e, t, q) for a in row] for row, goal, e, t, q in seen])
+            moves = moves.reshape(len(obs.goal), len(self.joints))
         if self.joints == tuple(range(self.n)):
             return moves.copy()  # not my velocity itself: the caller may write to it
         out = np.zeros((len(obs.goal), self.n))

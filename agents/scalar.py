@@ -34,20 +34,36 @@ def _sign(x: float) -> float:
 class ScalarModelAgent:
     """The state and rule of a ``ModelJointAgent`` for a batch of one, as floats."""
 
-    def __init__(self, agent: ModelJointAgent):
-        if type(agent) is not ModelJointAgent or agent.body is not None:
+    def __init__(self, agent: ModelJointAgent, column: int | None = None):
+        """The agent ``agent`` is, or in a group (``ModelTeam``) the agent of its ``column``."""
+        if not self.covers(agent):
             raise TypeError("the scalar path covers the fixed-base model-mode agent only")
+        at = () if column is None else (column,)
         self.fk = agent.arm.forward_model()
-        self.joint = agent.joint
+        self.joint = int(np.asarray(agent.joint)[at])
         self.params = agent.params
-        self.max_step = agent.max_step
-        self.lo = float(agent.arm.lower[agent.joint])
-        self.hi = float(agent.arm.upper[agent.joint])
+        self.max_step = float(np.asarray(agent.max_step)[at])
+        self.lo = float(agent.lo[at])
+        self.hi = float(agent.hi[at])
         self.reset()
 
     @classmethod
     def covers(cls, agent: object) -> bool:
         return type(agent) is ModelJointAgent and agent.body is None
+
+    @classmethod
+    def taking_over(cls, agent: ModelJointAgent, row: int, column: int | None = None) -> ScalarModelAgent:
+        """The scalar twin of ``agent`` (its ``column`` in a group) that goes on with episode ``row`` of
+        its batch from where it stands: the same state, as floats, so the same steps from here on."""
+        twin = cls(agent, column)
+        at = (row,) if column is None else (row, column)
+        for name in ("step", "last", "velocity", "mark", "target", "best", "best_q"):
+            setattr(twin, name, float(getattr(agent, name)[at]))
+        twin.idle, twin.explored = int(agent.idle[at]), int(agent.explored[at])
+        # No goal or blackboard seen yet (width 0) is the scalar's None; else what it saw last.
+        twin.seen = tuple(agent.seen[row].tolist()) if agent.seen.shape[-1] else None
+        twin.q_prev = agent.q_prev[row].tolist() if agent.q_prev.shape[-1] else None
+        return twin
 
     def reset(self) -> None:
         """A new episode (ModelJointAgent.reset(1))."""

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from arph.agents.methods import MethodError, controller
-from arph.agents.msma import BlindJointAgent, ModelJointAgent, ModelTeam, MsmaParams, agent_for, msma_team
+from arph.agents.msma import (
+    SCALAR_BELOW,
+    BlindJointAgent,
+    ModelJointAgent,
+    ModelTeam,
+    MsmaParams,
+    agent_for,
+    msma_team,
+)
 from arph.agents.policy import Observation, Team
 from arph.sim.arm import load_arm
 from arph.sim.harness import DT, run_batch, start_pose
@@ -83,11 +91,14 @@ def test_seed_changes_the_choices_not_the_outcome():
 
 
 @pytest.mark.parametrize(
-    ("arm", "locked", "moving"), [("planar5", (1, 3), False), ("planar5", (), True), ("manus", (1,), False)]
-)
-def test_model_team_in_one_pass_equals_one_agent_per_joint(arm, locked, moving):
+    ("arm", "locked", "moving", "left"),
+    [("planar5", (1, 3), False, 30), ("planar5", (), True, 30), ("manus", (1,), False, 30),
+     ("planar5", (1, 3), False, 1), ("planar5", (), True, 2), ("manus", (1,), False, 1)],
+)  # fmt: skip
+def test_model_team_in_one_pass_equals_one_agent_per_joint(arm, locked, moving, left):
     """ModelTeam (the batch's team, one ModelJointAgent over all joints) decides exactly what separate
-    agents decide, episode by episode, through exploration and a spent budget (short patience)."""
+    agents decide, episode by episode, through exploration and a spent budget (short patience); also
+    when at tick 150 only ``left`` episodes stay and fewer than ``SCALAR_BELOW`` go on as scalar twins."""
     arm = load_arm(arm)
     params = MsmaParams(patience=5, crawl=2, max_explorations=3, seed=4)
     rng = np.random.default_rng(len(locked) + moving)
@@ -105,15 +116,17 @@ def test_model_team_in_one_pass_equals_one_agent_per_joint(arm, locked, moving):
             goal = goal + 0.002
         obs = Observation(goal=goal, episode=np.arange(b) + 7, tick=np.full(b, tick), q=q)
         dq = fused.act(obs)
-        assert np.array_equal(dq, separate.act(obs)), f"tick {tick}"
+        assert dq.tobytes() == separate.act(obs).tobytes(), f"tick {tick}"  # bit for bit, the sign of 0 too
         if tick == 150:  # finished episodes leave the batch
-            keep = np.arange(b) % 4 != 0
+            keep = np.isin(np.arange(b), np.linspace(0, b - 1, left).astype(int))
             fused.keep(keep), separate.keep(keep)
             q, goal, mask, dq, b = q[keep], goal[keep], mask[keep], dq[keep], int(keep.sum())
         q = advance(arm, q, dq, DT, mask, q.copy())
-        explored = max(explored, int(fused.agents.explored.max()))
+        explored = max(explored, *(int(a.explored.max()) for a in separate.agents))
+    assert (fused.twins is not None) == (left < SCALAR_BELOW)
     for k, j in enumerate(arm.positions()):
-        assert np.array_equal(fused.agents.step[:, k], separate.agents[j].step)
+        step = fused.agents.step[:, k] if fused.twins is None else [row[k].step for row in fused.twins]
+        assert np.array_equal(step, separate.agents[j].step)
     assert explored > 0 or moving  # the exploration branch was taken
 
 
