@@ -53,6 +53,7 @@ import numpy as np
 from arph.agents import chance
 from arph.agents.policy import Observation, StateArrays, Team
 from arph.sim.arm import Arm, clip
+from arph.sim.kinematics import distance
 
 
 @dataclass(frozen=True)
@@ -158,9 +159,7 @@ class ModelJointAgent(_Agent):
         self.q_prev = np.zeros((batch, 0))
 
     def _distance(self, q: np.ndarray, goal: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
-        ee = self.arm.fk(q) if base is None else self.body.fk(q, base)
-        diff = ee - goal
-        return np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1), without its overhead
+        return distance(self.arm.fk(q) if base is None else self.body.fk(q, base), goal)
 
     def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
         """The distance now, then with my joint at each of ``values`` in turn and the others as in

@@ -18,6 +18,7 @@ import numpy as np
 
 from arph.agents import chance
 from arph.agents.policy import Controller, Observation
+from arph.sim import kinematics
 from arph.sim.arm import Arm
 from arph.sim.joints import advance
 
@@ -100,8 +101,7 @@ def run_batch(
     controller.reset(b)
     for tick in range(max_ticks + 1):
         ee = arm.fk(q)
-        diff = ee - goal
-        done = np.sqrt(np.add.reduce(diff * diff, axis=-1)) < tolerance  # np.linalg.norm, without its overhead
+        done = kinematics.distance(ee, goal) < tolerance
         if done.any():
             final_q[active[done]] = q[done]
             ticks[active[done]] = tick

@@ -16,10 +16,10 @@ from functools import cached_property
 
 import numpy as np
 
-SCAN_LOOP_ROWS = 64  # from about this many rows on, ``_scan``'s loop over the columns beats np.add.accumulate
+SCAN_LOOP_ROWS = 64  # from about this many rows on, ``scan``'s loop over the columns beats np.add.accumulate
 
 
-def _scan(x: np.ndarray, total: bool = False) -> np.ndarray:
+def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
     """Running sums along the last axis, left to right (``total``: only the last), as np.add.accumulate
     adds them: ``s[i] = s[i - 1] + x[i]``, the same additions in the same order, so the same bits either
     way.  np.add.accumulate runs its inner loop along that short axis (5 joints), a few ns per element;
@@ -41,6 +41,14 @@ def _scan(x: np.ndarray, total: bool = False) -> np.ndarray:
     return s
 
 
+def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(a - b, axis=-1)`` for points (2 or 3 coordinates): the squares summed left to
+    right (np.add.reduce's order below 8 terms, and the scalar twin's), by ``scan``, whose loop beats
+    np.add.reduce along so short an axis ~6x at a large batch."""
+    diff = a - b
+    return np.sqrt(scan(diff * diff, total=True))
+
+
 @dataclass(frozen=True)
 class PlanarChain:
     """N revolute joints in a plane, angles relative to the previous link.
@@ -58,7 +66,7 @@ class PlanarChain:
         return len(self.lengths)
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        theta = _scan(q)
+        theta = scan(q)
         # cos and sin side by side in one array: one multiply and one sum for both (half the time of two
         # at a large batch).  Each row summed on its own, left to right, by a scan: a matmul's BLAS kernel
         # adds in an order that depends on how many rows it is given, so one goal's run would depend on the
@@ -68,7 +76,7 @@ class PlanarChain:
         np.cos(theta, out=trig[0])
         np.sin(theta, out=trig[1])
         trig *= self.lengths
-        x, y = _scan(trig, total=True)
+        x, y = scan(trig, total=True)
         out = np.empty(np.shape(x) + (2,), dtype=x.dtype)  # np.stack costs a third of fk at B = 1
         out[..., 0] = x + self.origin[0]
         out[..., 1] = y + self.origin[1]
