@@ -16,7 +16,13 @@ from functools import cached_property
 
 import numpy as np
 
-SCAN_LOOP_ROWS = 64  # from about this many rows on, ``scan``'s loop over the columns beats np.add.accumulate
+# From about this many rows (the size over the last axis) on, ``scan``'s loop over the columns beats
+# one numpy call along them (planar5, measured): for every running sum, and for the total alone.
+SCAN_LOOP_ROWS, TOTAL_LOOP_ROWS = 384, 128
+
+
+def _loops(x: np.ndarray, total: bool) -> bool:
+    return x.size >= (TOTAL_LOOP_ROWS if total else SCAN_LOOP_ROWS) * x.shape[-1]
 
 
 def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
@@ -26,7 +32,7 @@ def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
     over many rows one add per column, each over all the rows at once, is 2-4x faster, but costs a call
     per column, which counts at a small batch (the swarm's one configuration, the batch's last goals)."""
     x = np.asarray(x)
-    if x.size < SCAN_LOOP_ROWS * x.shape[-1]:
+    if not _loops(x, total):
         s = np.add.accumulate(x, axis=-1)
         return s[..., -1] if total else s
     if total:
@@ -43,10 +49,11 @@ def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
 
 def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(a - b, axis=-1)`` for points (2 or 3 coordinates): the squares summed left to
-    right (np.add.reduce's order below 8 terms, and the scalar twin's), by ``scan``, whose loop beats
-    np.add.reduce along so short an axis ~6x at a large batch."""
+    right, the scalar twin's order and np.add.reduce's below 8 terms; over many rows by ``scan``'s loop,
+    ~6x faster than np.add.reduce along so short an axis."""
     diff = a - b
-    return np.sqrt(scan(diff * diff, total=True))
+    square = diff * diff
+    return np.sqrt(scan(square, total=True) if _loops(square, True) else np.add.reduce(square, axis=-1))
 
 
 @dataclass(frozen=True)
