@@ -54,15 +54,29 @@ def test_batch_equals_loop(qs):
 @pytest.mark.parametrize("n", [5, 12])
 def test_a_row_alone_equals_the_row_in_a_batch_bit_for_bit(n):
     """The batch harness's claim that one goal's run does not depend on the goals beside it: each row is
-    summed on its own, whatever the batch's size and shape."""
-    from arph.sim.kinematics import PlanarChain
+    summed on its own, whatever the batch's size and shape (a big batch sums by ``scan``'s loop over
+    the joints, a row alone by np.add.accumulate: the same additions)."""
+    from arph.sim.kinematics import SCAN_LOOP_ROWS, PlanarChain
 
     rng = np.random.default_rng(n)
     chain = PlanarChain(rng.uniform(0.05, 0.4, n), origin=(0.1, -0.2))
-    batch = rng.uniform(-3.0, 3.0, (100, n))
+    batch = rng.uniform(-3.0, 3.0, (1000, n))
+    assert len(batch) >= SCAN_LOOP_ROWS
     out = chain.fk(batch)
-    assert np.array_equal(out[:, None], np.stack([chain.fk(row[None]) for row in batch]))
-    assert np.array_equal(out.reshape(4, 25, 2), chain.fk(batch.reshape(4, 25, n)))
+    assert out.tobytes() == np.stack([chain.fk(row[None]) for row in batch]).tobytes()
+    assert out.tobytes() == chain.fk(batch.reshape(40, 25, n)).tobytes()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_distance_is_the_norm_bit_for_bit(dim):
+    """``kinematics.distance`` (the batch's distance to the goal) at every batch size, against the norm
+    the scalar twin follows (np.add.reduce sums 2 or 3 squares in order)."""
+    from arph.sim.kinematics import distance
+
+    rng = np.random.default_rng(dim)
+    for shape in [(1, dim), (7, 11, dim), (500, 11, dim)]:
+        a, b = rng.normal(size=shape), rng.normal(size=shape)
+        assert distance(a, b).tobytes() == np.sqrt(np.add.reduce((a - b) ** 2, axis=-1)).tobytes()
 
 
 @pytest.mark.parametrize("n", [1, 5, 12])
