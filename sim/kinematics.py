@@ -16,6 +16,45 @@ from functools import cached_property
 
 import numpy as np
 
+# From about this many rows (the size over the last axis) on, ``scan``'s loop over the columns beats
+# one numpy call along them (planar5, measured): for every running sum, and for the total alone.
+SCAN_LOOP_ROWS, TOTAL_LOOP_ROWS = 384, 128
+
+
+def _loops(x: np.ndarray, total: bool) -> bool:
+    return x.size >= (TOTAL_LOOP_ROWS if total else SCAN_LOOP_ROWS) * x.shape[-1]
+
+
+def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
+    """Running sums along the last axis, left to right (``total``: only the last), as np.add.accumulate
+    adds them: ``s[i] = s[i - 1] + x[i]``, the same additions in the same order, so the same bits either
+    way.  np.add.accumulate runs its inner loop along that short axis (5 joints), a few ns per element;
+    over many rows one add per column, each over all the rows at once, is 2-4x faster, but costs a call
+    per column, which counts at a small batch (the swarm's one configuration, the batch's last goals)."""
+    x = np.asarray(x)
+    if not _loops(x, total):
+        s = np.add.accumulate(x, axis=-1)
+        return s[..., -1] if total else s
+    if total:
+        s = x[..., 0].copy()
+        for i in range(1, x.shape[-1]):
+            s += x[..., i]
+        return s
+    s = np.empty(x.shape, dtype=np.result_type(x, 0.0))
+    s[..., 0] = x[..., 0]
+    for i in range(1, x.shape[-1]):
+        np.add(s[..., i - 1], x[..., i], out=s[..., i])
+    return s
+
+
+def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(a - b, axis=-1)`` for points (2 or 3 coordinates): the squares summed left to
+    right, the scalar twin's order and np.add.reduce's below 8 terms; over many rows by ``scan``'s loop,
+    ~6x faster than np.add.reduce along so short an axis."""
+    diff = a - b
+    square = diff * diff
+    return np.sqrt(scan(square, total=True) if _loops(square, True) else np.add.reduce(square, axis=-1))
+
 
 @dataclass(frozen=True)
 class PlanarChain:
@@ -34,7 +73,7 @@ class PlanarChain:
         return len(self.lengths)
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        theta = np.add.accumulate(q, axis=-1)  # np.cumsum, without its wrapper
+        theta = scan(q)
         # cos and sin side by side in one array: one multiply and one sum for both (half the time of two
         # at a large batch).  Each row summed on its own, left to right, by a scan: a matmul's BLAS kernel
         # adds in an order that depends on how many rows it is given, so one goal's run would depend on the
@@ -44,7 +83,7 @@ class PlanarChain:
         np.cos(theta, out=trig[0])
         np.sin(theta, out=trig[1])
         trig *= self.lengths
-        x, y = np.add.accumulate(trig, axis=-1)[..., -1]
+        x, y = scan(trig, total=True)
         out = np.empty(np.shape(x) + (2,), dtype=x.dtype)  # np.stack costs a third of fk at B = 1
         out[..., 0] = x + self.origin[0]
         out[..., 1] = y + self.origin[1]
