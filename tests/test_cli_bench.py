@@ -54,6 +54,7 @@ def test_coverage_goals_file(tmp_path):
     "args, message",
     [
         (["--arm", "planar9"], "valid: manus, mobile-manus, planar5"),
+        (["--arm", "mobile-manus"], "mobile-manus is a mobile manipulator (manus on a base)"),
         (["--mode", "blond"], "valid: model, blind"),
         (["--method", "ikfast"], "valid: msma, md, dls"),
         (["--broken", "joint7=10"], "valid: joint1, joint2"),
@@ -70,6 +71,15 @@ def test_bad_input_one_line_nonzero_no_traceback(args, message):
     assert result.exit_code != 0
     assert message in result.output
     assert "Traceback" not in result.output
+
+
+def test_error_text_in_brackets_is_shown_as_it_is(tmp_path):
+    """Error messages are not rich markup: a TOML table's name in brackets reaches the user."""
+    f = tmp_path / "empty.toml"
+    f.write_text('name = "empty"\n')
+    result = runner.invoke(app, ["bench", "coverage", "--arm", str(f)])
+    assert result.exit_code == 2
+    assert "no [[joint]] entries" in result.output
 
 
 @pytest.mark.parametrize(
