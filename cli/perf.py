@@ -27,6 +27,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -50,6 +51,7 @@ from arph.cli.ikpy_peer import TOLERANCE_M, has_ikpy
 from arph.cli.options import RtPriority
 from arph.sim.arm import Arm, ArmError, load_arm
 from arph.sim.harness import DT, run_batch
+from arph.sim.mobile import load_robot
 from arph.sim.workspace import random_reachable_goals
 
 console = Console()
@@ -58,8 +60,27 @@ DEFAULT_RATES = (500.0, 100.0)
 DEFAULT_BROKEN = ("joint2=30", "joint4=-40")
 GOAL_PERIOD_S = 0.5  # loop: switch between the two goals this often, so the agents always have work
 GOALS = ((0.5, 0.3), (-0.3, 0.5))  # planar5: both reachable, far apart (the first two coordinates of spatial arms)
+MOBILE_GOALS = ((0.05, 0.0, 0.0), (-0.05, 0.05, 0.0))  # a mobile arm: from its gripper at home, within the arm's reach
 WARMUP_S = 0.5
 START_TIMEOUT_S = 60.0
+
+
+@dataclass(frozen=True)
+class LoopSubject:
+    """What ``bench loop`` runs: the swarm's arm, the agents that answer every tick (a mobile arm's base
+    too: the raw baseline gets as many processes), and the two goals it alternates to keep them busy."""
+
+    name: str
+    agents: tuple[str, ...]
+    goals: tuple[tuple[float, ...], ...]
+
+    @classmethod
+    def of(cls, arm: str) -> LoopSubject:
+        model, body = load_robot(arm)
+        if body is None:
+            return cls(model.name, model.joints, tuple((*g, *[0.0] * (model.dim - 2)) for g in GOALS))
+        ee = body.fk(*body.home())
+        return cls(body.name, (*model.joints, keys.BASE), tuple(tuple((ee + d).tolist()) for d in MOBILE_GOALS))
 
 
 # --- the raw baseline: bare zenoh ping-pong, self-contained ---------------------------------------------------------
@@ -394,16 +415,16 @@ def _window(rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every:
 
 
 def measure_swarm(
-    arm: str, model: Arm, clock: list[str], seconds: float, period: float | None, rt_priority: int = 0
+    arm: str, subject: LoopSubject, clock: list[str], seconds: float, period: float | None, rt_priority: int = 0
 ) -> dict:
-    """One swarm of ``arm`` (name or file, ``model`` loaded) under one clock: loop figures, CPU% and RSS
+    """One swarm of ``arm`` (name or file, ``subject`` loaded) under one clock: loop figures, CPU% and RSS
     (with ``rt_priority``: ``arph up --rt-priority``)."""
     with _swarm(arm, [*clock, *realtime.argv(rt_priority)]) as (endpoint, name, proc):
         session = open_session(config("client", connect=[endpoint]))
         # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
         # pose/ee instead would make the simulator build and publish a sample that only the observer wants
         rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
-        goals = [Goal(p=list(g) + [0.0] * (model.dim - 2)) for g in GOALS]
+        goals = [Goal(p=list(g)) for g in subject.goals]
         turn = [0]
 
         def next_goal() -> None:  # put straight on the goal key, as any client may: no session per goal
@@ -417,7 +438,7 @@ def measure_swarm(
         finally:
             rec.close()
             session.close()
-    figures = loop_figures(ticks, replies, model.n, period)
+    figures = loop_figures(ticks, replies, len(subject.agents), period)
     figures["processes"] = usage
     figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
     return figures
@@ -495,7 +516,7 @@ def loop(
     """Measure a real swarm's loop (ticks/s, sense->act latency, jitter, CPU, RSS) against bare zenoh."""
     rates = list(rate) if rate else list(DEFAULT_RATES)
     try:
-        model = load_arm(arm)
+        subject = LoopSubject.of(arm)
         if not 0.5 <= seconds <= 600:
             raise ValueError(f"--seconds must be in [0.5, 600], not {seconds}")
         if not all(1 <= r <= 5000 for r in rates):
@@ -509,19 +530,19 @@ def loop(
         console.print(f"SCHED_FIFO priority {rt_priority} for both: simulator, agents, router threads (rt marks)")
         realtime_bus_threads(rt_priority)
     try:
-        console.print(f"lockstep swarm of {model.name} ({model.n} agents, model mode): {seconds:g} s ...")
-        clocks["lockstep"] = measure_swarm(arm, model, ["--lockstep"], seconds, None, rt_priority)
-        console.print(f"raw zenoh ping-pong (1 + {model.n} processes): {seconds:g} s ...")
+        console.print(f"lockstep swarm of {subject.name} ({len(subject.agents)} agents, model mode): {seconds:g} s ...")
+        clocks["lockstep"] = measure_swarm(arm, subject, ["--lockstep"], seconds, None, rt_priority)
+        console.print(f"raw zenoh ping-pong (1 + {len(subject.agents)} processes): {seconds:g} s ...")
         raw = measure_raw(
-            model.joints, seconds, None, rt_priority
+            subject.agents, seconds, None, rt_priority
         )  # right after lockstep: the ratio's two sides see the same load
         raw_rates: dict[str, dict] = {}
         for r in rates:
             console.print(f"{r:g} Hz swarm: {seconds:g} s ...")
-            clocks[f"rate_{r:g}"] = measure_swarm(arm, model, ["--rate", str(r)], seconds, 1.0 / r, rt_priority)
-            console.print(f"raw zenoh at {r:g} Hz (1 + {model.n} processes): {seconds:g} s ...")
+            clocks[f"rate_{r:g}"] = measure_swarm(arm, subject, ["--rate", str(r)], seconds, 1.0 / r, rt_priority)
+            console.print(f"raw zenoh at {r:g} Hz (1 + {len(subject.agents)} processes): {seconds:g} s ...")
             raw_rates[f"rate_{r:g}"] = measure_raw(
-                model.joints, seconds, r, rt_priority
+                subject.agents, seconds, r, rt_priority
             )  # the jitter this machine allows
     except RuntimeError as exc:
         raise fail(str(exc), code=1) from None
@@ -537,7 +558,7 @@ def loop(
     console.print(_loop_table(clocks, raw, ratio, raw_rates))
     console.print(_process_table(clocks, raw))
     if json_out is not None:
-        result = {"arm": model.name, "agents": model.n, "seconds": seconds, "rt_priority": rt_priority,
+        result = {"arm": subject.name, "agents": len(subject.agents), "seconds": seconds, "rt_priority": rt_priority,
                   "clocks": clocks, "raw": raw,
                   "raw_rates": raw_rates, "ratio_arph_over_raw": ratio}  # fmt: skip
         json_out.write_text(json.dumps(result, indent=1))

@@ -115,3 +115,24 @@ def test_loop_figures_incomplete_ticks_and_no_period():
     assert f["complete"] == 0.25 and f["latency_median_us"] == pytest.approx(9e5)
     assert f["jitter_median_us"] is None
     assert loop_figures([], [], 2)["ticks_per_s"] == 0.0
+
+
+def test_loop_subject_counts_every_agent_that_answers_a_tick():
+    """The loop of a mobile arm waits for its base agent too, and the raw baseline gets as many processes;
+    its goals are points in the world within the arm's reach from home (planar5's stay in its plane)."""
+    from arph.sim.mobile import load_mobile
+
+    fixed = perf.LoopSubject.of("planar5")
+    assert fixed.agents == ARM.joints and all(len(g) == 2 for g in fixed.goals)
+    mobile = perf.LoopSubject.of("mobile-manus")
+    body = load_mobile("mobile-manus")
+    assert mobile.agents == (*body.joints, "base")
+    q, base = body.home()
+    assert len(set(mobile.goals)) == 2
+    for goal in mobile.goals:
+        assert len(goal) == 3 and body.beyond_reach(q, base, np.array(goal)) == 0.0
+
+
+def test_loop_of_an_unknown_arm_lists_the_valid_ones():
+    result = runner.invoke(app, ["bench", "loop", "--arm", "planar9", "--seconds", "1"])
+    assert result.exit_code == 2 and "valid: manus, mobile-manus, planar5" in result.output
