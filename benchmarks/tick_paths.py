@@ -1,7 +1,7 @@
 """Warm micro-benchmark of a lockstep tick's arph-side paths, in one process: µs per call, best of 7.
 
-Run it with each checkout's interpreter in turn (``/work/main/.venv/bin/python benchmarks/tick_paths.py``,
-then this one's) to compare the code, not the machine: it imports ``arph`` from the venv that runs it.
+Run it with each checkout's interpreter in turn (``<main's venv>/bin/python benchmarks/tick_paths.py``,
+then a branch's), alternating, to compare the code, not the machine: it imports ``arph`` from the venv that runs it.
 A path costs 3-10x more inside a running swarm (cold caches on two shared cores) than here.
 """
 

@@ -104,9 +104,10 @@ def load_arm(name: str) -> Arm:
 def arm_from_toml(text: str, name: str) -> Arm:
     data = tomllib.loads(text)
     if data.get("kind") == "mobile":  # a robot file naming its arm, not an arm: say so, not "no joints"
+        arm = data.get("arm", "an arm")
         raise ArmError(
-            f"{name} is a mobile manipulator ({data.get('arm', '?')} on a base); this command takes a fixed-base arm:"
-            f" {data.get('arm', 'planar5')}, another built-in or a model file"
+            f"{name} is a mobile manipulator ({arm} on a base); this command takes a fixed-base arm:"
+            f" {arm}, another built-in or a model file"
         )
     joints = data.get("joint", [])
     if not joints:
