@@ -8,7 +8,11 @@ goal move (feed-forward), plus the position error taken up slowly (over ``horizo
 and an error that lasts over ``integral_s`` more): the base carries the gripper along
 with the goal and leaves the quick corrections to the arm's agents, instead of both
 correcting the same error at once.  An error the arm cannot take up (a broken joint,
-which nobody is told about) lasts, and so the base takes it up.
+which nobody is told about) lasts, and so the base takes it up.  The part of the error
+that no joint seen moving can take up (across the arm's plane, with the shoulder broken:
+the blackboard shows a joint that stood still while the goal moved) is the base's alone,
+and it takes that up at once, as fast as its limits allow: the arm cannot fight it there,
+and over the horizon the gripper fell 4 mm behind the line before the base caught up.
 Ranked behaviours on top (paper, sections 4.1 and 5), each only choosing among what the
 ones above it leave equal:
 
@@ -54,7 +58,7 @@ class BaseParams:
     wait: int = 3
     progress_m: float = 0.0002
     reached_m: float = 0.001  # a gripper this close to the goal is tracking it, not deadlocked
-    align_s: float = 2.0  # the platform turns the arm round to its front over this time, while the shoulder follows
+    align_s: float = 1.0  # the platform turns the arm round to its front over this time, while the shoulder follows
     still_m_s: float = 0.001  # a goal seen moving slower than this stands still
 
 
@@ -64,7 +68,7 @@ STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
 
 
 class BaseAgent(StateArrays):
-    _fields = ("v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held")
+    _fields = ("v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged")
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -80,6 +84,8 @@ class BaseAgent(StateArrays):
         self.seen = np.zeros((batch, 0))  # the goal last tick
         self.goal_v = np.zeros((batch, 0))  # the goal's velocity as the base has seen it move
         self.held = np.zeros((batch, 0))  # the speed a lasting error has called for
+        self.prev_q = np.zeros((batch, 0))  # the blackboard last tick
+        self.was_engaged = np.zeros(batch, dtype=bool)  # the base was engaged last tick (the joints had work)
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -107,6 +113,33 @@ class BaseAgent(StateArrays):
         arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
         return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
 
+    def _beyond_arm(self, obs: Observation, err: np.ndarray, engaged: np.ndarray) -> np.ndarray:
+        """The part of ``err`` that no position joint seen moving can take up: the part normal to the
+        directions the moving joints carry the gripper in.  A joint that stood still last tick while the
+        joints had work (the base was engaged: the goal moved, or stood beyond the arm's comfort) is taken
+        as unable to move; nobody is told of faults, the blackboard shows it.  Zero where every position
+        joint moved (the arm spans every direction), so the arm and the base never correct the same error."""
+        q = obs.q
+        prev = q if self.prev_q.shape != q.shape else self.prev_q
+        was, self.prev_q, self.was_engaged = self.was_engaged, q.copy(), engaged.copy()
+        joints = list(self.body.arm.positions())
+        still = (q[:, joints] == prev[:, joints]) & was[:, None]  # (B, J)
+        out = np.zeros_like(err)
+        rows = np.flatnonzero(still.any(axis=1))
+        if not len(rows):
+            return out
+        # The gripper's velocity per unit speed of each moving joint (finite differences), the still ones' zero.
+        eps = 1e-6
+        trial = np.repeat(q[rows, None, :], len(joints), axis=1)  # (R, J, n)
+        trial[:, np.arange(len(joints)), joints] += eps
+        ee = self.body.fk(q[rows], obs.base[rows])
+        cols = (self.body.fk(trial, obs.base[rows, None, :]) - ee[:, None, :]) / eps  # (R, J, 3)
+        cols = np.where(still[rows][..., None], 0.0, cols)
+        a = np.swapaxes(cols, 1, 2)  # (R, 3, J)
+        reach = a @ (np.linalg.pinv(a) @ err[rows][..., None])  # err's part the moving joints can take
+        out[rows] = err[rows] - reach[..., 0]
+        return out
+
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
         p, body, dt = self.params, self.body, self.dt
@@ -133,7 +166,11 @@ class BaseAgent(StateArrays):
         far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
         engaged = ((np.linalg.norm(goal_v, axis=-1) > p.still_m_s) | far)[:, None]
         self.held = np.where(engaged, self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
-        want = np.where(engaged, goal_v + err / p.horizon_s + self.held + self._align_turn(obs, ee), 0.0)
+        # The part of the error the arm cannot take up (a broken joint) is the base's alone: taken up at once,
+        # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
+        beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
+        take_up = (err - beyond) / p.horizon_s + beyond / dt
+        want = np.where(engaged, goal_v + take_up + self.held + self._align_turn(obs, ee), 0.0)
         q = obs.q[:, None, :]
         carried = (body.fk(q, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
         d = np.linalg.norm((carried - want[:, None, :])[..., :2], axis=-1) * p.horizon_s  # m at the horizon

@@ -26,7 +26,9 @@ def test_unicycle_drive_is_exact_on_an_arc():
     np.testing.assert_allclose(quarter, [1.0, 1.0, np.pi / 2], atol=1e-12)
 
 
-@pytest.mark.parametrize("broken", [{}, {0: np.radians(-60)}, {0: np.radians(-30)}, {1: np.radians(120)}])
+@pytest.mark.parametrize(
+    "broken", [{}, *({0: np.radians(a)} for a in (-60, -30, 30, 60)), {1: np.radians(120)}], ids=repr
+)
 def test_msma_follows_the_line_forward_only_without_stretching(broken):
     r = run_track(BODY, "msma", broken)
     s = r.summary()
@@ -35,12 +37,49 @@ def test_msma_follows_the_line_forward_only_without_stretching(broken):
     assert s["base_backward_m"] == 0.0  # never backwards: the obstacle sensors face the front
     assert s["base_forward_m"] > 1.0
     assert s["j23_deg_min"] > 20.0  # the arm is never stretched
-    assert s["max_error_m"] < 0.005  # issue 4 asks < 1 mm / < 3 mm; see README for where we stand
+    assert s["max_error_m"] < 0.003  # the paper's figure; issue 4 asks < 1 mm without a fault: see README
     assert s["rms_error_m"] < 0.0015
     for j, angle in broken.items():
         assert np.all(r.q[:, j] == angle)
     if 0 not in broken:
         assert s["final_alignment_deg"] < 10.0  # the platform ends aligned with the arm
+
+
+def _beyond(q_prev, q, engaged_before=True):
+    from arph.agents.base import BaseAgent
+    from arph.agents.policy import Observation
+
+    _, base = start(BODY, {})
+    agent = BaseAgent(BODY, 0.06)
+    agent.reset(1)
+    agent.prev_q, agent.was_engaged = q_prev[None].copy(), np.array([engaged_before])
+    obs = Observation(goal=np.zeros((1, 3)), episode=np.zeros(1, int), tick=np.ones(1, int), q=q[None], base=base[None])
+    err = np.array([[0.003, -0.002, 0.0]])
+    return err[0], agent._beyond_arm(obs, err, np.array([True]))[0], base
+
+
+def test_the_base_takes_up_what_the_moving_joints_cannot():
+    """A shoulder that stood still while the joints had work cannot move the gripper across the arm's plane:
+    that part of the error is the base's. Every position joint moving, or no work last tick: nothing is."""
+    q, _ = start(BODY, {})
+    moved = q.copy()
+    moved[[0, 1, 2]] += 0.01
+    err, beyond, _ = _beyond(q, moved)
+    np.testing.assert_array_equal(beyond, 0.0)
+    err, beyond, _ = _beyond(q, q, engaged_before=False)  # nothing to do last tick: standing still says nothing
+    np.testing.assert_array_equal(beyond, 0.0)
+
+    shoulder_still = q.copy()
+    shoulder_still[[1, 2]] += 0.01
+    err, beyond, base = _beyond(q, shoulder_still)
+    ee = BODY.fk(shoulder_still, base)
+    for j in (1, 2):  # the moving joints carry the gripper in the arm's plane: none of that is left to the base
+        nudged = shoulder_still.copy()
+        nudged[j] += 1e-6
+        column = BODY.fk(nudged, base) - ee
+        assert abs(np.dot(beyond, column)) < 1e-9 * np.linalg.norm(column)
+    assert np.linalg.norm(beyond) > 0.3 * np.linalg.norm(err)  # and the part across it is
+    np.testing.assert_allclose(np.dot(err - beyond, beyond), 0.0, atol=1e-12)  # a projection: the rest is in the plane
 
 
 def test_mim_tracks_without_a_one_tick_lead():
