@@ -56,7 +56,7 @@ import numpy as np
 from arph.agents import chance
 from arph.agents.policy import Observation, StateArrays, Team
 from arph.sim.arm import Arm, clip
-from arph.sim.kinematics import distance
+from arph.sim.kinematics import distance, distance_of
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,12 @@ class MsmaParams:
     seed: int = 0
 
 
+def _as_slice(joints: np.ndarray) -> slice | np.ndarray:
+    """Consecutive joints as a slice: indexing by it is a view, not a copy."""
+    first = int(joints[0])
+    return slice(first, first + len(joints)) if np.array_equal(joints, np.arange(first, first + len(joints))) else joints
+
+
 class _Agent(StateArrays):
     """What both modes share: identity, per-tick step limit, the stuck watch."""
 
@@ -97,7 +103,7 @@ class _Agent(StateArrays):
         self.max_step = arm.max_speed[self.joint] * dt if self.group else float(arm.max_speed[joint] * dt)
         self.collapsed_below = params.collapse * self.max_step
         self.lo, self.hi = arm.lower[self.joint], arm.upper[self.joint]
-        self.slot = np.arange(len(joint)) if self.group else None  # an agent's column in a group
+        self.columns = _as_slice(self.joint) if self.group else joint  # my joints' columns of q, a view if it can
         self.reset(0)
 
     def _mine(self, x: np.ndarray) -> np.ndarray:
@@ -166,29 +172,29 @@ class ModelJointAgent(_Agent):
         self.cmd_prev = np.zeros((batch, 0))  # last tick's commands of the joints before me (nan: not shown)
         self.follows = np.zeros((batch, 0))  # how far each joint has been seen to carry out its command
 
-    def _distance(self, q: np.ndarray, goal: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
-        return distance(self.arm.fk(q) if base is None else self.body.fk(q, base), goal)
-
     def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
         """The distance now, then with my joint at each of ``values`` in turn and the others as in
-        ``ahead``, all from one call of the forward model.  Alone: (B,) each.  In a group, one row of
-        configurations per episode, [now, values[0] of every agent, values[1] of every agent, ...]:
-        the distance now (B, 1), then (B, K) per value (as many rows as one agent per joint would
-        compute, in one call instead of two per agent)."""
-        q, j = obs.q, self.joint
-        if not self.group:
+        ``ahead``.  Alone: (B,) each.  In a group, the distance now (B, 1), then (B, K) per value, column
+        k the agent of ``joint[k]``.  On a fixed base, from one forward kinematics of ``ahead`` (of ``q``
+        too, where they differ: a moving goal): changing my joint alone swings the chain beyond it about
+        my joint, so each trial is one rotation of the end effector (``Hinges``), not a forward
+        kinematics of its own; the numbers of each agent's trials are its own alone (elementwise), as
+        the group promises.  On a mobile base, a forward kinematics through the base per trial."""
+        if self.body is not None:
+            goal = self._mine(obs.goal)
             trial = np.repeat(ahead[None], len(values), axis=0)
             for t, v in zip(trial, values, strict=True):
-                t[:, j] = v
-            return [self._distance(q, obs.goal, base), *self._distance(trial, obs.goal, base)]
-        k = len(j)
-        rows = np.empty((len(q), 1 + len(values) * k, q.shape[1]))
-        rows[:, 0] = q
-        rows[:, 1:] = ahead[:, None]
-        for i, v in enumerate(values):
-            rows[:, 1 + i * k + self.slot, j] = v
-        d = self._distance(rows, obs.goal[:, None])
-        return [d[:, :1]] + [d[:, 1 + i * k : 1 + (i + 1) * k] for i in range(len(values))]
+                t[:, self.joint] = v
+            return [distance(self.body.fk(obs.q, base), goal), *distance(self.body.fk(trial, base), goal)]
+        chain, at = self.arm.chain, self.columns
+        hinges = chain.hinges(ahead)
+        now = distance(hinges.ee if ahead is obs.q else chain.fk(obs.q), obs.goal)
+        delta = np.empty((len(values),) + np.shape(values[0]))
+        for t, v in zip(delta, values, strict=True):
+            np.subtract(v, ahead[:, at], out=t)
+        goal = obs.goal.T[..., None] if self.group else obs.goal.T  # per coordinate, against (B, K) or (B,)
+        trials = distance_of(chain.swing(hinges, at, delta), goal)
+        return [self._mine(now), *trials]
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
         """Where the base will be next tick (mobile arms only): the agent judges its own step against

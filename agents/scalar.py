@@ -40,6 +40,7 @@ class ScalarModelAgent:
             raise TypeError("the scalar path covers the fixed-base model-mode agent only")
         at = () if column is None else (column,)
         self.fk = agent.arm.forward_model()
+        self.hinges, self.swing = agent.arm.hinge_model()
         self.joint = int(np.asarray(agent.joint)[at])
         self.params = agent.params
         self.max_step = float(np.asarray(agent.max_step)[at])
@@ -79,42 +80,40 @@ class ScalarModelAgent:
         self.seen: tuple[float, ...] | None = None
         self.q_prev: list[float] | None = None
 
-    def _distance(self, row: Sequence[float], goal: Sequence[float]) -> float:
-        # np.linalg.norm(ee - goal, axis=-1) for one row: the squares summed in order, then the root
+    @staticmethod
+    def _distance(ee: Sequence[float], goal: Sequence[float]) -> float:
+        # kinematics.distance for one point: the squares summed in order, then the root
         total = 0.0
-        for e, g in zip(self.fk(row), goal, strict=True):
+        for e, g in zip(ee, goal, strict=True):
             total += (e - g) * (e - g)
         return math.sqrt(total)
-
-    def _trial(self, row: list[float], goal: Sequence[float], value: float) -> float:
-        """The distance with my joint at ``value`` and the others as in ``row``."""
-        trial = row.copy()
-        trial[self.joint] = value
-        return self._distance(trial, goal)
 
     def act(self, goal: Sequence[float], episode: int, tick: int, q: Sequence[float]) -> float:
         """My joint's step for this tick; ``tick`` counts from the episode's start, as ``Observation.tick``."""
         p, j, ms, lo, hi = self.params, self.joint, self.max_step, self.lo, self.hi
         row = [float(x) for x in q]  # what np.array([q], dtype=float) holds
         qj = row[j]
-        d0 = self._distance(row, goal)
-        if d0 < self.best:
-            self.best_q = qj
-        self.best = min(self.best, d0)
-
         goal = tuple(goal)
         moved = self.seen is not None and goal != self.seen
         self.seen = goal
-        center = _clip(qj + (self.velocity if moved else 0.0), lo, hi)
         # the others ahead (ModelJointAgent._others_ahead): their last motion kept while the goal moves
         prev = row if self.q_prev is None or len(self.q_prev) != len(row) else self.q_prev
         self.q_prev = row
         others = [2 * a - b for a, b in zip(row, prev, strict=True)] if moved else row
-        d_center = self._trial(others, goal, center) if moved else d0
+        hinges = self.hinges(others)  # my trials swing the end effector about my joint (_distances)
+        d0 = self._distance(self.fk(row) if moved else hinges.ee, goal)
+        if d0 < self.best:
+            self.best_q = qj
+        self.best = min(self.best, d0)
+
+        center = _clip(qj + (self.velocity if moved else 0.0), lo, hi)
         step = self.step
         up, down = min(center + step, hi), max(center - step, lo)
-        d_plus = self._trial(others, goal, up)
-        d_minus = self._trial(others, goal, down)
+        ahead_j = others[j]
+        d_plus, d_minus, *d_moved = (
+            self._distance(self.swing(hinges, j, v - ahead_j), goal) for v in ((up, down, center) if moved else (up, down))
+        )
+        d_center = d_moved[0] if moved else d0
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center
         curve = d_plus - 2 * d_center + d_minus

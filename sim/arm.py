@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from arph.sim.kinematics import PlanarChain, SpatialChain
+from arph.sim.kinematics import Hinges, PlanarChain, SpatialChain
 
 
 def clip(x, lo, hi) -> np.ndarray:
@@ -55,6 +55,23 @@ class Arm:
         on a (1, n) array."""
         one = getattr(self.chain, "fk_one", None)
         return one if one is not None else (lambda q: self.fk(np.array([q], dtype=float))[0].tolist())
+
+    def hinge_model(self) -> tuple[Callable, Callable]:
+        """``chain.hinges`` and ``chain.swing`` for one configuration of floats (``forward_model``'s
+        counterpart): a planar chain's ``hinges_one`` and ``swing_one``, else the chain's own on a (1, n)
+        array, whose ``Hinges.ee`` is then given as floats.  The swing returns the end effector."""
+        chain = self.chain
+        if hasattr(chain, "hinges_one"):
+            return chain.hinges_one, chain.swing_one
+
+        def hinges(q: Sequence[float]) -> Hinges:
+            h = chain.hinges(np.array([q], dtype=float))
+            return h._replace(ee=h.ee[0].tolist())
+
+        def swing(h: Hinges, joint: int, delta: float) -> list[float]:
+            return [float(c[0]) for c in chain.swing(h, joint, np.array([delta]))]
+
+        return hinges, swing
 
     def positions(self) -> tuple[int, ...]:
         """Indices of the joints that place the end effector (the others, e.g. a wrist, hold)."""

@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -56,6 +57,30 @@ def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(scan(square, total=True) if _loops(square, True) else np.add.reduce(square, axis=-1))
 
 
+def distance_of(coords: Sequence[np.ndarray], goal: Sequence[np.ndarray]) -> np.ndarray:
+    """``distance`` of points given as one array per coordinate (``swing``'s), to ``goal`` likewise: the same
+    operations, so the same bits, on long contiguous arrays instead of many rows of 2 or 3."""
+    total = None
+    for c, g in zip(coords, goal, strict=True):
+        diff = c - g
+        total = diff * diff if total is None else np.add(total, diff * diff, out=total)
+    return np.sqrt(total)
+
+
+class Hinges(NamedTuple):
+    """A configuration's joints as hinges: turning joint j alone turns the chain beyond it rigidly about
+    j's axis through j's pivot, neither of which depends on q_j.  So one forward kinematics of a
+    configuration gives, per trial value of one joint, the end effector in O(1) (``swing``: one cos and
+    sin), where a forward kinematics of each trial configuration costs O(n) (a model agent's trials).
+    Coordinates come first in ``pivot``, ``lever`` and ``axis``: numpy's loops then run along the batch,
+    not along rows of 2 or 3 (several times faster at a large batch)."""
+
+    ee: np.ndarray  # (..., d) the end effector: ``fk(q)``, bit for bit
+    pivot: np.ndarray  # (d, ..., n) a point of each joint's axis
+    lever: np.ndarray  # (d, ..., n) from the pivot to the end effector
+    axis: np.ndarray | None  # (3, ..., n) each joint's unit axis in the world (spatial; planar: the normal)
+
+
 @dataclass(frozen=True)
 class PlanarChain:
     """N revolute joints in a plane, angles relative to the previous link.
@@ -72,7 +97,8 @@ class PlanarChain:
     def n(self) -> int:
         return len(self.lengths)
 
-    def fk(self, q: np.ndarray) -> np.ndarray:
+    def _steps(self, q: np.ndarray) -> np.ndarray:
+        """(2, ..., n): each link's x and y extent, the terms that ``fk`` and ``points`` sum."""
         theta = scan(q)
         # cos and sin side by side in one array: one multiply and one sum for both (half the time of two
         # at a large batch).  Each row summed on its own, left to right, by a scan: a matmul's BLAS kernel
@@ -83,7 +109,10 @@ class PlanarChain:
         np.cos(theta, out=trig[0])
         np.sin(theta, out=trig[1])
         trig *= self.lengths
-        x, y = scan(trig, total=True)
+        return trig
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        x, y = scan(self._steps(q), total=True)
         out = np.empty(np.shape(x) + (2,), dtype=x.dtype)  # np.stack costs a third of fk at B = 1
         out[..., 0] = x + self.origin[0]
         out[..., 1] = y + self.origin[1]
@@ -98,22 +127,60 @@ class PlanarChain:
         so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
         ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
         where numpy's cost per call is most of the work (planar5: ~0.7 µs against ~7–9 µs)."""
-        lengths, ox, oy = self._floats
-        theta = q[0]
-        x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
-        for i in range(1, len(lengths)):
-            theta += q[i]
-            x += math.cos(theta) * lengths[i]
-            y += math.sin(theta) * lengths[i]
-        return x + ox, y + oy
+        return self.hinges_one(q).ee
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint and the end effector: shape ``(..., n + 1, 2)``."""
-        q = np.asarray(q, dtype=float)
-        theta = np.cumsum(q, axis=-1)
-        steps = np.stack([np.cos(theta), np.sin(theta)], axis=-1) * self.lengths[:, None]
-        zero = np.zeros(q.shape[:-1] + (1, 2))
-        return np.concatenate([zero, np.cumsum(steps, axis=-2)], axis=-2) + np.asarray(self.origin)
+        return np.moveaxis(self._joints(np.asarray(q, dtype=float)), 0, -1)
+
+    def _joints(self, q: np.ndarray) -> np.ndarray:
+        """(2, ..., n + 1): x and y of the base, every joint and the end effector, the last ``fk(q)`` bit for
+        bit (the same products, summed left to right by ``scan``)."""
+        steps = scan(self._steps(q))
+        out = np.empty(steps.shape[:-1] + (self.n + 1,))
+        out[..., 0] = 0.0
+        out[..., 1:] = steps
+        out += np.reshape(self.origin, (2,) + (1,) * (out.ndim - 1))
+        return out
+
+    def hinges(self, q: np.ndarray) -> Hinges:
+        """Every joint of ``q`` as a hinge (its position, and the lever from it to the end effector)."""
+        pts = self._joints(q)
+        end, pivot = pts[..., -1], pts[..., :-1]
+        ee = np.empty(end.shape[1:] + (2,))
+        ee[..., 0], ee[..., 1] = end
+        return Hinges(ee, pivot, end[..., None] - pivot, None)
+
+    def swing(self, hinges: Hinges, joint, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The end effector (x, y) with ``joint`` (an index, a slice or K indices) turned by ``delta`` from
+        ``hinges``' configuration: ``delta`` has the batch's shape (``(..., K)`` for K joints), with any
+        leading axes more (several trials at once).  Elementwise only, so a trial's bits depend on its own
+        numbers alone (as ``swing_one``'s)."""
+        (px, py), (rx, ry) = hinges.pivot[..., joint], hinges.lever[..., joint]
+        c, s = np.cos(delta), np.sin(delta)
+        return px + (c * rx - s * ry), py + (s * rx + c * ry)
+
+    def hinges_one(self, q: Sequence[float]) -> Hinges:
+        """``hinges`` of one configuration in Python floats (tuples), the same operations in the same order
+        (as ``fk_one`` is ``fk``)."""
+        lengths, ox, oy = self._floats
+        pivot = [(0.0 + ox, 0.0 + oy)]
+        theta = q[0]
+        x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
+        for i in range(1, len(lengths)):
+            pivot.append((x + ox, y + oy))
+            theta += q[i]
+            x += math.cos(theta) * lengths[i]
+            y += math.sin(theta) * lengths[i]
+        ex, ey = x + ox, y + oy
+        return Hinges((ex, ey), tuple(pivot), tuple((ex - px, ey - py) for px, py in pivot), None)
+
+    def swing_one(self, hinges: Hinges, joint: int, delta: float) -> tuple[float, float]:
+        """``swing`` of one joint of ``hinges_one``'s configuration (whose pivot and lever are per joint,
+        not per coordinate), in floats: the same operations."""
+        (px, py), (rx, ry) = hinges.pivot[joint], hinges.lever[joint]
+        c, s = math.cos(delta), math.sin(delta)
+        return px + (c * rx - s * ry), py + (s * rx + c * ry)
 
     def reach(self) -> float:
         return float(np.sum(self.lengths))
@@ -164,6 +231,30 @@ class SpatialChain:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         return self.frames(q)[1][..., -1, :]
+
+    def hinges(self, q: np.ndarray) -> Hinges:
+        """Every joint of ``q`` as a hinge: its frame's origin, the lever from there to the end effector,
+        and its axis in the world (the joint's own rotation leaves its axis where it is)."""
+        rots, poss = self.frames(q)
+        ee = poss[..., -1, :]
+        pivot = np.moveaxis(poss[..., :-1, :], -1, 0)
+        r = np.moveaxis(rots[..., :-1, :, :], -2, 0)  # (3, ..., n, 3): row i of every joint's rotation
+        a = self.axes
+        axis = r[..., 0] * a[:, 0] + r[..., 1] * a[:, 1] + r[..., 2] * a[:, 2]
+        return Hinges(ee, pivot, np.moveaxis(ee, -1, 0)[..., None] - pivot, axis)
+
+    def swing(self, hinges: Hinges, joint, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As ``PlanarChain.swing``, by Rodrigues' formula: the lever r turned about the unit axis k is
+        ``r cos + (k x r) sin + k (k . r)(1 - cos)``, written out elementwise (no matmul, whose order of
+        additions may depend on the batch)."""
+        (px, py, pz), (rx, ry, rz), (kx, ky, kz) = (x[..., joint] for x in (hinges.pivot, hinges.lever, hinges.axis))
+        c, s = np.cos(delta), np.sin(delta)
+        along = (kx * rx + ky * ry + kz * rz) * (1.0 - c)
+        return (
+            px + (rx * c + (ky * rz - kz * ry) * s + kx * along),
+            py + (ry * c + (kz * rx - kx * rz) * s + ky * along),
+            pz + (rz * c + (kx * ry - ky * rx) * s + kz * along),
+        )
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint origin and the end effector: ``(..., n + 2, 3)``."""
