@@ -86,8 +86,8 @@ class MsmaParams:
 
 def _as_slice(joints: np.ndarray) -> slice | np.ndarray:
     """Consecutive joints as a slice: indexing by it is a view, not a copy."""
-    first = int(joints[0])
-    return slice(first, first + len(joints)) if np.array_equal(joints, np.arange(first, first + len(joints))) else joints
+    run = np.arange(joints[0], joints[0] + len(joints))
+    return slice(int(run[0]), int(run[-1]) + 1) if np.array_equal(joints, run) else joints
 
 
 class _Agent(StateArrays):
@@ -188,12 +188,12 @@ class ModelJointAgent(_Agent):
             return [distance(self.body.fk(obs.q, base), goal), *distance(self.body.fk(trial, base), goal)]
         chain, at = self.arm.chain, self.columns
         hinges = chain.hinges(ahead)
-        now = distance(hinges.ee if ahead is obs.q else chain.fk(obs.q), obs.goal)
+        goal = obs.goal.T  # per coordinate
+        now = distance_of(hinges.ee, goal) if ahead is obs.q else distance(chain.fk(obs.q), obs.goal)
         delta = np.empty((len(values),) + np.shape(values[0]))
         for t, v in zip(delta, values, strict=True):
-            np.subtract(v, ahead[:, at], out=t)
-        goal = obs.goal.T[..., None] if self.group else obs.goal.T  # per coordinate, against (B, K) or (B,)
-        trials = distance_of(chain.swing(hinges, at, delta), goal)
+            np.subtract(v, ahead[:, at], out=t)  # my joint's turn from where it is in ``ahead``
+        trials = distance_of(chain.swing(hinges, at, delta), goal[..., None] if self.group else goal)
         return [self._mine(now), *trials]
 
     def _base_ahead(self, obs: Observation) -> np.ndarray | None:
@@ -242,8 +242,8 @@ class ModelJointAgent(_Agent):
         return self.follows
 
     def act(self, obs: Observation) -> np.ndarray:
-        p, j, ms = self.params, self.joint, self.max_step
-        qj = obs.q[:, j]
+        p, ms = self.params, self.max_step
+        qj = obs.q[:, self.columns]
         base = self._base_ahead(obs)
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).

@@ -110,9 +110,8 @@ class ScalarModelAgent:
         step = self.step
         up, down = min(center + step, hi), max(center - step, lo)
         ahead_j = others[j]
-        d_plus, d_minus, *d_moved = (
-            self._distance(self.swing(hinges, j, v - ahead_j), goal) for v in ((up, down, center) if moved else (up, down))
-        )
+        values = (up, down, center) if moved else (up, down)
+        d_plus, d_minus, *d_moved = (self._distance(self.swing(hinges, j, v - ahead_j), goal) for v in values)
         d_center = d_moved[0] if moved else d0
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center

@@ -66,7 +66,7 @@ class Arm:
 
         def hinges(q: Sequence[float]) -> Hinges:
             h = chain.hinges(np.array([q], dtype=float))
-            return h._replace(ee=h.ee[0].tolist())
+            return h._replace(ee=h.ee[:, 0].tolist())
 
         def swing(h: Hinges, joint: int, delta: float) -> list[float]:
             return [float(c[0]) for c in chain.swing(h, joint, np.array([delta]))]

@@ -75,7 +75,7 @@ class Hinges(NamedTuple):
     Coordinates come first in ``pivot``, ``lever`` and ``axis``: numpy's loops then run along the batch,
     not along rows of 2 or 3 (several times faster at a large batch)."""
 
-    ee: np.ndarray  # (..., d) the end effector: ``fk(q)``, bit for bit
+    ee: np.ndarray  # (d, ...) the end effector: ``fk(q)``, bit for bit
     pivot: np.ndarray  # (d, ..., n) a point of each joint's axis
     lever: np.ndarray  # (d, ..., n) from the pivot to the end effector
     axis: np.ndarray | None  # (3, ..., n) each joint's unit axis in the world (spatial; planar: the normal)
@@ -140,16 +140,18 @@ class PlanarChain:
         out = np.empty(steps.shape[:-1] + (self.n + 1,))
         out[..., 0] = 0.0
         out[..., 1:] = steps
-        out += np.reshape(self.origin, (2,) + (1,) * (out.ndim - 1))
+        out += self._origin.reshape((2,) + (1,) * (out.ndim - 1))
         return out
+
+    @cached_property
+    def _origin(self) -> np.ndarray:
+        return np.array(self.origin, dtype=float)
 
     def hinges(self, q: np.ndarray) -> Hinges:
         """Every joint of ``q`` as a hinge (its position, and the lever from it to the end effector)."""
         pts = self._joints(q)
-        end, pivot = pts[..., -1], pts[..., :-1]
-        ee = np.empty(end.shape[1:] + (2,))
-        ee[..., 0], ee[..., 1] = end
-        return Hinges(ee, pivot, end[..., None] - pivot, None)
+        ee, pivot = pts[..., -1], pts[..., :-1]
+        return Hinges(ee, pivot, ee[..., None] - pivot, None)
 
     def swing(self, hinges: Hinges, joint, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The end effector (x, y) with ``joint`` (an index, a slice or K indices) turned by ``delta`` from
@@ -236,12 +238,11 @@ class SpatialChain:
         """Every joint of ``q`` as a hinge: its frame's origin, the lever from there to the end effector,
         and its axis in the world (the joint's own rotation leaves its axis where it is)."""
         rots, poss = self.frames(q)
-        ee = poss[..., -1, :]
-        pivot = np.moveaxis(poss[..., :-1, :], -1, 0)
+        ee, pivot = np.moveaxis(poss[..., -1, :], -1, 0), np.moveaxis(poss[..., :-1, :], -1, 0)
         r = np.moveaxis(rots[..., :-1, :, :], -2, 0)  # (3, ..., n, 3): row i of every joint's rotation
         a = self.axes
         axis = r[..., 0] * a[:, 0] + r[..., 1] * a[:, 1] + r[..., 2] * a[:, 2]
-        return Hinges(ee, pivot, np.moveaxis(ee, -1, 0)[..., None] - pivot, axis)
+        return Hinges(ee, pivot, ee[..., None] - pivot, axis)
 
     def swing(self, hinges: Hinges, joint, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """As ``PlanarChain.swing``, by Rodrigues' formula: the lever r turned about the unit axis k is
