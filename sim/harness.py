@@ -106,8 +106,10 @@ def run_batch(
             final_q[active[done]] = q[done]
             ticks[active[done]] = tick
             keep = ~done
-            active, q, ee, goal, episode = active[keep], q[keep], ee[keep], goal[keep], episode[keep]
-            lock_mask, lock_at = lock_mask[keep], lock_at[keep]
+            rows = np.flatnonzero(keep)  # take by index: faster than the boolean mask applied to each array
+            active, q, ee, goal, episode, lock_mask, lock_at = (
+                x.take(rows, axis=0) for x in (active, q, ee, goal, episode, lock_mask, lock_at)
+            )
             controller.keep(keep)
         if on_tick is not None:
             on_tick(tick, len(active))
