@@ -153,3 +153,66 @@ def test_unknown_arm_and_joint_list_the_valid_names():
         load_arm("nope")
     with pytest.raises(ArmError, match="valid: joint1, joint2"):
         ARM.index("joint9")
+
+
+def _chains():
+    """planar5, a planar chain off the origin with 12 joints, manus, and a spatial chain of 7 joints with
+    tilted frames and axes drawn at random."""
+    from arph.sim.arm import _transform
+    from arph.sim.kinematics import PlanarChain, SpatialChain
+
+    rng = np.random.default_rng(7)
+    offsets = np.stack([_transform(rng.uniform(-0.3, 0.3, 3), rng.uniform(-180, 180, 3)) for _ in range(7)])
+    axes = rng.normal(size=(7, 3))
+    tilted = SpatialChain(
+        offsets, axes / np.linalg.norm(axes, axis=1, keepdims=True), _transform([0.1, 0, 0.05], [10, 20, 30])
+    )
+    planar = PlanarChain(rng.uniform(0.05, 0.4, 12), origin=(0.3, -0.1))
+    return [ARM.chain, planar, load_arm("manus").chain, tilted]
+
+
+CHAINS = ["planar5", "planar12", "manus", "tilted7"]
+
+
+@pytest.mark.parametrize("chain", _chains(), ids=CHAINS)
+def test_a_swing_is_the_forward_kinematics_of_the_turned_configuration(chain):
+    """A model agent's trial: one joint turned from a configuration, the others held, by rotating the end
+    effector about that joint (``Hinges``) instead of a forward kinematics of the trial configuration."""
+    from arph.sim.kinematics import distance, distance_of
+
+    rng = np.random.default_rng(chain.n)
+    q = rng.uniform(-3.0, 3.0, (300, chain.n))
+    hinges = chain.hinges(q)
+    assert np.moveaxis(hinges.ee, 0, -1).tobytes() == chain.fk(q).tobytes()  # the distance now: fk's bits
+    delta = rng.uniform(-3.0, 3.0, (3, 300, chain.n))  # three trials of every joint at once (a group)
+    trial = q + delta * np.eye(chain.n)[:, None, None, :]  # (n, 3, 300, n): joint j turned by delta[..., j]
+    want = np.stack([chain.fk(trial[j]) for j in range(chain.n)])
+    got = np.moveaxis(np.stack(chain.swing(hinges, slice(None), delta)), 0, -1)  # (3, 300, n, d)
+    np.testing.assert_allclose(got, np.moveaxis(want, 0, -2), rtol=0, atol=1e-12)
+    group = chain.swing(hinges, slice(None), delta)
+    for j in (0, chain.n - 1):  # one joint alone: the same bits as its column of the group
+        alone = chain.swing(hinges, j, delta[..., j])
+        assert all(a.tobytes() == g[..., j].tobytes() for a, g in zip(alone, group, strict=True))
+    goal = rng.uniform(-1.0, 1.0, (300, chain.dim))
+    assert distance_of(hinges.ee, goal.T).tobytes() == distance(chain.fk(q), goal).tobytes()
+
+
+@pytest.mark.parametrize("chain", _chains(), ids=CHAINS)
+def test_the_hinge_model_of_one_configuration_is_the_batch_bit_for_bit(chain):
+    """The scalar twin's hinges and swings (planar: Python floats) against the batch's row."""
+    from arph.sim.arm import Arm
+
+    arm = Arm("x", tuple(f"j{i}" for i in range(chain.n)), chain, -np.ones(chain.n), np.ones(chain.n), np.ones(chain.n))
+    hinges_one, swing_one = arm.hinge_model()
+    rng = np.random.default_rng(20 + chain.n)
+    rows = rng.uniform(-3.0, 3.0, (200, chain.n))
+    batch = chain.hinges(rows)
+    delta = rng.uniform(-0.5, 0.5, rows.shape)
+    swung = chain.swing(batch, slice(None), delta)
+    for b, row in enumerate(rows.tolist()):
+        one = hinges_one(row)
+        assert list(one.ee) == batch.ee[:, b].tolist()
+        for j in range(chain.n):
+            got = swing_one(one, j, float(delta[b, j]))
+            assert all(type(v) is float for v in got)
+            assert list(got) == [float(c[b, j]) for c in swung]
