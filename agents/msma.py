@@ -144,11 +144,17 @@ class _Agent(StateArrays):
 class ModelJointAgent(_Agent):
     """Reads the blackboard, tries its own joint at +-step with the forward model.
 
+    On a fixed base a trial is not a forward kinematics of its own: with the others held, turning
+    my joint turns the chain beyond it rigidly about my joint, so one forward kinematics of the
+    others' configuration and one rotation per trial give every trial (``_distances``; on a mobile
+    base, whose motion the trial includes, each trial is still a forward kinematics through it).
+
     ``joint`` may be a tuple of joints (fixed base only): then this is that many agents run side by
     side in one pass, state (B, K), column k the agent of ``joint[k]``.  Each column still decides
     from its own state and the shared observation alone, bit for bit as K separate agents would
-    (the forward model sums each row on its own); it only spares the batch K times numpy's cost
-    per call, which is most of a tick once few goals are left (``ModelTeam``)."""
+    (the forward model sums each row on its own, the trials are elementwise); it only spares the
+    batch K times numpy's cost per call, which is most of a tick once few goals are left
+    (``ModelTeam``)."""
 
     _fields = (
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",

@@ -4,10 +4,13 @@
 an agent process B = 1, and numpy's cost per call on 1-element arrays is most of a tick (~140 µs for
 some 60 calls).  This is the same rule, line for line, on floats.  It stays bit-identical to the batch
 path because every operation is one IEEE operation in the same order, and the forward model is the
-arm's own: a planar chain's ``fk_one`` (its ``fk`` in Python floats, the same sums in the same order;
-``fk`` sums each row on its own, so a row's result does not depend on the rows computed with it), any
-other chain's ``fk`` on a (1, n) array.  ``tests/test_scalar_agent.py`` checks the two against each other on
-random episodes, so a change to the rule in ``msma.py`` that is not made here too fails there.
+arm's own: a planar chain's ``fk_one`` and, for the trials (my joint turned, the others held: a rotation
+of the end effector about my joint, ``kinematics.Hinges``), its ``hinges_one`` and ``swing_one`` (its
+``fk``, ``hinges`` and ``swing`` in Python floats, the same operations in the same order; the batch's
+sum each row on its own and its swings are elementwise, so a row's result does not depend on the rows
+computed with it); any other chain's own on a (1, n) array (``Arm.hinge_model``).
+``tests/test_scalar_agent.py`` checks the two against each other on random episodes, so a change to the
+rule in ``msma.py`` that is not made here too fails there.
 """
 
 from __future__ import annotations

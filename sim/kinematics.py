@@ -3,8 +3,11 @@
 A chain is data: an ordered list of joints, each a fixed transform followed by one
 rotation.  ``fk(q)`` takes ``q`` of shape ``(..., n)`` and returns end-effector
 positions of shape ``(..., 2)`` (planar) or ``(..., 3)`` (spatial); ``points(q)``
-returns every joint position too, for drawing.  No I/O, no clocks: the same code
-runs in the batch harness over thousands of goals and inside one agent process.
+returns every joint position too, for drawing.  ``hinges(q)`` and ``swing`` answer
+"where is the end effector if joint j alone turns by delta" in O(1) per question
+after one forward kinematics (a rotation about the joint), which is what a model
+agent asks 2-3 times a tick.  No I/O, no clocks: the same code runs in the batch
+harness over thousands of goals and inside one agent process.
 """
 
 from __future__ import annotations
@@ -126,7 +129,8 @@ class PlanarChain:
         """``fk`` of one configuration (floats) in plain Python: the same IEEE operations in the same order,
         so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
         ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
-        where numpy's cost per call is most of the work (planar5: ~0.7 µs against ~7–9 µs)."""
+        where numpy's cost per call is most of the work (planar5: ~2 µs against ~7–9 µs).  The end effector of
+        ``hinges_one``, whose sums these are."""
         return self.hinges_one(q).ee
 
     def points(self, q: np.ndarray) -> np.ndarray:
