@@ -81,7 +81,7 @@ class Hinges(NamedTuple):
     ee: np.ndarray  # (d, ...) the end effector: ``fk(q)``, bit for bit
     pivot: np.ndarray  # (d, ..., n) a point of each joint's axis
     lever: np.ndarray  # (d, ..., n) from the pivot to the end effector
-    axis: np.ndarray | None  # (3, ..., n) each joint's unit axis in the world (spatial; planar: the normal)
+    axis: np.ndarray | None  # (3, ..., n) each joint's unit axis in the world (spatial; planar: None, the normal)
 
 
 @dataclass(frozen=True)
