@@ -5,10 +5,10 @@ an agent process B = 1, and numpy's cost per call on 1-element arrays is most of
 some 60 calls).  This is the same rule, line for line, on floats.  It stays bit-identical to the batch
 path because every operation is one IEEE operation in the same order, and the forward model is the
 arm's own: a planar chain's ``fk_one`` and, for the trials (my joint turned, the others held: a rotation
-of the end effector about my joint, ``kinematics.Hinges``), its ``hinges_one`` and ``swing_one`` (its
-``fk``, ``hinges`` and ``swing`` in Python floats, the same operations in the same order; the batch's
-sum each row on its own and its swings are elementwise, so a row's result does not depend on the rows
-computed with it); any other chain's own on a (1, n) array (``Arm.hinge_model``).
+of the end effector about my joint, ``kinematics.Hinges``), its ``hinge_one`` (its ``fk``, ``hinges`` and
+``swing`` in Python floats, the same operations in the same order; the batch's sum each row on its own
+and its swings are elementwise, so a row's result does not depend on the rows computed with it); any
+other chain's own on a (1, n) array (``Arm.hinge_model``).
 ``tests/test_scalar_agent.py`` checks the two against each other on random episodes, so a change to the
 rule in ``msma.py`` that is not made here too fails there.
 """
@@ -43,7 +43,7 @@ class ScalarModelAgent:
             raise TypeError("the scalar path covers the fixed-base model-mode agent only")
         at = () if column is None else (column,)
         self.fk = agent.arm.forward_model()
-        self.hinges, self.swing = agent.arm.hinge_model()
+        self.hinge = agent.arm.hinge_model()
         self.joint = int(np.asarray(agent.joint)[at])
         self.params = agent.params
         self.max_step = float(np.asarray(agent.max_step)[at])
@@ -103,8 +103,8 @@ class ScalarModelAgent:
         prev = row if self.q_prev is None or len(self.q_prev) != len(row) else self.q_prev
         self.q_prev = row
         others = [2 * a - b for a, b in zip(row, prev, strict=True)] if moved else row
-        hinges = self.hinges(others)  # my trials swing the end effector about my joint (_distances)
-        d0 = self._distance(self.fk(row) if moved else hinges.ee, goal)
+        ee, turned = self.hinge(others, j)  # my trials swing the end effector about my joint (_distances)
+        d0 = self._distance(self.fk(row) if moved else ee, goal)
         if d0 < self.best:
             self.best_q = qj
         self.best = min(self.best, d0)
@@ -114,7 +114,7 @@ class ScalarModelAgent:
         up, down = min(center + step, hi), max(center - step, lo)
         ahead_j = others[j]
         values = (up, down, center) if moved else (up, down)
-        d_plus, d_minus, *d_moved = (self._distance(self.swing(hinges, j, v - ahead_j), goal) for v in values)
+        d_plus, d_minus, *d_moved = (self._distance(turned(v - ahead_j), goal) for v in values)
         d_center = d_moved[0] if moved else d0
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center

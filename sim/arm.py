@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from arph.sim.kinematics import Hinges, PlanarChain, SpatialChain
+from arph.sim.kinematics import PlanarChain, SpatialChain
 
 
 def clip(x, lo, hi) -> np.ndarray:
@@ -56,22 +56,21 @@ class Arm:
         one = getattr(self.chain, "fk_one", None)
         return one if one is not None else (lambda q: self.fk(np.array([q], dtype=float))[0].tolist())
 
-    def hinge_model(self) -> tuple[Callable, Callable]:
-        """``chain.hinges`` and ``chain.swing`` for one configuration of floats (``forward_model``'s
-        counterpart): a planar chain's ``hinges_one`` and ``swing_one``, else the chain's own on a (1, n)
-        array, whose ``Hinges.ee`` is then given as floats.  The swing returns the end effector."""
+    def hinge_model(self) -> Callable[[Sequence[float], int], tuple[Sequence[float], Callable]]:
+        """``forward_model``'s counterpart for a model agent's trials (``chain.hinges`` and ``swing``): for one
+        configuration of floats and one joint, the end effector and a function giving it with that joint
+        turned by a delta.  A planar chain's ``hinge_one`` (the same bits, without numpy's cost per call),
+        else the chain's own on a (1, n) array."""
         chain = self.chain
-        if hasattr(chain, "hinges_one"):
-            return chain.hinges_one, chain.swing_one
+        one = getattr(chain, "hinge_one", None)
+        if one is not None:
+            return one
 
-        def hinges(q: Sequence[float]) -> Hinges:
+        def hinge(q: Sequence[float], joint: int) -> tuple[list[float], Callable]:
             h = chain.hinges(np.array([q], dtype=float))
-            return h._replace(ee=h.ee[:, 0].tolist())
+            return h.ee[:, 0].tolist(), lambda delta: [float(c[0]) for c in chain.swing(h, joint, np.array([delta]))]
 
-        def swing(h: Hinges, joint: int, delta: float) -> list[float]:
-            return [float(c[0]) for c in chain.swing(h, joint, np.array([delta]))]
-
-        return hinges, swing
+        return hinge
 
     def positions(self) -> tuple[int, ...]:
         """Indices of the joints that place the end effector (the others, e.g. a wrist, hold)."""

@@ -13,7 +13,7 @@ harness over thousands of goals and inside one agent process.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import NamedTuple
@@ -129,9 +129,23 @@ class PlanarChain:
         """``fk`` of one configuration (floats) in plain Python: the same IEEE operations in the same order,
         so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
         ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
-        where numpy's cost per call is most of the work (planar5: ~2 µs against ~7–9 µs).  The end effector of
-        ``hinges_one``, whose sums these are."""
-        return self.hinges_one(q).ee
+        where numpy's cost per call is most of the work (planar5: ~1.3 µs against ~7–9 µs)."""
+        ex, ey, _, _ = self._sums_one(q, 0)
+        return ex, ey
+
+    def _sums_one(self, q: Sequence[float], joint: int) -> tuple[float, float, float, float]:
+        """The end effector and ``joint``'s position for one configuration: ``_joints``' sums in floats."""
+        lengths, ox, oy = self._floats
+        px, py = 0.0 + ox, 0.0 + oy
+        theta = q[0]
+        x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
+        for i in range(1, len(lengths)):
+            if i == joint:
+                px, py = x + ox, y + oy
+            theta += q[i]
+            x += math.cos(theta) * lengths[i]
+            y += math.sin(theta) * lengths[i]
+        return x + ox, y + oy, px, py
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint and the end effector: shape ``(..., n + 1, 2)``."""
@@ -161,32 +175,23 @@ class PlanarChain:
         """The end effector (x, y) with ``joint`` (an index, a slice or K indices) turned by ``delta`` from
         ``hinges``' configuration: ``delta`` has the batch's shape (``(..., K)`` for K joints), with any
         leading axes more (several trials at once).  Elementwise only, so a trial's bits depend on its own
-        numbers alone (as ``swing_one``'s)."""
+        numbers alone (as ``hinge_one``'s)."""
         (px, py), (rx, ry) = hinges.pivot[..., joint], hinges.lever[..., joint]
         c, s = np.cos(delta), np.sin(delta)
         return px + (c * rx - s * ry), py + (s * rx + c * ry)
 
-    def hinges_one(self, q: Sequence[float]) -> Hinges:
-        """``hinges`` of one configuration in Python floats (tuples), the same operations in the same order
-        (as ``fk_one`` is ``fk``)."""
-        lengths, ox, oy = self._floats
-        pivot = [(0.0 + ox, 0.0 + oy)]
-        theta = q[0]
-        x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
-        for i in range(1, len(lengths)):
-            pivot.append((x + ox, y + oy))
-            theta += q[i]
-            x += math.cos(theta) * lengths[i]
-            y += math.sin(theta) * lengths[i]
-        ex, ey = x + ox, y + oy
-        return Hinges((ex, ey), tuple(pivot), tuple((ex - px, ey - py) for px, py in pivot), None)
+    def hinge_one(self, q: Sequence[float], joint: int) -> tuple[tuple[float, float], Callable]:
+        """``hinges`` and ``swing`` of one configuration and one joint in Python floats, the same operations
+        in the same order (as ``fk_one`` is ``fk``): the end effector, and a function that gives it with
+        ``joint`` turned by a delta."""
+        ex, ey, px, py = self._sums_one(q, joint)
+        rx, ry = ex - px, ey - py
 
-    def swing_one(self, hinges: Hinges, joint: int, delta: float) -> tuple[float, float]:
-        """``swing`` of one joint of ``hinges_one``'s configuration (whose pivot and lever are per joint,
-        not per coordinate), in floats: the same operations."""
-        (px, py), (rx, ry) = hinges.pivot[joint], hinges.lever[joint]
-        c, s = math.cos(delta), math.sin(delta)
-        return px + (c * rx - s * ry), py + (s * rx + c * ry)
+        def turned(delta: float) -> tuple[float, float]:
+            c, s = math.cos(delta), math.sin(delta)
+            return px + (c * rx - s * ry), py + (s * rx + c * ry)
+
+        return (ex, ey), turned
 
     def reach(self) -> float:
         return float(np.sum(self.lengths))

@@ -203,16 +203,16 @@ def test_the_hinge_model_of_one_configuration_is_the_batch_bit_for_bit(chain):
     from arph.sim.arm import Arm
 
     arm = Arm("x", tuple(f"j{i}" for i in range(chain.n)), chain, -np.ones(chain.n), np.ones(chain.n), np.ones(chain.n))
-    hinges_one, swing_one = arm.hinge_model()
+    hinge = arm.hinge_model()
     rng = np.random.default_rng(20 + chain.n)
     rows = rng.uniform(-3.0, 3.0, (200, chain.n))
     batch = chain.hinges(rows)
     delta = rng.uniform(-0.5, 0.5, rows.shape)
     swung = chain.swing(batch, slice(None), delta)
     for b, row in enumerate(rows.tolist()):
-        one = hinges_one(row)
-        assert list(one.ee) == batch.ee[:, b].tolist()
         for j in range(chain.n):
-            got = swing_one(one, j, float(delta[b, j]))
+            ee, turned = hinge(row, j)
+            assert list(ee) == batch.ee[:, b].tolist()
+            got = turned(float(delta[b, j]))
             assert all(type(v) is float for v in got)
             assert list(got) == [float(c[b, j]) for c in swung]
