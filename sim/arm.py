@@ -56,6 +56,22 @@ class Arm:
         one = getattr(self.chain, "fk_one", None)
         return one if one is not None else (lambda q: self.fk(np.array([q], dtype=float))[0].tolist())
 
+    def hinge_model(self) -> Callable[[Sequence[float], int], tuple[Sequence[float], Callable]]:
+        """``forward_model``'s counterpart for a model agent's trials (``chain.hinges`` and ``swing``): for one
+        configuration of floats and one joint, the end effector and a function giving it with that joint
+        turned by a delta.  A planar chain's ``hinge_one`` (the same bits, without numpy's cost per call),
+        else the chain's own on a (1, n) array."""
+        chain = self.chain
+        one = getattr(chain, "hinge_one", None)
+        if one is not None:
+            return one
+
+        def hinge(q: Sequence[float], joint: int) -> tuple[list[float], Callable]:
+            h = chain.hinges(np.array([q], dtype=float))
+            return h.ee[:, 0].tolist(), lambda delta: [float(c[0]) for c in chain.swing(h, joint, np.array([delta]))]
+
+        return hinge
+
     def positions(self) -> tuple[int, ...]:
         """Indices of the joints that place the end effector (the others, e.g. a wrist, hold)."""
         return tuple(self.joints.index(j) for j in self.position_joints) or tuple(range(self.n))
