@@ -616,6 +616,7 @@ def _process_table(clocks: dict, raw: dict) -> Table:
 
 BATCH_METHODS = (("msma-model", "msma", "model"), ("msma-blind", "msma", "blind"), ("md", "md", "model"),
                  ("dls", "dls", "model"))  # fmt: skip
+COMPARED = (*(name for name, _, _ in BATCH_METHODS), "ikpy")
 
 
 def run_ikpy(model: Arm, locked: dict[int, float], goals: np.ndarray) -> dict:
@@ -661,6 +662,10 @@ def compare(
     seed: Annotated[int, typer.Option(help="Seed of the goals and of the agents' random choices.")] = 0,
     max_ticks: Annotated[int, typer.Option(help="Give up on a goal after this many ticks.")] = 60000,
     process: Annotated[bool, typer.Option(help="Also time each batch method as its own process.")] = False,
+    only: Annotated[
+        list[str] | None,
+        typer.Option("--method", help="Run only this method (repeatable): " + ", ".join(COMPARED) + "."),
+    ] = None,
     json_out: Annotated[Path | None, typer.Option("--json", help="Write every figure as JSON here.")] = None,
 ) -> None:
     """MSMA (model, blind), MD, DLS and IKPy (if installed) on the same goals with the same locked joints."""
@@ -670,23 +675,29 @@ def compare(
         locked = parse.broken(model, broken)
         if goals < 1 or max_ticks < 1:
             raise ValueError("--goals and --max-ticks must be positive")
+        unknown = sorted(set(only or ()) - set(COMPARED))
+        if unknown:
+            raise ValueError(f"unknown method {', '.join(unknown)}; valid: {', '.join(COMPARED)}")
+        chosen = [m for m in BATCH_METHODS if not only or m[0] in only]
         targets = random_reachable_goals(model, locked, goals, seed)
         controllers = {name: controller(method, model, mode, DT, MsmaParams(seed=seed))
-                       for name, method, mode in BATCH_METHODS}  # fmt: skip
+                       for name, method, mode in chosen}  # fmt: skip
     except (ArmError, MethodError, ValueError) as exc:
         raise fail(str(exc)) from None
 
     names = {model.joints[j]: round(float(np.degrees(a)), 6) for j, a in locked.items()}
     console.print(f"{goals} random reachable goals on {model.name}, broken {names}, seed {seed}")
     methods: dict[str, dict] = {}
-    for name, method, mode in BATCH_METHODS:
+    for name, method, mode in chosen:
         r = run_batch(model, controllers[name], targets, sensing=mode, locked=locked, tolerance=TOLERANCE_M,
                       max_ticks=max_ticks)  # fmt: skip
         methods[name] = _method_row(r.reached, r.ticks, r.seconds, goals)
         if process:
             methods[name]["process_s"] = _process_seconds(arm, method, mode, broken, goals, seed, max_ticks)
     notes = []
-    if not has_ikpy():
+    if only and "ikpy" not in only:
+        pass  # not asked for
+    elif not has_ikpy():
         notes.append("IKPy is not installed: skipped (pip install ikpy to compare with it)")
     elif model.dim != 2:
         notes.append(f"IKPy: only planar arms are built here, not {model.name}: skipped")
@@ -694,8 +705,8 @@ def compare(
         methods["ikpy"] = run_ikpy(model, locked, targets)
         if process:
             methods["ikpy"]["process_s"] = _ikpy_process_seconds(arm, broken, goals, seed)
-    ikpy, msma = methods.get("ikpy", {}), methods["msma-model"]
-    ratio = _ratio(ikpy.get("per_goal_ms"), msma["per_goal_ms"])
+    ikpy, msma = methods.get("ikpy", {}), methods.get("msma-model", {})
+    ratio = _ratio(ikpy.get("per_goal_ms"), msma.get("per_goal_ms"))
     # The target's ratio: IKPy's solve alone against msma-model's whole process, start-up included.
     strict = _ratio(ikpy.get("per_goal_ms"), msma.get("process_s", 0) * 1e3 / goals)
     both = _ratio(ikpy.get("process_s"), msma.get("process_s"))  # each as its own process

@@ -48,6 +48,24 @@ def test_compare_without_ikpy_says_so(tmp_path, monkeypatch):
     assert set(data["methods"]) == set(METHODS) and data["ikpy_over_msma_model"] is None
 
 
+def test_compare_runs_only_the_methods_asked_for(tmp_path):
+    out = tmp_path / "compare.json"
+    args = ["bench", "compare", "--goals", "5", "--max-ticks", "300", "--method", "md", "--method", "dls"]
+    result = runner.invoke(app, [*args, "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert set(data["methods"]) == {"md", "dls"} and data["ikpy_over_msma_model"] is None
+    assert "IKPy" not in result.output  # not asked for: no note about it either
+
+
+def test_compare_names_the_valid_methods_for_an_unknown_one():
+    result = runner.invoke(app, ["bench", "compare", "--goals", "5", "--method", "msma", "--method", "ikpy"])
+    assert result.exit_code != 0
+    assert "unknown method msma" in result.output
+    for name in [*METHODS, "ikpy"]:
+        assert name in result.output
+
+
 def test_compare_process_times_every_method_and_ikpy_as_its_own_process(tmp_path):
     out = tmp_path / "compare.json"
     args = ["bench", "compare", "--goals", "5", "--max-ticks", "300", "--process", "--json", str(out)]
