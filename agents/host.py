@@ -273,15 +273,15 @@ def run(args: argparse.Namespace) -> None:
             episode.follow(m.g, m.goal)
             if not whole:
                 dq = episode.answer(m.tick, m.g, ee=m.p) or 0.0
-                send(Command(dq=dq, tick=m.tick))
+                send.put(Command, dq=dq, tick=m.tick)
             elif is_base:
                 dq = 0.0  # (v, w), not a joint step: the telemetry shows them
                 v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
-                send(BaseCommand(lin=v, ang=w, tick=m.tick))
+                send.put(BaseCommand, lin=v, ang=w, tick=m.tick)
             else:
                 base_cmd, dq_cmd = (None, None) if watch is None else watch.shown(m.tick, m.vw)
                 dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, base_cmd=base_cmd, dq_cmd=dq_cmd) or 0.0
-                send(Command(dq=dq, tick=m.tick))
+                send.put(Command, dq=dq, tick=m.tick)
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
             busy[0] = 0.0

@@ -428,6 +428,15 @@ class _Wire:
         except Exception:
             return None
 
+    def payload(self, fields: dict[str, Any]) -> bytes | None:
+        """The payload of a message built from ``fields``, as construction checks it and ``encode`` packs it
+        (None: ask the message itself): one pack and one check, without building the message."""
+        try:
+            values = self.accept(self.encode(self.struct(VERSION, **fields)))
+        except Exception:  # a value msgspec does not pack (a numpy scalar), an unknown field...
+            return None
+        return None if values is None else self.encode(self.struct(VERSION, **values))
+
     def accept(self, data: Any) -> dict[str, Any] | None:
         """The fields of a payload the checks certainly accept, normalised as they would; None: ask the checks.
         Only a fixmap (at most 15 entries) is taken: no limit of ``_UNPACK_LIMITS`` can bind on it before a
@@ -477,6 +486,16 @@ def encode(msg: Message) -> bytes:
         data = msgpack.packb(payload, use_bin_type=True)
     if len(data) > MAX_PAYLOAD:
         raise MessageError(f"{type(msg).__name__}: encoded size {len(data)} exceeds {MAX_PAYLOAD} bytes")
+    return data
+
+
+def payload(cls: type[Message], **fields: Any) -> bytes:
+    """``encode(cls(**fields))``, the same bytes and the same errors, without building the message when the
+    fast path is sure of it (a simulator's ``State`` a tick: one pack and one check instead of two of each)."""
+    wire = _wire(cls)
+    data = None if wire is None else wire.payload(fields)
+    if data is None or len(data) > MAX_PAYLOAD:
+        return encode(cls(**fields))
     return data
 
 

@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from arph.bus import keys, realtime
-from arph.bus.messages import DropCounter, Message, Status, decode_or_drop, encode
+from arph.bus.messages import DropCounter, Message, Status, decode_or_drop, encode, payload
 from arph.bus.session import config, fast_publisher, open_session
 
 M = TypeVar("M", bound=Message)
@@ -38,6 +38,10 @@ class Publication:
 
     def __call__(self, msg: Message) -> None:
         self._pub.put(encode(msg))
+
+    def put(self, cls: type[Message], **fields: Any) -> None:
+        """Publish ``cls(**fields)`` without building it where the codec need not (``messages.payload``)."""
+        self._pub.put(payload(cls, **fields))
 
     @property
     def listened(self) -> bool:

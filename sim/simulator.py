@@ -212,7 +212,7 @@ def run(args: argparse.Namespace) -> None:
             now = time.time()
             # The agents' feed first; then the contract keys, each built only if someone listens.
             if state.listened:
-                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base, vw=vw))
+                state.put(State, tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base, vw=vw)
             if pose.listened:
                 pose(EePose(p=ee, tick=k, t=now, g=g, goal=goal))
             if base_pose is not None and base_pose.listened:

@@ -33,6 +33,7 @@ from arph.bus.messages import (
     decode,
     decode_or_drop,
     encode,
+    payload,
 )
 
 SAMPLES = [
@@ -442,6 +443,30 @@ def test_the_fast_encoder_writes_the_bytes_msgpack_writes_for_any_valid_message(
         return
     payload = {"v": 1} | {f.name: getattr(msg, f.name) for f in fields(msg)}
     assert encode(msg) == msgpack.packb(payload, use_bin_type=True)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(case=constructions())
+def test_payload_is_encode_of_the_message_byte_for_byte_with_the_same_errors(case):
+    """``payload(cls, **kw)`` (the simulator's State a tick, an agent's Command) skips building the message:
+    the same bytes as ``encode(cls(**kw))``, or the same error with the same reason."""
+    cls, kw = case
+    try:
+        expected = encode(cls(**kw))
+    except MessageError as exc:
+        with pytest.raises(MessageError, match=re.escape(str(exc))):
+            payload(cls, **kw)
+        return
+    assert payload(cls, **kw) == expected
+
+
+def test_payload_of_a_message_without_a_fast_path_or_with_a_wrong_field():
+    status = {"name": "sim", "role": "simulator", "pid": 1, "tick": 0, "t": 0.0, "state": "idle"}
+    assert payload(Status, **status) == encode(Status(**status))
+    with pytest.raises(TypeError):
+        payload(Command, dq=0.1, tick=1, nope=2)
+    with pytest.raises(TypeError):
+        payload(Command, dq=0.1)  # a required field missing: as Command(dq=0.1)
 
 
 def test_the_fast_path_is_shared_by_threads():
