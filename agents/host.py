@@ -258,7 +258,8 @@ def run(args: argparse.Namespace) -> None:
         send = node.publisher(keys.cmd(s, args.joint))
         # blind joints see the end effector only; the base agent (hybrid) reads the whole tick, as model joints do
         blind = args.mode == "blind" and not is_base
-        read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
+        # the fields of each tick, read only (``view``: the codec's struct of them, no message built)
+        read = node.newest(keys.ee(s), EePose, view=True) if blind else node.newest(keys.state(s), State, view=True)
         # a model joint agent of a mobile arm judges its step against the commands of the base and of the joints
         # before it (holding ones need not)
         judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
@@ -267,7 +268,7 @@ def run(args: argparse.Namespace) -> None:
 
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
-            whole = isinstance(m, State)
+            whole = not blind  # a State's fields (else an EePose's)
             if m.g and (episode.goal is None or episode.goal.seq != m.g):
                 episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
             episode.follow(m.g, m.goal)

@@ -437,19 +437,28 @@ class _Wire:
             return None
         return None if values is None else self.encode(self.struct(VERSION, **values))
 
-    def accept(self, data: Any) -> dict[str, Any] | None:
-        """The fields of a payload the checks certainly accept, normalised as they would; None: ask the checks.
-        Only a fixmap (at most 15 entries) is taken: no limit of ``_UNPACK_LIMITS`` can bind on it before a
-        field's type does (a field holds at most MAX_JOINTS numbers or MAX_STR characters)."""
+    def view(self, data: Any) -> msgspec.Struct | None:
+        """The payload as the struct of its fields (``v`` first) when the checks certainly accept it, with the
+        values they would give; None: ask the checks. Only a fixmap (at most 15 entries) is taken: no limit of
+        ``_UNPACK_LIMITS`` can bind on it before a field's type does (a field holds at most MAX_JOINTS numbers
+        or MAX_STR characters)."""
         if not data or not 0x80 <= data[0] <= 0x8F:
             return None
         try:
-            values = _asdict(self.decode(data))
+            fields = self.decode(data)
         except Exception:  # malformed, a wrong type, an unknown key...: the checks decide, and say why
             return None
         for name, lengths in self.gaps:
-            if len(values[name]) not in lengths:
+            if len(getattr(fields, name)) not in lengths:
                 return None
+        return fields
+
+    def accept(self, data: Any) -> dict[str, Any] | None:
+        """``view``'s fields by name (without ``v``), normalised as the checks would; None: ask the checks."""
+        fields = self.view(data)
+        if fields is None:
+            return None
+        values = _asdict(fields)
         del values["v"]
         return values
 
@@ -543,6 +552,18 @@ def _checked(cls: type[Message], data: bytes | bytearray | memoryview) -> dict[s
     except Exception as exc:  # defensive: a check must never leak another error type
         raise MessageError(f"{name}: invalid payload ({type(exc).__name__})") from exc
     return values
+
+
+def read_or_drop(cls: type[M], data: Any, counter: DropCounter, reason: str | None = None) -> Any:
+    """``decode_or_drop`` for a hot path that only reads the fields (the simulator's commands, an agent's tick):
+    the same verdict and the same values, as the fast path's struct of them when it is sure of the payload
+    (no message built: 0.7 against 1.7 µs for a ``State``), else as the message the checks build."""
+    wire = _wire(cls)
+    if wire is not None and type(data) is bytes and len(data) <= MAX_PAYLOAD:
+        fields = wire.view(data)
+        if fields is not None:
+            return fields
+    return decode_or_drop(cls, data, counter, reason)
 
 
 class DropCounter:

@@ -183,7 +183,7 @@ def run(args: argparse.Namespace) -> None:
         # One subscription for every commander (a joint's Command, the base's BaseCommand): one callback
         # thread, which takes the answers in turn, instead of one per commander contending for the GIL.
         commands = dict.fromkeys(arm.joints, Command) | ({keys.BASE: BaseCommand} if body is not None else {})
-        node.subscribe(keys.cmd(s), commands, on_cmd)
+        node.subscribe(keys.cmd(s), commands, on_cmd, view=True)  # the inbox only reads a command's fields
         node.subscribe(keys.fault(s), Fault, on_fault)
         node.subscribe(keys.goal(s), Goal, on_goal)
         node.declare(node.session.liveliness().declare_subscriber(keys.alive(s), on_alive, history=True))

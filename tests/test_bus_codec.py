@@ -34,6 +34,7 @@ from arph.bus.messages import (
     decode_or_drop,
     encode,
     payload,
+    read_or_drop,
 )
 
 SAMPLES = [
@@ -374,6 +375,33 @@ def test_the_fast_path_accepts_only_what_the_checks_accept_with_the_same_values(
         assert repr(vars(decode(cls, data))) == verdict
     except MessageError as exc:  # refused: with the checks' reason
         assert str(exc) == str(verdict)
+
+
+def _fields(cls, msg):
+    return repr({f.name: getattr(msg, f.name) for f in fields(cls)})
+
+
+@settings(max_examples=2000, deadline=None)
+@given(case=wire_payloads() | st.tuples(st.sampled_from(MESSAGE_TYPES), st.binary(max_size=200)))
+def test_read_or_drop_gives_decode_or_drops_verdict_and_values(case):
+    """The simulator's commands and an agent's tick are read as the codec's struct of their fields: a payload is
+    read exactly when decode_or_drop accepts it, with the same values, and a refused one is counted alike."""
+    cls, data = case
+    drops, expected_drops = DropCounter(), DropCounter()
+    expected = decode_or_drop(cls, data, expected_drops, "k")
+    got = read_or_drop(cls, data, drops, "k")
+    assert (got is None) == (expected is None)
+    assert drops.by_reason() == expected_drops.by_reason() and drops.last_error == expected_drops.last_error
+    if expected is not None:
+        assert _fields(cls, got) == _fields(cls, expected)
+
+
+def test_read_or_drop_takes_the_checks_beyond_the_fast_path():
+    state = next(m for m in SAMPLES if type(m) is State)
+    assert type(read_or_drop(State, encode(state), DropCounter())) is not State  # the struct: no message built
+    assert read_or_drop(State, bytearray(encode(state)), DropCounter()) == state  # not bytes: the checks
+    status = next(m for m in SAMPLES if type(m) is Status)
+    assert read_or_drop(Status, encode(status), DropCounter()) == status  # no fast path: the message
 
 
 @pytest.mark.parametrize(
