@@ -11,7 +11,7 @@ import json
 import time
 from collections.abc import Callable
 
-from arph.bus import keys
+from arph.bus import keys, messages
 from arph.bus.messages import Command, DropCounter, State, decode_or_drop, encode
 from arph.bus.node import Node
 from arph.bus.session import config, free_port, open_session
@@ -47,6 +47,15 @@ def main() -> None:
         "observer: read a state sample": best_us(lambda: perf._read_arph_tick(state)),
         "observer: read a cmd sample": best_us(lambda: perf._read_arph_reply(command)),
     }
+    if hasattr(messages, "payload"):  # what this checkout's processes do a tick, where it has them
+        out |= {
+            "agent: read_or_drop(State)": best_us(lambda: messages.read_or_drop(State, state, drops, "k")),
+            "agent: payload(Command, ...)": best_us(lambda: messages.payload(Command, dq=0.0123, tick=1234)),
+            "sim: read_or_drop(Command)": best_us(lambda: messages.read_or_drop(Command, command, drops, "k")),
+            "sim: payload(State, ...)": best_us(
+                lambda: messages.payload(State, tick=1234, t=1.5, q=q, ee=ee, g=3, goal=(0.5, 0.3), since=1000)
+            ),
+        }
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = open_session(config("router", listen=[endpoint]))
     try:
