@@ -557,7 +557,7 @@ def _checked(cls: type[Message], data: bytes | bytearray | memoryview) -> dict[s
 def read_or_drop(cls: type[M], data: Any, counter: DropCounter, reason: str | None = None) -> Any:
     """``decode_or_drop`` for a hot path that only reads the fields (the simulator's commands, an agent's tick):
     the same verdict and the same values, as the fast path's struct of them when it is sure of the payload
-    (no message built: 0.7 against 1.7 µs for a ``State``), else as the message the checks build."""
+    (no message built: 0.9 against 1.8 µs for a ``State``), else as the message the checks build."""
     wire = _wire(cls)
     if wire is not None and type(data) is bytes and len(data) <= MAX_PAYLOAD:
         fields = wire.view(data)
