@@ -258,7 +258,8 @@ def run(args: argparse.Namespace) -> None:
         send = node.publisher(keys.cmd(s, args.joint))
         # blind joints see the end effector only; the base agent (hybrid) reads the whole tick, as model joints do
         blind = args.mode == "blind" and not is_base
-        read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
+        # the fields of each tick, read only (``view``: the codec's struct of them, no message built)
+        read = node.newest(keys.ee(s), EePose, view=True) if blind else node.newest(keys.state(s), State, view=True)
         # a model joint agent of a mobile arm judges its step against the commands of the base and of the joints
         # before it (holding ones need not)
         judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
@@ -267,21 +268,21 @@ def run(args: argparse.Namespace) -> None:
 
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
-            whole = isinstance(m, State)
+            whole = not blind  # a State's fields (else an EePose's)
             if m.g and (episode.goal is None or episode.goal.seq != m.g):
                 episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
             episode.follow(m.g, m.goal)
             if not whole:
                 dq = episode.answer(m.tick, m.g, ee=m.p) or 0.0
-                send(Command(dq=dq, tick=m.tick))
+                send.put(Command, dq=dq, tick=m.tick)
             elif is_base:
                 dq = 0.0  # (v, w), not a joint step: the telemetry shows them
                 v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
-                send(BaseCommand(lin=v, ang=w, tick=m.tick))
+                send.put(BaseCommand, lin=v, ang=w, tick=m.tick)
             else:
                 base_cmd, dq_cmd = (None, None) if watch is None else watch.shown(m.tick, m.vw)
                 dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, base_cmd=base_cmd, dq_cmd=dq_cmd) or 0.0
-                send(Command(dq=dq, tick=m.tick))
+                send.put(Command, dq=dq, tick=m.tick)
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
             busy[0] = 0.0

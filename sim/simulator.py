@@ -183,7 +183,7 @@ def run(args: argparse.Namespace) -> None:
         # One subscription for every commander (a joint's Command, the base's BaseCommand): one callback
         # thread, which takes the answers in turn, instead of one per commander contending for the GIL.
         commands = dict.fromkeys(arm.joints, Command) | ({keys.BASE: BaseCommand} if body is not None else {})
-        node.subscribe(keys.cmd(s), commands, on_cmd)
+        node.subscribe(keys.cmd(s), commands, on_cmd, view=True)  # the inbox only reads a command's fields
         node.subscribe(keys.fault(s), Fault, on_fault)
         node.subscribe(keys.goal(s), Goal, on_goal)
         node.declare(node.session.liveliness().declare_subscriber(keys.alive(s), on_alive, history=True))
@@ -212,7 +212,7 @@ def run(args: argparse.Namespace) -> None:
             now = time.time()
             # The agents' feed first; then the contract keys, each built only if someone listens.
             if state.listened:
-                state(State(tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base, vw=vw))
+                state.put(State, tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base, vw=vw)
             if pose.listened:
                 pose(EePose(p=ee, tick=k, t=now, g=g, goal=goal))
             if base_pose is not None and base_pose.listened:

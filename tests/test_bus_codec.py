@@ -33,6 +33,8 @@ from arph.bus.messages import (
     decode,
     decode_or_drop,
     encode,
+    payload,
+    read_or_drop,
 )
 
 SAMPLES = [
@@ -375,6 +377,33 @@ def test_the_fast_path_accepts_only_what_the_checks_accept_with_the_same_values(
         assert str(exc) == str(verdict)
 
 
+def _fields(cls, msg):
+    return repr({f.name: getattr(msg, f.name) for f in fields(cls)})
+
+
+@settings(max_examples=2000, deadline=None)
+@given(case=wire_payloads() | st.tuples(st.sampled_from(MESSAGE_TYPES), st.binary(max_size=200)))
+def test_read_or_drop_gives_decode_or_drops_verdict_and_values(case):
+    """The simulator's commands and an agent's tick are read as the codec's struct of their fields: a payload is
+    read exactly when decode_or_drop accepts it, with the same values, and a refused one is counted alike."""
+    cls, data = case
+    drops, expected_drops = DropCounter(), DropCounter()
+    expected = decode_or_drop(cls, data, expected_drops, "k")
+    got = read_or_drop(cls, data, drops, "k")
+    assert (got is None) == (expected is None)
+    assert drops.by_reason() == expected_drops.by_reason() and drops.last_error == expected_drops.last_error
+    if expected is not None:
+        assert _fields(cls, got) == _fields(cls, expected)
+
+
+def test_read_or_drop_takes_the_checks_beyond_the_fast_path():
+    state = next(m for m in SAMPLES if type(m) is State)
+    assert type(read_or_drop(State, encode(state), DropCounter())) is not State  # the struct: no message built
+    assert read_or_drop(State, bytearray(encode(state)), DropCounter()) == state  # not bytes: the checks
+    status = next(m for m in SAMPLES if type(m) is Status)
+    assert read_or_drop(Status, encode(status), DropCounter()) == status  # no fast path: the message
+
+
 @pytest.mark.parametrize(
     "extra",
     [{1: 2}, {"future": {1: 2}}, {"pad": [0] * 5000}, {"x" * 2000: 1}, {f"k{i}": 0 for i in range(1100)}],
@@ -442,6 +471,30 @@ def test_the_fast_encoder_writes_the_bytes_msgpack_writes_for_any_valid_message(
         return
     payload = {"v": 1} | {f.name: getattr(msg, f.name) for f in fields(msg)}
     assert encode(msg) == msgpack.packb(payload, use_bin_type=True)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(case=constructions())
+def test_payload_is_encode_of_the_message_byte_for_byte_with_the_same_errors(case):
+    """``payload(cls, **kw)`` (the simulator's State a tick, an agent's Command) skips building the message:
+    the same bytes as ``encode(cls(**kw))``, or the same error with the same reason."""
+    cls, kw = case
+    try:
+        expected = encode(cls(**kw))
+    except MessageError as exc:
+        with pytest.raises(MessageError, match=re.escape(str(exc))):
+            payload(cls, **kw)
+        return
+    assert payload(cls, **kw) == expected
+
+
+def test_payload_of_a_message_without_a_fast_path_or_with_a_wrong_field():
+    status = {"name": "sim", "role": "simulator", "pid": 1, "tick": 0, "t": 0.0, "state": "idle"}
+    assert payload(Status, **status) == encode(Status(**status))
+    with pytest.raises(TypeError):
+        payload(Command, dq=0.1, tick=1, nope=2)
+    with pytest.raises(TypeError):
+        payload(Command, dq=0.1)  # a required field missing: as Command(dq=0.1)
 
 
 def test_the_fast_path_is_shared_by_threads():
