@@ -68,7 +68,9 @@ STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
 
 
 class BaseAgent(StateArrays):
-    _fields = ("v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged")
+    _fields = (
+        "v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged", "still_for",
+    )  # fmt: skip
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -86,6 +88,7 @@ class BaseAgent(StateArrays):
         self.held = np.zeros((batch, 0))  # the speed a lasting error has called for
         self.prev_q = np.zeros((batch, 0))  # the blackboard last tick
         self.was_engaged = np.zeros(batch, dtype=bool)  # the base was engaged last tick (the joints had work)
+        self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -116,14 +119,20 @@ class BaseAgent(StateArrays):
     def _beyond_arm(self, obs: Observation, err: np.ndarray, engaged: np.ndarray) -> np.ndarray:
         """The part of ``err`` that no position joint seen moving can take up: the part normal to the
         directions the moving joints carry the gripper in.  A joint that stood still last tick while the
-        joints had work (the base was engaged: the goal moved, or stood beyond the arm's comfort) is taken
-        as unable to move; nobody is told of faults, the blackboard shows it.  Zero where every position
-        joint moved (the arm spans every direction), so the arm and the base never correct the same error."""
+        joints had work (the base was engaged: the goal moved, or stood beyond the arm's comfort) and the
+        others moved, or two ticks running, is taken as unable to move; nobody is told of faults, the
+        blackboard shows it.  (The whole arm still for one tick is a tick the swarm missed, not a fault.)
+        Zero where every position joint moves (the arm spans every direction), so the arm and the base
+        never correct the same error."""
         q = obs.q
         prev = q if self.prev_q.shape != q.shape else self.prev_q
         was, self.prev_q, self.was_engaged = self.was_engaged, q.copy(), engaged.copy()
         joints = list(self.body.arm.positions())
-        still = (q[:, joints] == prev[:, joints]) & was[:, None]  # (B, J)
+        stood = (q[:, joints] == prev[:, joints]) & was[:, None]  # (B, J)
+        if self.still_for.shape != stood.shape:
+            self.still_for = np.zeros(stood.shape, dtype=int)
+        self.still_for = np.where(stood, self.still_for + 1, 0)
+        still = (self.still_for >= 2) | (stood & ~stood.all(axis=1, keepdims=True))
         out = np.zeros_like(err)
         rows = np.flatnonzero(still.any(axis=1))
         if not len(rows):

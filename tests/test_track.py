@@ -45,13 +45,14 @@ def test_msma_follows_the_line_forward_only_without_stretching(broken):
         assert s["final_alignment_deg"] < 10.0  # the platform ends aligned with the arm
 
 
-def _beyond(q_prev, q, engaged_before=True):
+def _beyond(q_prev, q, engaged_before=True, agent=None):
     from arph.agents.base import BaseAgent
     from arph.agents.policy import Observation
 
     _, base = start(BODY, {})
-    agent = BaseAgent(BODY, 0.06)
-    agent.reset(1)
+    if agent is None:
+        agent = BaseAgent(BODY, 0.06)
+        agent.reset(1)
     agent.prev_q, agent.was_engaged = q_prev[None].copy(), np.array([engaged_before])
     obs = Observation(goal=np.zeros((1, 3)), episode=np.zeros(1, int), tick=np.ones(1, int), q=q[None], base=base[None])
     err = np.array([[0.003, -0.002, 0.0]])
@@ -80,6 +81,18 @@ def test_the_base_takes_up_what_the_moving_joints_cannot():
         assert abs(np.dot(beyond, column)) < 1e-9 * np.linalg.norm(column)
     assert np.linalg.norm(beyond) > 0.3 * np.linalg.norm(err)  # and the part across it is
     np.testing.assert_allclose(np.dot(err - beyond, beyond), 0.0, atol=1e-12)  # a projection: the rest is in the plane
+
+
+def test_the_whole_arm_still_for_one_tick_is_a_missed_tick_for_two_it_is_held():
+    from arph.agents.base import BaseAgent
+
+    q, _ = start(BODY, {})
+    agent = BaseAgent(BODY, 0.06)
+    agent.reset(1)
+    err, beyond, _ = _beyond(q, q, agent=agent)  # the swarm missed a tick: nobody moved
+    np.testing.assert_array_equal(beyond, 0.0)
+    err, beyond, _ = _beyond(q, q, agent=agent)  # still again: the arm is held, the error is the base's
+    np.testing.assert_allclose(beyond, err, atol=1e-15)
 
 
 def test_mim_tracks_without_a_one_tick_lead():
