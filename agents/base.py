@@ -43,7 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.agents.policy import Observation, StateArrays
-from arph.sim.mobile import MobileArm
+from arph.sim.jacobian import jacobian
+from arph.sim.mobile import MobileArm, to_world
 
 
 @dataclass(frozen=True)
@@ -137,13 +138,11 @@ class BaseAgent(StateArrays):
         rows = np.flatnonzero(still.any(axis=1))
         if not len(rows):
             return out
-        # The gripper's velocity per unit speed of each moving joint (finite differences), the still ones' zero.
-        eps = 1e-6
-        trial = np.repeat(q[rows, None, :], len(joints), axis=1)  # (R, J, n)
-        trial[:, np.arange(len(joints)), joints] += eps
-        ee = self.body.fk(q[rows], obs.base[rows])
-        cols = (self.body.fk(trial, obs.base[rows, None, :]) - ee[:, None, :]) / eps  # (R, J, 3)
-        cols = np.where(still[rows][..., None], 0.0, cols)
+        # The gripper's velocity per unit speed of each moving joint in the world, the still ones' zero: the
+        # arm's Jacobian in the platform frame, turned by the heading (the mount only shifts it).
+        turn = obs.base[rows] * [0.0, 0.0, 1.0]
+        cols = to_world(np.swapaxes(jacobian(self.body.arm, q[rows]), -1, -2), turn[:, None, :])[:, joints]
+        cols = np.where(still[rows][..., None], 0.0, cols)  # (R, J, 3)
         a = np.swapaxes(cols, 1, 2)  # (R, 3, J)
         reach = a @ (np.linalg.pinv(a) @ err[rows][..., None])  # err's part the moving joints can take
         out[rows] = err[rows] - reach[..., 0]

@@ -1,8 +1,9 @@
 """Joint axes in the world frame, the positional Jacobian and one damped-least-squares step.
 
 Used by the central comparators (DLS, MD) and to certify that a goal is reachable
-(a witness configuration found by DLS).  The MSMA agents never call it: they have
-no inverse model.
+(a witness configuration found by DLS).  The MSMA joint agents never call it: they have
+no inverse model.  The hybrid base agent does, to tell which directions the arm's moving
+joints can carry the gripper in (``BaseAgent._beyond_arm``).
 """
 
 from __future__ import annotations
@@ -22,9 +23,8 @@ def joint_axes(arm: Arm, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
         pts = np.concatenate([pts, np.zeros(pts.shape[:-1] + (1,))], axis=-1)
         axes = np.broadcast_to(np.array([0.0, 0.0, 1.0]), pts[..., :-1, :].shape)
         return pts[..., :-1, :], axes, pts[..., -1, :]
-    rots, pos = arm.chain.frames(q)
-    axes = np.einsum("...ij,...j->...i", rots[..., :-1, :, :], arm.chain.axes)
-    return pos[..., :-1, :], axes, pos[..., -1, :]
+    hinges = arm.chain.hinges(q)  # its pivots, world axes and end effector, coordinates first
+    return tuple(np.moveaxis(x, 0, -1) for x in (hinges.pivot, hinges.axis, hinges.ee))
 
 
 def jacobian(arm: Arm, q: np.ndarray) -> np.ndarray:
