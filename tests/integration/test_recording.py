@@ -88,6 +88,11 @@ def _dashboard_of_replay(endpoint: str, path, other: str) -> None:
         assert refused.returncode == 1 and "is a replay of run.mcap" in refused.stderr
     finally:
         proc.send_signal(signal.SIGTERM)  # SIGINT may be ignored in a background job; SIGTERM ends it cleanly too
-        out, err = proc.communicate(timeout=10)
+        try:
+            out, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:  # it hangs: still a failure, but no orphan left behind
+            proc.kill()
+            proc.communicate()
+            raise
     assert proc.returncode == 0, err
     assert "replayed" in out and "Traceback" not in err
