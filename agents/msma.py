@@ -44,7 +44,8 @@ Every agent moves at once at a step of the same size, so the motion is spread ov
 all joints rather than done link by link (contrast ``agents/md.py``).  On a mobile base
 (model mode, 60 ms ticks) they decide in turn within the tick, each shown the steps the
 joints before it chose (Gauss-Seidel rather than Jacobi): it still decides its own joint
-alone, reactively, but against the others' real motion rather than against them holding.
+alone, reactively, but against the others' real motion rather than against them holding; then
+they go round once more (``ROUNDS``), each revising its step shown the steps of all the others.
 """
 
 from __future__ import annotations
@@ -158,7 +159,7 @@ class ModelJointAgent(_Agent):
 
     _fields = (
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
-        "cmd_prev", "follows",
+        "follows",
     )  # fmt: skip
 
     def reset(self, batch: int) -> None:
@@ -175,7 +176,6 @@ class ModelJointAgent(_Agent):
         self.seen = np.zeros((batch, 0))
         self.base_prev = np.zeros((batch, 0))
         self.q_prev = np.zeros((batch, 0))
-        self.cmd_prev = np.zeros((batch, 0))  # last tick's commands of the joints before me (nan: not shown)
         self.follows = np.zeros((batch, 0))  # how far each joint has been seen to carry out its command
 
     def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
@@ -230,24 +230,38 @@ class ModelJointAgent(_Agent):
         ahead = np.where(moved[:, None], 2 * q - prev, q) if tracking else q
         if obs.dq_cmd is None:
             return ahead
-        follows = self._follows(obs.dq_cmd, q - prev)
+        follows = self._follows(obs.dq_last, q - prev)
         return np.where(np.isfinite(obs.dq_cmd), q + follows * np.nan_to_num(obs.dq_cmd), ahead)
 
-    def _follows(self, cmd: np.ndarray, moved: np.ndarray) -> np.ndarray:
-        """(B, n) the share of its command each joint is expected to carry out: what it did of its last
-        command shown to me (``moved`` on the blackboard), smoothed; 1 until seen.  A broken joint, or
-        one at its limit, comes to 0, and its command is then no sign of where it goes (nobody is told
-        of faults: this is what the blackboard shows)."""
-        if self.follows.shape != cmd.shape:
-            self.cmd_prev, self.follows = np.full(cmd.shape, np.nan), np.ones(cmd.shape)
-        shown = np.isfinite(self.cmd_prev) & (self.cmd_prev != 0)
-        done = clip(moved / np.where(shown, self.cmd_prev, 1.0), 0.0, 1.0)
+    def _follows(self, last: np.ndarray | None, moved: np.ndarray) -> np.ndarray:
+        """(B, n) the share of its command each joint is expected to carry out: what it did (``moved`` on
+        the blackboard) of the step it commanded last tick (``Observation.dq_last``), smoothed; 1 until
+        seen.  A broken joint, or one at its limit, comes to 0, and its command is then no sign of where it
+        goes (nobody is told of faults: this is what the blackboard shows)."""
+        if self.follows.shape != moved.shape:
+            self.follows = np.ones(moved.shape)
+        if last is None:
+            return self.follows
+        shown = np.isfinite(last) & (last != 0)
+        done = clip(moved / np.where(shown, last, 1.0), 0.0, 1.0)
         a = self.params.follow
         self.follows = np.where(shown, (1 - a) * self.follows + a * done, self.follows)
-        self.cmd_prev = cmd.copy()
         return self.follows
 
     def act(self, obs: Observation) -> np.ndarray:
+        if obs.dq_cmd is not None:  # a sequential team may ask again (``again``): keep my state as it is now
+            self._before = [getattr(self, name) for name in self._fields]
+        return self._decide(obs)
+
+    def again(self, obs: Observation) -> np.ndarray:
+        """A revised answer to the tick I answered last (a sequential team's later round, shown the other
+        joints' newer steps): decided afresh from my state as it was before that answer.  (Every update
+        of my state assigns a new array, so the one kept is untouched.)"""
+        for name, value in zip(self._fields, self._before, strict=True):
+            setattr(self, name, value)
+        return self._decide(obs)
+
+    def _decide(self, obs: Observation) -> np.ndarray:
         p, ms = self.params, self.max_step
         qj = obs.q[:, self.columns]
         base = self._base_ahead(obs)
@@ -282,7 +296,11 @@ class ModelJointAgent(_Agent):
         vertex = clip(0.5 * self.step * (f_minus - f_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
         settle = p.settle_seen if seen else p.settle
         inside = clip(center + settle * vertex, lo, hi)
-        move = clip(np.where(better, side, inside) - qj, -ms, ms)
+        # Shown the joints before me, I take the vertex wherever the parabola has one within my bracket:
+        # a side can beat staying while the vertex beats the side (my best value a little past half my
+        # step), and taking the side overshot it, which the next round's agents then chased.
+        jump = better & (curve <= 0) if seen else better
+        move = clip(np.where(jump, side, inside) - qj, -ms, ms)
         # Rprop on my correction (the side I took relative to where keeping going would put me):
         # the same side again means my speed is still off the same way, a longer step; a reversal
         # or a hold, a shorter one.  While the goal moves, a side taken after a hold or a reversal
@@ -415,9 +433,16 @@ class HoldAgent(StateArrays):
     def act(self, obs: Observation) -> np.ndarray:
         return np.zeros(len(obs.goal))
 
+    again = act
+
 
 AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
 
+
+# A mobile arm's model-mode agents go round this many times a tick, each revising its answer shown the others'
+# newer steps (``Team``; the swarm's agents, ``agents/host.py``): the second round takes the paper line's first
+# step from 1.34 to 0.70 mm; a third changes little.
+ROUNDS = 2
 
 SCALAR_BELOW = 3  # episodes: with fewer left, ModelTeam runs its agents as their scalar twins
 
@@ -480,8 +505,9 @@ def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, bo
 def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams = MsmaParams(), body=None) -> Team | ModelTeam:
     """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass).  On a
     mobile base, model mode, the agents decide in turn, each shown the steps of the joints before it,
-    as the swarm's agents read them off the bus (``agents/host.py``); its ticks are long enough."""
+    then go round again (``ROUNDS``), as the swarm's agents read them off the bus (``agents/host.py``);
+    its ticks are long enough."""
     if mode == "model" and body is None:
         return ModelTeam(arm, dt, params)
     agents = [agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)]
-    return Team(agents, sequential=mode == "model")
+    return Team(agents, sequential=mode == "model", rounds=ROUNDS)

@@ -36,8 +36,11 @@ class Observation:
     # (B, 2) the (v, w) the platform drives this tick, as the base agent commanded it and the platform's
     # limits allow: the joint agents of a mobile arm read the base's command off the bus before deciding.
     base_cmd: np.ndarray | None = None
-    # (B, n) the steps the joints that decide before me this tick commanded, nan where not known.
+    # (B, n) the steps the joints that decide before me this tick commanded, nan where not known (in a later
+    # round of turns, every other joint's newest).
     dq_cmd: np.ndarray | None = None
+    # (B, n) the step each joint commanded last tick, its last round's (what it was driven by), nan where not known.
+    dq_last: np.ndarray | None = None
 
 
 class Controller(Protocol):
@@ -68,27 +71,39 @@ class Team:
     It only stacks their answers; no agent sees another's state.  ``sequential``: the agents decide
     in turn, each shown the steps those before it chose for this tick (``Observation.dq_cmd``), as
     the agents of a mobile arm read each other's commands off the bus; else none sees another's.
+    With ``rounds`` > 1 they then go round again: each revises its answer to the same tick
+    (``again``), shown every other joint's newest step, so the joints before it no longer decide
+    as if the ones after them held (one round of turns is one sweep of coordinate descent; where
+    the joints carry the gripper in similar directions it leaves much of a sudden error).  Each
+    is also shown the steps the joints took last tick (``Observation.dq_last``).
     """
 
-    def __init__(self, agents: list[JointAgent], sequential: bool = False):
+    def __init__(self, agents: list[JointAgent], sequential: bool = False, rounds: int = 1):
         self.agents = agents
         self.sequential = sequential
+        self.rounds = rounds if sequential else 1
+        self.last: np.ndarray | None = None  # sequential: last tick's steps
 
     def reset(self, batch: int) -> None:
         for agent in self.agents:
             agent.reset(batch)
+        self.last = None
 
     def act(self, obs: Observation) -> np.ndarray:
         if not self.sequential:
             return np.stack([agent.act(obs) for agent in self.agents], axis=-1)
-        shown = replace(obs, dq_cmd=np.full((len(obs.goal), len(self.agents)), np.nan))
-        for j, agent in enumerate(self.agents):
-            shown.dq_cmd[:, j] = agent.act(shown)
+        shown = replace(obs, dq_cmd=np.full((len(obs.goal), len(self.agents)), np.nan), dq_last=self.last)
+        for again in range(self.rounds):
+            for j, agent in enumerate(self.agents):
+                shown.dq_cmd[:, j] = agent.again(shown) if again else agent.act(shown)
+        self.last = shown.dq_cmd.copy()
         return shown.dq_cmd
 
     def keep(self, mask: np.ndarray) -> None:
         for agent in self.agents:
             agent.keep(mask)
+        if self.last is not None:
+            self.last = self.last[mask]
 
 
 class StateArrays:

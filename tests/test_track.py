@@ -37,7 +37,7 @@ def test_msma_follows_the_line_forward_only_without_stretching(broken):
     assert s["base_backward_m"] == 0.0  # never backwards: the obstacle sensors face the front
     assert s["base_forward_m"] > 1.0
     assert s["j23_deg_min"] > 20.0  # the arm is never stretched
-    assert s["max_error_m"] < 0.003  # the paper's figure; issue 4 asks < 1 mm without a fault: see README
+    assert s["max_error_m"] < (0.003 if broken else 0.001)  # the paper's figure; issue 4's without a fault
     assert s["rms_error_m"] < 0.0015
     for j, angle in broken.items():
         assert np.all(r.q[:, j] == angle)
@@ -214,7 +214,7 @@ def test_joint_agents_counter_the_motion_of_the_base_they_are_shown():
 def test_the_batch_shows_the_joint_agents_where_the_platform_goes(monkeypatch):
     """In the batch, as in the swarm, the base answers first and every joint agent's view of the base next
     tick is where the platform really ends the tick (its command within the platform's limits)."""
-    from arph.agents.msma import ModelJointAgent
+    from arph.agents.msma import ROUNDS, ModelJointAgent
 
     seen = []
     ahead = ModelJointAgent._base_ahead
@@ -227,8 +227,9 @@ def test_the_batch_shows_the_joint_agents_where_the_platform_goes(monkeypatch):
 
     monkeypatch.setattr(ModelJointAgent, "_base_ahead", record)
     r = run_track(BODY, "msma", {0: np.radians(-30)}, steps=40)
-    assert len(seen) == 41  # the lead tick, then one per step
-    np.testing.assert_allclose(np.array(seen[1:]), r.base, atol=1e-12)
+    assert len(seen) == 41 * ROUNDS  # the lead tick, then one per step; each round
+    np.testing.assert_allclose(np.array(seen[ROUNDS::ROUNDS]), r.base, atol=1e-12)
+    np.testing.assert_array_equal(np.array(seen[ROUNDS - 1 :: ROUNDS]), np.array(seen[::ROUNDS]))
     assert np.ptp(r.base[:, 2]) > 0.01  # the platform did turn
 
 
@@ -277,7 +278,7 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
     assert watch.drive(3, (0.0, 0.0)) is not None  # on time again: waited for
 
 
-def _first_step(sequential: bool) -> float:
+def _first_step(sequential: bool, rounds: int = 1) -> float:
     """The gripper's distance to a goal moved one step along the line, after one tick of the model team."""
     from arph.agents.msma import MsmaParams, agent_for
     from arph.agents.policy import Observation, Team
@@ -286,7 +287,8 @@ def _first_step(sequential: bool) -> float:
     dt = 0.06
     q, base = start(BODY, {})
     goal = BODY.fk(q, base) + SHIFT
-    team = Team([agent_for(BODY.arm, j, "model", dt, MsmaParams(), BODY) for j in range(BODY.arm.n)], sequential)
+    agents = [agent_for(BODY.arm, j, "model", dt, MsmaParams(), BODY) for j in range(BODY.arm.n)]
+    team = Team(agents, sequential, rounds)
     team.reset(1)
     obs = Observation(goal=goal[None], episode=np.zeros(1, int), tick=np.zeros(1, int), q=q[None], base=base[None])
     return float(np.linalg.norm(BODY.fk(advance(BODY.arm, q, team.act(obs)[0], dt), base) - goal))
@@ -296,6 +298,41 @@ def test_joint_agents_deciding_in_turn_take_up_more_of_a_jump_than_deciding_at_o
     """Each shown the steps of the joints before it, an agent corrects what they leave instead of the whole
     error again (so it takes the whole way to its best value), and the gripper lands closer."""
     assert _first_step(True) < 0.8 * _first_step(False)
+
+
+def test_a_second_and_third_round_of_turns_take_up_more_of_a_jump():
+    """Going round again, each agent revises its step shown all the others' newer ones: coordinate descent
+    sweep by sweep (taking a side that beat staying, where the vertex beat the side, did not converge: the
+    agents chased each other's overshoot, and the third round ended farther than the first)."""
+    one, two, three = (_first_step(True, rounds) for rounds in (1, 2, 3))
+    assert two < 0.6 * one and three < 0.75 * two
+    assert two < 0.001
+
+
+def test_a_revised_answer_is_decided_from_the_state_before_the_first():
+    """``again`` forgets the first answer: asked again with what it was first shown, an agent gives the same
+    step and ends in the same state, however many times it is asked."""
+    from arph.agents.msma import ModelJointAgent, MsmaParams
+    from arph.agents.policy import Observation
+
+    q, base = start(BODY, {})
+    agent = ModelJointAgent(BODY.arm, 1, 0.06, MsmaParams(), BODY)
+    agent.reset(1)
+    states = []
+    for tick in range(3):  # a goal that moves, a few ticks in
+        obs = Observation(
+            goal=(BODY.fk(q, base) + tick * SHIFT)[None], episode=np.zeros(1, int), tick=np.array([tick]),
+            q=q[None], base=base[None], base_cmd=np.zeros((1, 2)), dq_cmd=np.full((1, BODY.arm.n), np.nan),
+        )  # fmt: skip
+        first = agent.act(obs)
+        state = {name: getattr(agent, name).copy() for name in agent._fields}
+        for _ in range(2):
+            np.testing.assert_array_equal(agent.again(obs), first)
+            for name, value in state.items():
+                np.testing.assert_array_equal(getattr(agent, name), value, err_msg=name)
+        states.append(state["step"])
+        q = q + np.eye(BODY.arm.n)[1] * first[0]
+    assert len({float(s[0]) for s in states}) > 1  # the state did move on from tick to tick
 
 
 def test_a_joint_is_shown_the_steps_before_it_and_learns_that_a_broken_one_does_not_follow(monkeypatch):
