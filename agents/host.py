@@ -7,7 +7,8 @@ goal in effect), runs the pure policy with a batch of one, and answers each tick
 tick says the goal changed.  The model agent's policy is the scalar twin of the batch rule
 (``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
 batch rule itself (``agents/msma.py``).  A model agent of a mobile arm is first shown the commands of
-the tick of the agents that answer before it (the base, the joints before it: ``TurnWatch``).
+the tick of the agents that answer before it (the base, the joints before it: ``TurnWatch``), then
+goes round again (``ROUNDS``), revising its answer shown the other joints' newer steps.
 
 One thread answers: it blocks on the newest tick (only the latest unread one is kept, so an
 agent that fell behind answers the present tick, which lockstep needs to take it back),
@@ -27,11 +28,12 @@ import signal
 import threading
 import time
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from arph.agents.base import BaseAgent
-from arph.agents.msma import AGENTS, ModelJointAgent, MsmaParams, agent_for
+from arph.agents.msma import AGENTS, ROUNDS, ModelJointAgent, MsmaParams, agent_for
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
 from arph.bus import access, keys, realtime
@@ -52,17 +54,18 @@ class BatchOfOne:
     def reset(self) -> None:
         self.agent.reset(1)
 
-    def act(
-        self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None, dq_cmd=None
-    ):
-        """A joint's step (float), or the base agent's (v, w)."""
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False):
+        """A joint's step (float), or the base agent's (v, w); ``again``: a revised answer to the same tick."""
         obs = Observation(
             goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
             ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
-            base=None if not base else np.array([base]), base_cmd=None if base_cmd is None else np.array([base_cmd]),
-            dq_cmd=None if dq_cmd is None else np.array([dq_cmd], dtype=float),
+            base=None if not base else np.array([base]),
         )  # fmt: skip
-        out = self.agent.act(obs)[0]
+        if shown is not None:
+            base_cmd, dq_cmd, dq_last = shown
+            obs.base_cmd = None if base_cmd is None else np.array([base_cmd])
+            obs.dq_cmd, obs.dq_last = np.array([dq_cmd], dtype=float), np.array([dq_last], dtype=float)
+        out = (self.agent.again if again else self.agent.act)(obs)[0]
         return float(out) if np.ndim(out) == 0 else tuple(float(x) for x in out)
 
     def telemetry(self) -> dict:
@@ -77,9 +80,7 @@ class BatchOfOne:
 class Scalar(ScalarModelAgent):
     """The scalar model agent behind the same face as ``BatchOfOne``."""
 
-    def act(
-        self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, base_cmd=None, dq_cmd=None
-    ) -> float:
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False):
         return super().act(goal, episode, tick, q)
 
     def telemetry(self) -> dict:
@@ -114,7 +115,7 @@ class Episode:
         if self.goal is not None and self.goal.seq == g and p and tuple(p) != self.goal.p:
             self.goal = dataclasses.replace(self.goal, p=tuple(p))
 
-    def answer(self, tick: int, g: int, q=None, ee=None, base=None, base_cmd=None, dq_cmd=None):
+    def answer(self, tick: int, g: int, q=None, ee=None, base=None, shown=None, again=False):
         """My answer to a tick of goal ``g`` (a joint's step, the base's (v, w)); None (no motion) without
         a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
         where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
@@ -124,9 +125,7 @@ class Episode:
             return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
-        out = self.policy.act(
-            goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, base_cmd=base_cmd, dq_cmd=dq_cmd
-        )
+        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown, again=again)
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # np: ~1 µs more
         return out if finite else None
 
@@ -136,40 +135,62 @@ def goal_of(m: State) -> Goal | None:
     return Goal(p=m.goal, seq=m.g, since=m.since) if m.g and m.goal else None
 
 
+def _turn(cmd: Command | BaseCommand) -> tuple[int, int]:
+    """Where a command stands in the order of answers: its tick, then its round (the base answers once)."""
+    return cmd.tick, getattr(cmd, "round", 0)
+
+
 class CommandWatch:
-    """One agent's latest command (``cmd/<name>``), waited for tick by tick by a model-mode joint agent of a
-    mobile arm, which judges its step against what the agents that answer before it (the base, the joints
-    before it) command this tick instead of guessing their motion (``Team(sequential=True)`` in the batch).
-    Waited for only while that agent keeps up: it answered the tick before, and its last command came
-    before the wait for it ended (whether or not that wait was made), so a dead, frozen or slow agent
-    costs one wait, then none until it is on time again."""
+    """One agent's latest command (``cmd/<name>``), waited for tick by tick (and round by round) by a
+    model-mode joint agent of a mobile arm, which judges its step against what the agents that answer
+    before it (the base, the joints before it; in a later round, every other joint) command this tick
+    instead of guessing their motion (``Team(sequential=True)`` in the batch).  Waited for only while
+    that agent keeps up: it answered the tick before, and its last command came before the wait for it
+    ended (whether or not that wait was made), so a dead, frozen or slow agent costs one wait, then none
+    until it is on time again.  It also keeps the agent's last few final steps (``last``)."""
+
+    KEPT = 3  # final steps kept, one per tick
 
     def __init__(self, node: Node, name: str, kind: type[Command] | type[BaseCommand], wait_s: float):
         self.wait_s = wait_s
         self.cond = threading.Condition()
         self.cmd: Command | BaseCommand | None = None
+        self.finals: dict[int, float] = {}  # tick -> the step of its final answer (joints)
         self.lagging = False  # the last wait timed out, and no command has come in time since
-        self.asked = (-1, 0.0)  # the tick last asked for, and when its wait ended (monotonic)
+        self.asked = ((-1, 0), 0.0)  # the (tick, round) last asked for, and when its wait ended (monotonic)
         node.subscribe(keys.cmd(node.swarm, name), kind, self._put)
 
     def _put(self, cmd, key: str) -> None:
         with self.cond:  # the newest arrival (one publisher, in order): ticks go back when the simulator restarts
             self.cmd = cmd
-            if cmd.tick == self.asked[0] and time.monotonic() <= self.asked[1]:
+            if getattr(cmd, "final", False):
+                self.finals.pop(cmd.tick, None)
+                self.finals[cmd.tick] = cmd.dq
+                if len(self.finals) > self.KEPT:
+                    del self.finals[next(iter(self.finals))]  # the oldest arrival
+            (want, until) = self.asked
+            if cmd.tick == want[0] and _turn(cmd) >= want and time.monotonic() <= until:
                 self.lagging = False  # it would have been in time
             self.cond.notify_all()
 
-    def get(self, tick: int, until: float | None = None) -> Command | BaseCommand | None:
-        """The command for ``tick``, waited for until ``until`` (monotonic; ``wait_s`` from now by default);
-        None when it does not come in time."""
+    def get(self, tick: int, until: float | None = None, round: int = 0) -> Command | BaseCommand | None:
+        """The newest command for ``tick``, of ``round`` or a later one, waited for until ``until``
+        (monotonic; ``wait_s`` from now by default); None when none of the tick comes in time (an
+        earlier round of the tick when that is all that came)."""
         until = time.monotonic() + self.wait_s if until is None else until
+        want = (tick, round)
         with self.cond:
-            self.asked = (tick, until)
+            self.asked = (want, until)
             if not self.lagging and self.cmd is not None and self.cmd.tick >= tick - 1:
-                self.cond.wait_for(lambda: self.cmd.tick >= tick, max(until - time.monotonic(), 0.0))
+                self.cond.wait_for(lambda: _turn(self.cmd) >= want, max(until - time.monotonic(), 0.0))
             cmd = self.cmd
-            self.lagging = cmd is None or cmd.tick < tick  # waited in vain: not again until it is on time
+            self.lagging = cmd is None or _turn(cmd) < want  # waited in vain: not again until it is on time
         return cmd if cmd is not None and cmd.tick == tick else None
+
+    def last(self, tick: int) -> float:
+        """The step of the agent's final answer to ``tick`` (nan: none came)."""
+        with self.cond:
+            return self.finals.get(tick, math.nan)
 
 
 class BaseWatch(CommandWatch):
@@ -190,24 +211,51 @@ class BaseWatch(CommandWatch):
         return float(v), float(w)
 
 
+class Shown(NamedTuple):
+    """What a mobile arm's model-mode joint agent is shown of the others when it decides (nan: not known):
+    the platform's (v, w) this tick, the other joints' steps this tick, and their final steps last tick."""
+
+    base_cmd: tuple[float, float] | None
+    dq_cmd: list[float]
+    dq_last: list[float]
+
+
 class TurnWatch:
-    """What a mobile arm's model-mode joint agent is shown before it decides, within one wait: the base's
-    command for the tick, and the steps of the position joints before mine (nan: not in time)."""
+    """What a mobile arm's model-mode joint agent is shown, within one wait for the whole tick: in the first
+    round the base's command and the steps of the position joints before mine; in round r the steps of the
+    joints before mine in round r and of those after mine in round r - 1 (what they answered after me)."""
 
     def __init__(self, node: Node, body: MobileArm, joint: int, dt: float, wait_s: float):
-        self.n, self.wait_s = body.arm.n, wait_s
+        self.n, self.joint, self.wait_s = body.arm.n, joint, wait_s
         self.base = BaseWatch(node, body, dt, wait_s)
-        before = [j for j in body.arm.positions() if j < joint]
-        self.joints = {j: CommandWatch(node, body.arm.joints[j], Command, wait_s) for j in before}
+        others = [j for j in body.arm.positions() if j != joint]
+        self.joints = {j: CommandWatch(node, body.arm.joints[j], Command, wait_s) for j in others}
+        self.until = 0.0  # the end of this tick's wait
+        self.seen: Shown | None = None
 
-    def shown(self, tick: int, vw: Sequence[float]) -> tuple[tuple[float, float] | None, list[float]]:
-        until = time.monotonic() + self.wait_s
-        base_cmd = self.base.drive(tick, vw, until)
+    def shown(self, tick: int, vw: Sequence[float]) -> Shown:
+        """The first round's view of ``tick``; the wait for the whole tick starts now."""
+        self.until = time.monotonic() + self.wait_s
+        base_cmd = self.base.drive(tick, vw, self.until)
+        dq_last = [math.nan] * self.n
+        for j, watch in self.joints.items():
+            dq_last[j] = watch.last(tick - 1)
+        self.seen = Shown(base_cmd, self._steps(tick, 0), dq_last)
+        return self.seen
+
+    def again(self, tick: int, round: int) -> Shown:
+        """Round ``round``'s view of ``tick`` (after ``shown``), within what is left of the tick's wait."""
+        return self.seen._replace(dq_cmd=self._steps(tick, round))
+
+    def _steps(self, tick: int, round: int) -> list[float]:
         dq_cmd = [math.nan] * self.n
         for j, watch in self.joints.items():
-            if (cmd := watch.get(tick, until)) is not None:
+            if j > self.joint and round == 0:
+                continue  # they answer after me
+            cmd = watch.get(tick, self.until, round if j < self.joint else round - 1)
+            if cmd is not None:
                 dq_cmd[j] = cmd.dq
-        return base_cmd, dq_cmd
+        return dq_cmd
 
 
 # How long a mobile arm's joint agent waits for the commands of the tick of the agents that answer before it (the
@@ -279,10 +327,15 @@ def run(args: argparse.Namespace) -> None:
                 dq = 0.0  # (v, w), not a joint step: the telemetry shows them
                 v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
                 send.put(BaseCommand, lin=v, ang=w, tick=m.tick)
-            else:
-                base_cmd, dq_cmd = (None, None) if watch is None else watch.shown(m.tick, m.vw)
-                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, base_cmd=base_cmd, dq_cmd=dq_cmd) or 0.0
+            elif watch is None:
+                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base) or 0.0
                 send.put(Command, dq=dq, tick=m.tick)
+            else:  # in rounds, each revising the last, shown the others' newer steps
+                shown = watch.shown(m.tick, m.vw)
+                for r in range(ROUNDS):
+                    shown = watch.again(m.tick, r) if r else shown
+                    dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, shown=shown, again=r > 0) or 0.0
+                    send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))
             busy[0] = 0.0

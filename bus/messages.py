@@ -331,10 +331,14 @@ class Goal(Message):
 
 @dataclass(frozen=True)
 class Command(Message):
-    """A joint's angle step (rad) for the next tick, answering simulator tick ``tick``."""
+    """A joint's angle step (rad) for the next tick, answering simulator tick ``tick``.  A mobile arm's joint
+    agents answer a tick in rounds (``agents/msma.py`` ROUNDS), each revising the last: ``round`` counts
+    them, ``final`` marks the last (the simulator drives the newest; in lockstep it waits for the final)."""
 
     dq: float = spec(real)
     tick: int = spec(integer)
+    round: int = spec(nonneg(integer), default=0)
+    final: bool = spec(boolean, default=True)
 
 
 @dataclass(frozen=True)

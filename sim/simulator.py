@@ -65,9 +65,12 @@ class Inbox:
         self._watching = False  # the main thread waits for a busy tick to end
 
     def put(self, j: int, cmd: Command | BaseCommand) -> bool:
-        """Keep ``cmd``; True when it was the last awaited answer: the caller now runs the next tick."""
+        """Keep ``cmd`` (the newest is driven); True when it was the last awaited answer: the caller now runs
+        the next tick.  A joint that answers in rounds has answered with its final one."""
         with self.lock:
             self.commands[j] = cmd
+            if j < self.n and not cmd.final:
+                return False
             self.answered_at[j] = max(self.answered_at[j], cmd.tick)
             if self._turn is AWAITING and j in self._awaited and cmd.tick >= self._tick:
                 self._awaited.discard(j)

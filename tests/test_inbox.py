@@ -21,6 +21,19 @@ def test_the_last_awaited_answer_hands_its_caller_the_next_tick():
     assert inbox.take(5, 5)[0].tolist() == [0.1, 0.2, 0.3]
 
 
+def test_a_joint_answering_in_rounds_has_answered_with_its_final_round_and_the_newest_is_driven():
+    inbox = Inbox(2)
+    assert not inbox.expect({0, 1}, 7, time.monotonic() + 60)
+    assert not inbox.put(0, Command(dq=0.1, tick=7, round=0, final=False))
+    assert not inbox.put(1, Command(dq=0.2, tick=7))  # a joint that answers once (a wrist, holding)
+    assert inbox.take(7, 7)[0].tolist() == [0.1, 0.2]  # a deadline now would drive the first round
+    assert not inbox.expect({0, 1}, 8, time.monotonic() + 60)
+    assert not inbox.put(1, Command(dq=0.2, tick=8))
+    assert not inbox.put(0, Command(dq=0.1, tick=8, round=0, final=False))  # not yet: a round to come
+    assert inbox.put(0, Command(dq=0.15, tick=8, round=1, final=True))
+    assert inbox.take(8, 8)[0].tolist() == [0.15, 0.2]
+
+
 def test_an_answer_before_the_tick_is_awaited_counts_and_nobody_awaited_is_said():
     inbox = Inbox(2)
     inbox.put(0, Command(dq=0.0, tick=3))

@@ -356,9 +356,11 @@ def test_a_joint_is_shown_the_steps_before_it_and_learns_that_a_broken_one_does_
     assert follows[2][0] < 0.1 and follows[2][1] > 0.9  # the broken shoulder, the free upper arm
 
 
-def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_joints_before_it():
-    """The swarm's side of deciding in turn: joint3 (index 2) waits, within one wait, for the base's command
-    and joint1's and joint2's steps of its tick; a joint whose step does not come in time is not shown."""
+def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_other_joints_round_by_round():
+    """The swarm's side of deciding in turn: joint2 (index 1) waits, within one wait for the whole tick, for
+    the base's command and joint1's step (first round), then for joint1's revised step and joint3's first
+    (second round); a step that does not come in time is not shown, or its earlier round is; and it is shown
+    each joint's final step of the tick before."""
     import threading
 
     from arph.agents.host import TurnWatch
@@ -372,20 +374,26 @@ def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_joints_before_i
             self.handlers[key.rsplit("/", 1)[-1]] = handler
 
     bus, dt = Bus(), 0.06
-    watch = TurnWatch(bus, BODY, 2, dt, 0.5 * dt)
-    assert sorted(bus.handlers) == ["base", "joint1", "joint2"]  # not the joints after it, nor the wrist
+    watch = TurnWatch(bus, BODY, 1, dt, 0.5 * dt)
+    assert sorted(bus.handlers) == ["base", "joint1", "joint3"]  # not itself, nor the wrist
 
-    def answer(tick, dq2):
-        bus.handlers["base"](BaseCommand(lin=0.0, ang=0.0, tick=tick), "base")
-        bus.handlers["joint1"](Command(dq=0.01, tick=tick), "joint1")
-        if dq2 is not None:
-            bus.handlers["joint2"](Command(dq=dq2, tick=tick), "joint2")
+    def put(name, dq, tick, round=0, final=False):
+        bus.handlers[name](Command(dq=dq, tick=tick, round=round, final=final), name)
 
-    answer(0, -0.02)
-    base_cmd, dq_cmd = watch.shown(0, (0.0, 0.0))
-    assert base_cmd == (0.0, 0.0) and dq_cmd[:2] == [0.01, -0.02] and np.isnan(dq_cmd[2:]).all()
-    answer(1, None)  # joint2 answers a little later
-    threading.Timer(0.005, bus.handlers["joint2"], (Command(dq=0.03, tick=1), "joint2")).start()
-    assert watch.shown(1, (0.0, 0.0))[1][:2] == [0.01, 0.03]  # waited for joint2's step
-    _, dq_cmd = watch.shown(2, (0.0, 0.0))
-    assert np.isnan(dq_cmd).all()  # nobody answered tick 2 in time
+    bus.handlers["base"](BaseCommand(lin=0.0, ang=0.0, tick=0), "base")
+    put("joint1", 0.01, 0)
+    base_cmd, dq_cmd, dq_last = watch.shown(0, (0.0, 0.0))
+    assert base_cmd == (0.0, 0.0) and dq_cmd[0] == 0.01 and np.isnan(dq_cmd[1:]).all()
+    assert np.isnan(dq_last).all()  # no tick before
+    put("joint3", 0.04, 0)  # joint3's first round, after mine; joint1's second a little later
+    threading.Timer(0.005, put, ("joint1", 0.015, 0, 1, True)).start()
+    again = watch.again(0, 1)
+    assert again.dq_cmd[0] == 0.015 and again.dq_cmd[2] == 0.04 and again.base_cmd == (0.0, 0.0)
+    put("joint3", 0.05, 0, 1, True)
+
+    bus.handlers["base"](BaseCommand(lin=0.0, ang=0.0, tick=1), "base")
+    put("joint1", 0.02, 1)
+    _, dq_cmd, dq_last = watch.shown(1, (0.0, 0.0))
+    assert dq_cmd[0] == 0.02 and dq_last[0] == 0.015 and dq_last[2] == 0.05  # the final steps of tick 0
+    late = watch.again(1, 1).dq_cmd  # neither joint1's second round nor joint3's first came in time
+    assert late[0] == 0.02 and np.isnan(late[1:]).all()  # joint1's first round is all there is of it
