@@ -58,6 +58,7 @@ class Inbox:
         self.lock = threading.Condition()
         self.commands: list[Command | BaseCommand | None] = [None] * (n + base)
         self.answered_at = [-1] * (n + base)  # last tick each joint (and the base) answered
+        self.driven = [-1] * (n + base)  # the tick of the last command of each that was driven
         self._awaited: set[int] = set()  # expect: the joints that have not answered yet ...
         self._tick = 0  # ... the tick they are to answer ...
         self._deadline = 0.0  # ... until when
@@ -81,11 +82,13 @@ class Inbox:
 
     def take(self, tick: int, oldest: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Joint steps, and the base's (v, w) (None: no fresh one), of the commands answering ticks
-        in [oldest, tick]; each is consumed."""
+        in [oldest, tick]; each is consumed, and each tick's answer is driven once: a later round of a
+        tick already driven (it came after the tick ended) is not driven again the tick after."""
         with self.lock:
             dq, vw = np.zeros(self.n), None
             for j, cmd in enumerate(self.commands):
-                if cmd is not None and oldest <= cmd.tick <= tick:
+                if cmd is not None and max(oldest, self.driven[j] + 1) <= cmd.tick <= tick:
+                    self.driven[j] = cmd.tick
                     if j < self.n:
                         dq[j] = cmd.dq
                     else:

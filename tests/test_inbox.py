@@ -6,7 +6,7 @@ import threading
 import time
 
 from arph.bus.messages import Command
-from arph.sim.simulator import Inbox
+from arph.sim.simulator import STALE_TICKS, Inbox
 
 
 def test_the_last_awaited_answer_hands_its_caller_the_next_tick():
@@ -32,6 +32,18 @@ def test_a_joint_answering_in_rounds_has_answered_with_its_final_round_and_the_n
     assert not inbox.put(0, Command(dq=0.1, tick=8, round=0, final=False))  # not yet: a round to come
     assert inbox.put(0, Command(dq=0.15, tick=8, round=1, final=True))
     assert inbox.take(8, 8)[0].tolist() == [0.15, 0.2]
+
+
+def test_a_round_that_comes_after_its_tick_was_driven_is_not_driven_again():
+    """Real time: the first round of tick 3 was driven when the tick ended; its second round, late, would
+    move the joint a second time for the same tick, the tick after.  A late answer to a tick not yet driven
+    still is (within the stale window)."""
+    inbox = Inbox(2)
+    inbox.put(0, Command(dq=0.1, tick=3, round=0, final=False))
+    assert inbox.take(3, 3 - STALE_TICKS)[0].tolist() == [0.1, 0.0]
+    inbox.put(0, Command(dq=0.12, tick=3, round=1, final=True))  # late
+    inbox.put(1, Command(dq=0.2, tick=3))  # late too, but its tick's first answer
+    assert inbox.take(4, 4 - STALE_TICKS)[0].tolist() == [0.0, 0.2]
 
 
 def test_an_answer_before_the_tick_is_awaited_counts_and_nobody_awaited_is_said():
