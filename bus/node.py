@@ -23,6 +23,40 @@ from arph.bus.session import config, fast_publisher, open_session
 
 M = TypeVar("M", bound=Message)
 NEWEST_BACKLOG = 1024  # samples a `newest` reader may fall behind before the oldest go unseen
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+def stop_on_signals(stop: threading.Event, signals: tuple[int, ...] = STOP_SIGNALS) -> Callable[[], None]:
+    """Set ``stop`` on any of ``signals``; returns a function that puts the previous handlers back.
+
+    The handler must not call ``stop.set()`` itself: Python runs it on the main thread between two
+    bytecodes, possibly inside that thread's own ``stop.wait()`` while the wait holds the event's
+    lock (not reentrant), and ``set()`` then waits for that lock forever: the process hangs on
+    SIGTERM (seen: ``arph replay --loop``, whose loop waits on ``stop`` between puts).  The handler
+    only releases a lock, which never blocks; a helper thread waiting on that lock sets ``stop``."""
+    wake, signalled = threading.Lock(), [False]
+    wake.acquire()
+
+    def relay() -> None:
+        wake.acquire()
+        if signalled[0]:
+            stop.set()
+
+    def handler(*_: object) -> None:
+        signalled[0] = True
+        with contextlib.suppress(RuntimeError):  # a second signal: already released
+            wake.release()
+
+    threading.Thread(target=relay, name="signal-relay", daemon=True).start()
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
+
+    def restore() -> None:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+        with contextlib.suppress(RuntimeError):  # the relay ends (without setting `stop` if no signal came)
+            wake.release()
+
+    return restore
 
 
 class Publication:
@@ -86,8 +120,7 @@ class Node:
         self.session: zenoh.Session | None = None
 
     def __enter__(self) -> Node:
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, lambda *_: self.stop.set())
+        stop_on_signals(self.stop)
         with realtime.during(self.runtime_priority, f"{self.name} bus threads"):
             self.session = open_session(self.conf)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(self.swarm, self.name)))

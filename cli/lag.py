@@ -11,7 +11,6 @@ the deadman stop a joint to the tick.
 from __future__ import annotations
 
 import json
-import signal
 import threading
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from rich.console import Console
 
 from arph.bus import keys
 from arph.bus.messages import Blackboard, DropCounter, EePose, decode_or_drop
+from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.client import Client, SwarmError
 from arph.cli.errors import fail
@@ -87,8 +87,7 @@ def lag(
 
         return handle
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop)
     with client:
         subs = [
             client.session.declare_subscriber(keys.blackboard(swarm), on_sample(Blackboard, "blackboard")),

@@ -43,6 +43,7 @@ from arph.agents.methods import MethodError, controller
 from arph.agents.msma import MsmaParams
 from arph.bus import keys, realtime
 from arph.bus.messages import Goal, encode
+from arph.bus.node import stop_on_signals
 from arph.bus.session import config, free_port, open_session
 from arph.cli import ikpy_peer, parse
 from arph.cli.client import SwarmError, call
@@ -197,8 +198,7 @@ def _main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     rt = realtime.request(args.rt_priority, f"raw {args.role}")  # as arph's processes: before the session opens
     stop = threading.Event()  # SIGTERM/SIGINT: leave the loop and close the session (exiting with it open can hang)
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop)
     if args.role == "pingpong-sim":
         pingpong_sim(args.connect, args.prefix, args.agents, args.seconds, stop, rate=args.rate, rt=rt)
     else:

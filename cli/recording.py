@@ -52,6 +52,7 @@ from arph.bus.messages import (
     decode,
     encode,
 )
+from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
@@ -615,12 +616,12 @@ def _load(path: Path) -> Recording:
 def _interruptible() -> Iterator[threading.Event]:
     """A stop event that SIGTERM sets (so `kill` ends a recording cleanly too); Ctrl-C ends the block quietly."""
     stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    restore = stop_on_signals(stop, (signal.SIGTERM,))
     try:
         with contextlib.suppress(KeyboardInterrupt):
             yield stop
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        restore()
 
 
 File = Annotated[Path, typer.Argument(help="MCAP file.", show_default=False)]

@@ -8,7 +8,6 @@ each host use their own host's router. A lost link is retried every second at mo
 
 from __future__ import annotations
 
-import signal
 import threading
 from pathlib import Path
 from typing import Annotated
@@ -16,6 +15,7 @@ from typing import Annotated
 import typer
 
 from arph.bus import memory
+from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, open_session, router_config
 from arph.cli.errors import fail
 
@@ -48,8 +48,7 @@ def router(
     except ValueError as exc:
         raise fail(str(exc)) from None
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop)
     try:
         session = open_session(conf)
     except Exception as exc:  # a port taken, an address not on this host, a bad certificate

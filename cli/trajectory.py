@@ -10,7 +10,6 @@ is what the simulator saw, not what this host sent.
 from __future__ import annotations
 
 import math
-import signal
 import threading
 import time
 from typing import Annotated
@@ -21,6 +20,7 @@ from rich.console import Console
 
 from arph.bus import keys
 from arph.bus.messages import DropCounter, EePose, Goal, decode_or_drop, encode
+from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, fast_publisher
 from arph.cli.client import Client, SwarmError
 from arph.cli.errors import fail
@@ -81,8 +81,7 @@ def line(
                 with lock:
                     errors.append(float(np.linalg.norm(np.subtract(m.p, m.goal))))
 
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+        stop_on_signals(stop)
         sub = client.session.declare_subscriber(keys.ee(swarm), on_pose)
         goal = fast_publisher(client.session, keys.goal(swarm))
         goal.put(encode(Goal(p=tuple(start))))  # a new episode at the gripper: the line starts here

@@ -229,3 +229,34 @@ def test_listened_follows_the_subscribers_as_they_come_and_go():
         for sig, handler in saved.items():
             signal.signal(sig, handler)
         router.close()
+
+
+# A process that spins on `stop.wait(0)` (as `arph replay` does when behind its pacing) and signals
+# itself at a random moment, many times: each round must end. With a handler that calls `stop.set()`
+# itself, about half the rounds deadlock inside the main thread's own wait.
+_SIGNAL_ROUNDS = """
+import os, random, signal, threading
+from arph.bus.node import stop_on_signals
+for _ in range({rounds}):
+    stop = threading.Event()
+    restore = stop_on_signals(stop)
+    threading.Timer(random.uniform(0, 0.01), os.kill, (os.getpid(), random.choice((signal.SIGTERM, signal.SIGINT)))).start()
+    while not stop.wait(0.0):
+        pass
+    restore()
+print("all ended")
+"""
+
+
+def test_a_signal_that_lands_inside_the_main_threads_own_wait_still_stops_it():
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _SIGNAL_ROUNDS.format(rounds=40)], stdout=subprocess.PIPE, text=True)
+    try:
+        out, _ = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise AssertionError("a signal left the process waiting forever") from None
+    assert proc.returncode == 0 and "all ended" in out
