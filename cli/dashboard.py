@@ -46,6 +46,7 @@ HISTORY_PERIOD_S = 0.1  # ... one every 0.1 s: twelve seconds of approach
 FRESH_S = 1.0  # the bus is fresher than the status reply, unless it has been silent this long
 STALE_S = 3.0  # no status reply for this long: the swarm is gone, show "waiting" again
 ONCE_SETTLE_S = 0.5  # --once: bus traffic to gather after the first reply (rates, joints, heartbeats)
+CLOSE_S = 2.0  # at most this long for the callbacks' threads to end once the session is closed
 FAMILIES = ("blackboard", "pose/ee", "status", "goal", "fault", "pose/base")
 SPARKS = "▁▂▃▄▅▆▇█"
 MIN_LEFT = 64  # columns the agents table needs; the top view gets the rest ...
@@ -142,6 +143,7 @@ class DashStore:
         self._thread: threading.Thread | None = None
         self._session: Any = None
         self._subscribers: list[Any] = []  # kept referenced: a dropped subscriber may be undeclared
+        self._callback_threads: list[threading.Thread] = []  # zenoh's, for the subscribers' callbacks: see close
         self._since: float | None = None  # when the subscriptions started (rates over a shorter window until 1 s)
         self._arrivals: dict[str, deque[float]] = {f: deque() for f in FAMILIES}
         self._status: dict[str, tuple[Status, float]] = {}
@@ -176,6 +178,7 @@ class DashStore:
             self._error = str(exc).split("!")[0]
             return False
         self._session, self._since = session, self.clock()
+        before = set(threading.enumerate())
         s = self.swarm
         self._subscribe(keys.status(s), Status, self._on_status)
         self._subscribe(keys.ee(s), EePose, self._on_ee)
@@ -183,6 +186,7 @@ class DashStore:
         self._subscribe(keys.goal(s), Goal, self._on_goal)
         self._subscribe(keys.base_pose(s), BasePose, self._on_base)
         self._subscribe(keys.fault(s), Fault, self._on_fault)
+        self._callback_threads = [t for t in threading.enumerate() if t not in before]
         return True
 
     def start(self) -> None:
@@ -191,13 +195,23 @@ class DashStore:
         self._thread.start()
 
     def close(self) -> None:
+        """Stop polling, close the session, and wait for the threads of its callbacks to end.
+
+        zenoh runs each subscriber's callback on a Python thread of its own, a daemon when the
+        subscribing thread is one (this store's).  Closing the session ends them, but not at once,
+        and the interpreter does not wait for daemons: one that wakes while it finalizes dies inside
+        zenoh's Rust frames, which aborts the process (SIGABRT, "FATAL: exception not rethrown",
+        seen on a dashboard's q / Ctrl-C)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2 * self.period + 2.0)  # a status call in flight times out in 1.5 s
         if self._session is not None:
             with contextlib.suppress(Exception):
                 self._session.close()
-            self._session, self._subscribers = None, []
+            deadline = time.monotonic() + CLOSE_S
+            for thread in self._callback_threads:
+                thread.join(max(0.0, deadline - time.monotonic()))
+            self._session, self._subscribers, self._callback_threads = None, [], []
 
     def _run(self) -> None:
         due = time.monotonic()

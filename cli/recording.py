@@ -252,8 +252,14 @@ def _record(session: zenoh.Session, endpoint: str, swarm: str, log: McapLog, sto
     recorder = Recorder(log, swarm)
     log.metadata("arph.recording", {"swarm": swarm, "endpoint": endpoint, "started": time.time()})
     recorder.attach(session)
-    threading.Thread(target=_describe, args=(recorder, endpoint, security or {}, stop), daemon=True).start()
-    recorder.run(stop, until)
+    # Not a daemon: one still inside a status call when the interpreter finalizes dies in zenoh's Rust
+    # frames, which aborts the process. It ends at most one call after the recording does.
+    done = threading.Event()
+    threading.Thread(target=_describe, args=(recorder, endpoint, security or {}, done), name="describe").start()
+    try:
+        recorder.run(stop, until)
+    finally:
+        done.set()
 
 
 def start_recording(

@@ -28,6 +28,7 @@ from arph.sim.mobile import load_robot
 
 console = Console(highlight=False)
 NUMBERS = {"ignore_unknown_options": True}  # so `arph goal -0.4 0.2` reads -0.4 as a number
+DASHBOARD_CLOSE_S = 6.0  # the live dashboard ends within ~5 s of `stop` (a status call in flight, its session)
 
 
 def _call(verb: str, args: dict, connect: str, swarm: str, user: str | None, password: str | None,
@@ -131,14 +132,17 @@ def register(app: typer.Typer) -> None:
                 recorder = start_recording(endpoint, swarm, record, stop, security)
             except OSError as exc:
                 raise fail(f"cannot record to {record}: {exc.strerror}") from None
+        dashboard = threading.Thread(target=_dashboard, args=(endpoint, swarm, stop, security), daemon=True)
         if live:
-            threading.Thread(target=_dashboard, args=(endpoint, swarm, stop, security), daemon=True).start()
+            dashboard.start()
         try:
             Supervisor(spec, log=log).run(stop=stop)
         except Exception as exc:  # the router could not start (port taken...): say so plainly
             raise fail(f"cannot run the swarm: {exc}", code=1) from None
         finally:
             stop.set()
+            if live:  # its session closed before the interpreter finalizes (a zenoh call then aborts it)
+                dashboard.join(DASHBOARD_CLOSE_S)
             if recorder is not None:
                 recorder.join(5)
             for line in kept:
