@@ -123,3 +123,40 @@ def test_run_dashboard_returns_when_stop_is_set(swarm_factory):
     run_dashboard(swarm.endpoint, swarm.name, refresh=10.0, stop=stop)
     assert time.monotonic() - t0 < 3.0  # a status call in flight finishes, the session closes
     assert not [t for t in threading.enumerate() if t.name in ("dash-store", "dash-keys")]
+
+
+def test_a_closed_store_leaves_none_of_its_threads_running():
+    """zenoh runs each subscriber's callback on a thread of its own, a daemon when the store's daemon thread
+    subscribed: one still alive when the interpreter finalizes dies inside zenoh and aborts the process
+    (SIGABRT at a dashboard's q). Closing the store must leave none behind, even with samples pouring in."""
+    from arph.bus import keys
+    from arph.bus.session import config, open_session
+    from arph.cli.dashboard import DashStore
+
+    endpoint, swarm = f"tcp/127.0.0.1:{free_port()}", "tclose"
+    router = open_session(config("router", listen=[endpoint]))
+    flood = threading.Event()
+
+    def pour() -> None:
+        pubs = [router.declare_publisher(key) for key in (keys.ee(swarm), keys.status(swarm, "x"))]
+        while not flood.is_set():
+            for pub in pubs:
+                pub.put(b"not a message")  # dropped and counted by the store, after its callback ran
+
+    pourer = threading.Thread(target=pour)
+    pourer.start()
+    try:
+        for _ in range(10):  # a thread outliving the close is a race: give it a few chances
+            before = set(threading.enumerate())
+            store = DashStore(endpoint, swarm, period=0.1)
+            store.start()
+            deadline = time.monotonic() + 10
+            while store.snapshot().dropped["dash"] < 100 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert store.snapshot().dropped["dash"] >= 100  # subscribed, its callbacks busy
+            store.close()
+            assert [t.name for t in threading.enumerate() if t not in before] == []
+    finally:
+        flood.set()
+        pourer.join()
+        router.close()
