@@ -52,6 +52,7 @@ from arph.bus.messages import (
     decode,
     encode,
 )
+from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
@@ -251,8 +252,14 @@ def _record(session: zenoh.Session, endpoint: str, swarm: str, log: McapLog, sto
     recorder = Recorder(log, swarm)
     log.metadata("arph.recording", {"swarm": swarm, "endpoint": endpoint, "started": time.time()})
     recorder.attach(session)
-    threading.Thread(target=_describe, args=(recorder, endpoint, security or {}, stop), daemon=True).start()
-    recorder.run(stop, until)
+    # Not a daemon: one still inside a status call when the interpreter finalizes dies in zenoh's Rust
+    # frames, which aborts the process. It ends at most one call after the recording does.
+    done = threading.Event()
+    threading.Thread(target=_describe, args=(recorder, endpoint, security or {}, done), name="describe").start()
+    try:
+        recorder.run(stop, until)
+    finally:
+        done.set()
 
 
 def start_recording(
@@ -615,12 +622,12 @@ def _load(path: Path) -> Recording:
 def _interruptible() -> Iterator[threading.Event]:
     """A stop event that SIGTERM sets (so `kill` ends a recording cleanly too); Ctrl-C ends the block quietly."""
     stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    restore = stop_on_signals(stop, (signal.SIGTERM,))
     try:
         with contextlib.suppress(KeyboardInterrupt):
             yield stop
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        restore()
 
 
 File = Annotated[Path, typer.Argument(help="MCAP file.", show_default=False)]
