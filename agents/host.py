@@ -243,11 +243,6 @@ class TurnWatch:
         self.seen = Shown(base_cmd, self._steps(tick, 0), dq_last)
         return self.seen
 
-    def spent(self) -> bool:
-        """The tick's wait is over: a later round would come after the others' (and, in real time, after the
-        tick), and make this agent late for the next; it is not made."""
-        return time.monotonic() >= self.until
-
     def again(self, tick: int, round: int) -> Shown:
         """Round ``round``'s view of ``tick`` (after ``shown``), within what is left of the tick's wait."""
         return self.seen._replace(dq_cmd=self._steps(tick, round))
@@ -338,9 +333,6 @@ def run(args: argparse.Namespace) -> None:
             else:  # in rounds, each revising the last, shown the others' newer steps
                 shown = watch.shown(m.tick, m.vw)
                 for r in range(ROUNDS):
-                    if r and watch.spent():  # no time for another round: my last answer is my final
-                        send.put(Command, dq=dq, tick=m.tick, round=ROUNDS - 1, final=True)
-                        break
                     shown = watch.again(m.tick, r) if r else shown
                     dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, shown=shown, again=r > 0) or 0.0
                     send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
