@@ -168,7 +168,7 @@ class CommandWatch:
                 self.finals[cmd.tick] = cmd.dq
                 if len(self.finals) > self.KEPT:
                     del self.finals[next(iter(self.finals))]  # the oldest arrival
-            (want, until) = self.asked
+            want, until = self.asked
             if cmd.tick == want[0] and _turn(cmd) >= want and time.monotonic() <= until:
                 self.lagging = False  # it would have been in time
             self.cond.notify_all()
