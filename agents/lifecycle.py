@@ -31,7 +31,7 @@ ALLOWED = {
     State.HUNG: {State.RUNNING, State.DEAD, State.RESTARTING, State.GAVE_UP, State.FROZEN},
     State.DEAD: {State.RESTARTING, State.GAVE_UP, State.STARTING, State.EXTERNAL},
     State.RESTARTING: {State.STARTING, State.GAVE_UP},
-    State.GAVE_UP: {State.STARTING},
+    State.GAVE_UP: {State.STARTING, State.RESTARTING},
     State.EXTERNAL: {State.EXTERNAL, State.DEAD},
 }
 
@@ -48,6 +48,7 @@ class RestartPolicy:
     window_s: float = 30.0
     heartbeat_s: float = 0.5  # silent this long while alive: frozen or hung
     hang_restart_s: float = 2.0  # hung this long (not frozen by the operator): kill and restart
+    startup_s: float = 5.0  # a process that ends sooner after its start died of its start (of what it resumed)
 
 
 @dataclass
@@ -61,8 +62,10 @@ class Watch:
     restart_at: float | None = None
     silent_since: float | None = None
     frozen_by_operator: bool = False
-    history: list[float] = field(default_factory=list)  # restart times, for the crash-loop cap
+    history: list[float] = field(default_factory=list)  # restart times after failures, for the crash-loop cap
     events: list[tuple[float, str]] = field(default_factory=list)  # (time, "state") transitions
+    died_young: bool = False  # the last exit came within its start-up (before a heartbeat, or startup_s)
+    _counts: bool = True  # the restart due counts toward the cap (not after an operator's kill)
 
     def _go(self, state: State, now: float) -> None:
         if state is self.state:
@@ -107,29 +110,44 @@ class Watch:
         if self.state is State.EXTERNAL:
             self._go(State.DEAD, now)
 
-    def exited(self, now: float, code: int | None) -> None:
-        """The process ended (code None: killed by a signal)."""
+    def exited(self, now: float, code: int | None, by_operator: bool = False) -> None:
+        """The process ended (code None: killed by a signal).  ``by_operator``: ended to be started afresh
+        (``arph restart``), not a failure: restarted at once, not counted toward the crash-loop cap (a
+        kill, ``arph kill``, stands for a crash and counts)."""
         if self.state in (State.DEAD, State.RESTARTING, State.GAVE_UP):
             return
+        self.died_young = self.last_heartbeat is None or now - self.started_at < self.policy.startup_s
         self._go(State.DEAD, now)
         failed = code != 0
-        if self.policy.restart == "never" or (self.policy.restart == "on-failure" and not failed):
+        if not by_operator and (self.policy.restart == "never" or (self.policy.restart == "on-failure" and not failed)):
             return
         self.history = [t for t in self.history if now - t < self.policy.window_s]
-        if len(self.history) >= self.policy.max_restarts:
+        self._counts = not by_operator
+        if self._counts and len(self.history) >= self.policy.max_restarts:
             self._go(State.GAVE_UP, now)
             return
         # Quick first restart; back off only while it keeps dying young.
         young = now - self.started_at < self.policy.window_s
-        delay = self.policy.backoff_s * (2 ** len(self.history) if young else 1)
+        delay = self.policy.backoff_s * (2 ** len(self.history) if young and self._counts else 1)
         self.restart_at = now + min(delay, self.policy.backoff_max_s)
+        self._go(State.RESTARTING, now)
+
+    def revive(self, now: float) -> None:
+        """The operator asks for a process that gave up (or ended for good) back: restart it now, the
+        crash-loop count started afresh."""
+        if self.state not in (State.GAVE_UP, State.DEAD):
+            raise ValueError(f"{self.name} is {self.state.value}, not ended")
+        self.history, self._counts, self.died_young = [], False, False
+        self.restart_at = now
         self._go(State.RESTARTING, now)
 
     def due(self, now: float, stopped: bool = False) -> str | None:
         """What to do now: ``"start"`` (restart time reached), ``"kill"`` (hung too long), or None.
         ``stopped`` says whether the OS reports the process as stopped (SIGSTOP by anyone)."""
         if self.state is State.RESTARTING and self.restart_at is not None and now >= self.restart_at:
-            self.history.append(now)
+            if self._counts:
+                self.history.append(now)
+            self._counts = True
             self.restarts += 1
             return "start"
         if self.state in (State.RUNNING, State.HUNG, State.FROZEN, State.STARTING):

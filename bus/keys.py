@@ -11,7 +11,7 @@ import re
 
 PREFIX = "arph"
 BASE = "base"
-VERBS = ("break", "repair", "freeze", "thaw", "kill", "status", "goal", "down", "hang")  # hang: fault injection
+VERBS = ("break", "repair", "freeze", "thaw", "kill", "status", "goal", "down", "hang", "restart")  # hang: fault injection
 
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 

@@ -371,6 +371,7 @@ class Status(Message):
     state: str = spec(text)
     dropped: int = spec(nonneg(integer), default=0)
     info: dict[str, Any] = spec(telemetry, default_factory=dict)
+    zid: str = spec(text, default="")  # the sender's zenoh session id (the supervisor binds a process to it)
 
 
 @dataclass(frozen=True)

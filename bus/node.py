@@ -1,6 +1,12 @@
 """What every arph process shares: one zenoh session, a liveliness token, a drop counter,
 status heartbeats, and a clean end on SIGTERM/SIGINT or when its parent dies.
 
+A process never dies of its own output: a message the codec refuses to send (a value that is not
+finite, a payload too large) is withheld, counted in ``withheld`` and logged once per key on stderr,
+so the bug is seen while the process keeps its loop.  A process started by the supervisor tells it
+its zenoh session id on a private pipe (``ANNOUNCE_FD_ENV``): the supervisor then takes heartbeats
+only from the session it started.
+
 A process module (agent host, simulator, supervisor) is then glue that reads in one
 screen: ``with Node(...) as node:`` declare, loop ``while node.running()``, done.
 """
@@ -10,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -18,12 +25,32 @@ from typing import Any, TypeVar
 import zenoh
 
 from arph.bus import keys, realtime
-from arph.bus.messages import DropCounter, Message, Status, decode_or_drop, encode, payload, read_or_drop
+from arph.bus.messages import (
+    DropCounter,
+    Message,
+    MessageError,
+    Status,
+    decode_or_drop,
+    encode,
+    payload,
+    read_or_drop,
+)
 from arph.bus.session import config, fast_publisher, open_session
 
 M = TypeVar("M", bound=Message)
 NEWEST_BACKLOG = 1024  # samples a `newest` reader may fall behind before the oldest go unseen
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+ANNOUNCE_FD_ENV = "ARPH_ANNOUNCE_FD"  # a pipe's write end: this process writes its zenoh session id there
+
+
+class Withheld(DropCounter):
+    """Messages a process did not send because the codec refused them: counted, each key logged once."""
+
+    def refuse(self, key: str, error: Exception) -> None:
+        first = key not in self.by_reason()
+        self.count(key, str(error))
+        if first:
+            print(f"withheld a message on {key}: {error}", file=sys.stderr, flush=True)
 
 
 def stop_on_signals(stop: threading.Event, signals: tuple[int, ...] = STOP_SIGNALS) -> Callable[[], None]:
@@ -65,17 +92,30 @@ class Publication:
     zenoh tells a matching listener, declared at the first ask, of every change: a tick then reads a
     bool instead of asking zenoh (a simulator asks for six keys a tick)."""
 
-    def __init__(self, pub: zenoh.Publisher, declare: Callable[[Any], Any]):
+    def __init__(self, pub: zenoh.Publisher, declare: Callable[[Any], Any], withheld: Withheld):
         self._pub = pub
         self._declare = declare
+        self._withheld = withheld
+        self._key = str(pub.key_expr)
         self._matching: bool | None = None
 
     def __call__(self, msg: Message) -> None:
-        self._pub.put(encode(msg))
+        try:
+            data = encode(msg)
+        except MessageError as exc:
+            self._withheld.refuse(self._key, exc)
+            return
+        self._pub.put(data)
 
     def put(self, cls: type[Message], **fields: Any) -> None:
-        """Publish ``cls(**fields)`` without building it where the codec need not (``messages.payload``)."""
-        self._pub.put(payload(cls, **fields))
+        """Publish ``cls(**fields)`` without building it where the codec need not (``messages.payload``);
+        fields the codec refuses are withheld (counted, logged once), never raised."""
+        try:
+            data = payload(cls, **fields)
+        except MessageError as exc:
+            self._withheld.refuse(self._key, exc)
+            return
+        self._pub.put(data)
 
     @property
     def listened(self) -> bool:
@@ -113,6 +153,8 @@ class Node:
         self.conf = config(mode, listen=listen or [], connect=connect or [], **(security or {}))
         self.stop = threading.Event()
         self.drops = DropCounter()
+        self.withheld = Withheld()
+        self.zid = ""
         self.status_period = status_period
         self._parent = os.getppid() if watch_parent else None
         self._last_status = 0.0
@@ -123,6 +165,8 @@ class Node:
         stop_on_signals(self.stop)
         with realtime.during(self.runtime_priority, f"{self.name} bus threads"):
             self.session = open_session(self.conf)
+        self.zid = str(self.session.zid())
+        _announce(self.zid)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(self.swarm, self.name)))
         self._status = fast_publisher(self.session, keys.status(self.swarm, self.name))
         return self
@@ -195,10 +239,15 @@ class Node:
         """A put function for ``key`` that never blocks the caller (congestion: drop)."""
         pub = fast_publisher(self.session, key)
         self._declared.append(pub)
-        return Publication(pub, self.declare)
+        return Publication(pub, self.declare, self.withheld)
 
     def put(self, key: str, msg: Message) -> None:
-        self.session.put(key, encode(msg))
+        try:
+            data = encode(msg)
+        except MessageError as exc:
+            self.withheld.refuse(key, exc)
+            return
+        self.session.put(key, data)
 
     def heartbeat(
         self, tick: int, state: str, info: dict | Callable[[], dict] | None = None, force: bool = False
@@ -211,13 +260,26 @@ class Node:
         self._last_status = now
         if callable(info):
             info = info()
-        status = Status(
-            name=self.name, role=self.role, pid=os.getpid(), tick=tick, t=time.time(), state=state,
-            dropped=self.drops.total, info=info or {},
-        )  # fmt: skip
-        self._status.put(encode(status))
+        fields = dict(name=self.name, role=self.role, pid=os.getpid(), tick=tick, t=time.time(), state=state,
+                      dropped=self.drops.total, zid=self.zid)  # fmt: skip
+        try:
+            data = encode(Status(**fields, info=info or {}))
+        except MessageError as exc:  # telemetry the codec refuses: the heartbeat still goes, without it
+            self.withheld.refuse(keys.status(self.swarm, self.name), exc)
+            data = encode(Status(**fields, info={"withheld": self.withheld.total}))
+        self._status.put(data)
 
     def declare(self, thing: Any) -> Any:
         """Keep a declaration (queryable, liveliness subscriber...) to undeclare at exit."""
         self._declared.append(thing)
         return thing
+
+
+def _announce(zid: str) -> None:
+    """Tell the supervisor that started this process which session is its own (a no-op otherwise)."""
+    fd = os.environ.pop(ANNOUNCE_FD_ENV, "")
+    if not fd.isdigit():
+        return
+    with contextlib.suppress(OSError):
+        os.write(int(fd), f"{zid}\n".encode())
+        os.close(int(fd))

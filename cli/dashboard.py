@@ -9,6 +9,7 @@ can watch one swarm: each is just another zenoh client that subscribes and asks 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import math
 import os
@@ -92,6 +93,7 @@ class Snapshot:
     base: tuple[float, ...] | None = None  # x, y, heading of a mobile base
     status_age: float | None = None  # s since the last status reply
     error: str = ""  # why the last status call failed
+    alarms: tuple[str, ...] = ()  # what the supervisor cannot mend alone (a process that gave up)
 
 
 # --- the store: bus subscriber plus status poller --------------------------------------------------------------
@@ -323,6 +325,7 @@ class DashStore:
                 goal=self._goal, ee=ee, distance=_distance(self._goal, ee), history=tuple(self._history),
                 joints=joints, q=q, faults=dict(self._faults), agents=self._agents(reply, now), rates=rates,
                 dropped=dropped, base=self._base, status_age=now - self._reply_at, error=self._error,
+                alarms=tuple(str(a) for a in reply.get("alarms") or () if isinstance(a, str)),
             )  # fmt: skip
 
     def _joint(self, name: str, replied: float | None, now: float) -> float | None:
@@ -400,14 +403,57 @@ def _arm(name: str | None) -> Arm | None:
     return _model(name)[0] if name else None
 
 
+def _finite(value: Any) -> float | None:
+    """A real finite number as a float, else None: what the render can draw."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        return None
+    out = float(value)
+    return out if math.isfinite(out) else None
+
+
+def _point(value: Any, sizes: tuple[int, ...] = (2, 3)) -> tuple[float, ...] | None:
+    """A point of finite coordinates of one of ``sizes``, else None."""
+    if not isinstance(value, tuple | list) or len(value) not in sizes:
+        return None
+    out = tuple(_finite(v) for v in value)
+    return None if None in out else out
+
+
+def sane(s: Snapshot) -> Snapshot:
+    """``s`` with every value the render cannot draw (NaN, inf, a point of the wrong size) made unknown:
+    the render is total, whatever a swarm, a forged message or a bug put in a snapshot."""
+    agents = tuple(
+        dataclasses.replace(
+            a, name=str(a.name), role=str(a.role), state=str(a.state),
+            pid=a.pid if isinstance(a.pid, int) and not isinstance(a.pid, bool) else None,
+            restarts=a.restarts if isinstance(a.restarts, int) and not isinstance(a.restarts, bool) else 0,
+            direction=a.direction if a.direction in (-1, 0, 1) else None,
+            step=_finite(a.step), heartbeat_age=_finite(a.heartbeat_age),
+        )
+        for a in s.agents
+    )  # fmt: skip
+    faults = {str(j): (str(f[0]), _finite(f[1])) for j, f in s.faults.items() if isinstance(f, tuple) and len(f) == 2}
+    return dataclasses.replace(
+        s, tick=s.tick if isinstance(s.tick, int) and not isinstance(s.tick, bool) else None,
+        rate_hz=_finite(s.rate_hz), goal=_point(s.goal), ee=_point(s.ee), distance=_finite(s.distance),
+        history=tuple(v for v in map(_finite, s.history) if v is not None), joints=tuple(map(str, s.joints)),
+        q=tuple(map(_finite, s.q)), faults=faults, agents=agents,
+        rates={str(k): v for k, v in s.rates.items() if _finite(v) is not None},
+        dropped={str(k): v for k, v in s.dropped.items() if isinstance(v, int) and not isinstance(v, bool)},
+        base=_point(s.base, (3,)), status_age=_finite(s.status_age), alarms=tuple(map(str, s.alarms)),
+    )  # fmt: skip
+
+
 def sparkline(values: Sequence[float], width: int) -> str:
-    """The last ``width`` values as ▁..█, scaled between their own min and max."""
-    values = list(values)[-max(0, width) :] if width > 0 else []
+    """The last ``width`` finite values as ▁..█, scaled between their own min and max."""
+    values = [v for v in values if math.isfinite(v)][-max(0, width) :] if width > 0 else []
     if not values:
         return ""
     lo, hi = min(values), max(values)
     span = hi - lo
-    return "".join(SPARKS[0 if span <= 0 else min(len(SPARKS) - 1, int((v - lo) / span * len(SPARKS)))] for v in values)
+    if not math.isfinite(span) or span <= 0:  # flat, or too wide a range for floats: one level
+        return SPARKS[0] * len(values)
+    return "".join(SPARKS[min(len(SPARKS) - 1, int((v - lo) / span * len(SPARKS)))] for v in values)
 
 
 def joint_bar(q: float | None, lower: float, upper: float, width: int, style: str = "cyan") -> Text:
@@ -415,7 +461,8 @@ def joint_bar(q: float | None, lower: float, upper: float, width: int, style: st
     width = max(3, width)
 
     def col(a: float) -> int:
-        return min(width - 1, max(0, round((a - lower) / (upper - lower) * (width - 1)))) if upper > lower else 0
+        at = (a - lower) / (upper - lower) * (width - 1) if upper > lower else 0.0
+        return min(width - 1, max(0, round(at))) if math.isfinite(at) else 0
 
     cells = ["─"] * width
     styles = ["grey37"] * width
@@ -433,7 +480,7 @@ def joint_bar(q: float | None, lower: float, upper: float, width: int, style: st
 
 
 def _fmt(p: Sequence[float] | None) -> str:
-    return "-" if p is None else "[" + ", ".join(f"{v:+.3f}" for v in p) + "]"
+    return "-" if p is None else "[" + ", ".join(f"{v:+.3f}" if abs(v) < 1e6 else f"{v:+.3g}" for v in p) + "]"
 
 
 def waiting(snapshot: Snapshot, height: int | None = None) -> Panel:
@@ -530,6 +577,8 @@ def _header(s: Snapshot, hint: str) -> Text:
     if s.status_age is not None and s.status_age > 2 * STATUS_PERIOD_S + 0.5:
         text.append(f"  ·  status {s.status_age:.1f} s old", "yellow")
     text.append(f"   {hint}" if hint else "", "dim")
+    for alarm in s.alarms:
+        text.append(f"\nALARM {alarm}", "bold red")
     return text
 
 
@@ -537,7 +586,8 @@ def natural_height(snapshot: Snapshot) -> int:
     """Rows the dashboard needs to show every agent and joint (for printing it once)."""
     if snapshot.arm is None:
         return 5
-    return 1 + (len(snapshot.agents) + 3) + (len(snapshot.joints) + 2) + 4 + (6 if snapshot.base is not None else 5)
+    head = 1 + len(snapshot.alarms)
+    return head + (len(snapshot.agents) + 3) + (len(snapshot.joints) + 2) + 4 + (6 if snapshot.base is not None else 5)
 
 
 def render(snapshot: Snapshot, width: int, height: int, hint: str = "q quits") -> RenderableType:
@@ -545,11 +595,12 @@ def render(snapshot: Snapshot, width: int, height: int, hint: str = "q quits") -
 
     ``hint`` is the key help in the header (empty for a one-shot print, where no key does anything).
     """
+    snapshot = sane(snapshot)
     if snapshot.arm is None:
         return waiting(snapshot, max(3, height))
     left = max(MIN_LEFT, width * 3 // 5)
     layout = Layout()
-    layout.split_column(Layout(_header(snapshot, hint), size=1), body := Layout())
+    layout.split_column(Layout(_header(snapshot, hint), size=1 + len(snapshot.alarms)), body := Layout())
     if width - left >= MIN_TOP_VIEW:
         body.split_row(column := Layout(), Layout(_top_panel(snapshot), size=width - left))
     else:  # too narrow for a picture: the numbers matter more

@@ -28,6 +28,8 @@ from arph.sim.mobile import load_robot
 
 console = Console(highlight=False)
 NUMBERS = {"ignore_unknown_options": True}  # so `arph goal -0.4 0.2` reads -0.4 as a number
+DASHBOARD_RETRIES = 5  # failures of the live dashboard before `arph up` goes on with plain log lines
+DASHBOARD_PAUSE_S = 0.5
 DASHBOARD_CLOSE_S = 6.0  # the live dashboard ends within ~5 s of `stop` (a status call in flight, its session)
 
 
@@ -112,12 +114,13 @@ def register(app: typer.Typer) -> None:
         # In a terminal: the live dashboard (on a thread: the supervisor keeps the main thread,
         # where its signal handlers live); log lines are kept and printed when it ends.
         live = sys.stdout.isatty() and not headless and users is None
+        drawing = threading.Event()  # the dashboard draws (set while it is on): log lines are kept for later
         kept: deque[str] = deque(maxlen=40)
         stop = threading.Event()
 
         def log(line: str) -> None:
             stamp = time.strftime("%H:%M:%S")
-            if live:
+            if drawing.is_set():
                 kept.append(f"[dim]{stamp}[/] {escape(line)}")
             else:  # a log file or journald: plain lines, never wrapped, and none of rich's per-line caches
                 print(f"{stamp} {line}", flush=True)  # (they held ~1.5 MB after 2000 lines: README "Memory")
@@ -132,8 +135,10 @@ def register(app: typer.Typer) -> None:
                 recorder = start_recording(endpoint, swarm, record, stop, security)
             except OSError as exc:
                 raise fail(f"cannot record to {record}: {exc.strerror}") from None
-        dashboard = threading.Thread(target=_dashboard, args=(endpoint, swarm, stop, security), daemon=True)
+        dashboard = threading.Thread(target=_dashboard, args=(endpoint, swarm, stop, security, log, drawing),
+                                     daemon=True)  # fmt: skip
         if live:
+            drawing.set()
             dashboard.start()
         try:
             Supervisor(spec, log=log).run(stop=stop)
@@ -213,7 +218,8 @@ def register(app: typer.Typer) -> None:
             tls_ca: TlsCa = None,
         ) -> None:
             data = _call(verb, {"agent": agent}, connect, swarm, user, password, tls_ca)
-            console.print(f"{verb}: {data['agent']} (pid {data['pid']})")
+            pid = "" if data.get("pid") is None else f" (pid {data['pid']})"
+            console.print(f"{verb}: {data['agent']}{pid}")
 
         command.__doc__ = doc
         app.command(verb)(command)
@@ -222,6 +228,7 @@ def register(app: typer.Typer) -> None:
     _signal_verb("thaw", "Continue a frozen agent's process (SIGCONT).")
     _signal_verb("kill", "Kill an agent's process (SIGKILL); the restart policy decides what follows.")
     _signal_verb("hang", "Hang an agent: its loop stops while its process lives (fault injection, SIGUSR1).")
+    _signal_verb("restart", "Start a process afresh: one that gave up now, a running one by a kill (not a crash).")
 
     @app.command()
     def down(
@@ -252,14 +259,28 @@ def register(app: typer.Typer) -> None:
         console.print(render_status(data))
 
 
-def _dashboard(endpoint: str, swarm: str, stop: threading.Event, security: dict | None) -> None:
-    """The dashboard of ``arph up``; quitting it (q) takes the swarm down too."""
+def _dashboard(
+    endpoint: str, swarm: str, stop: threading.Event, security: dict | None, log, drawing: threading.Event
+) -> None:
+    """The dashboard of ``arph up``: quitting it (q) takes the swarm down too.  It can never stop the swarm
+    otherwise: a failure is logged and the dashboard drawn again; after DASHBOARD_RETRIES failures the
+    swarm goes on with plain log lines (``drawing`` cleared)."""
     from arph.cli.dashboard import run_dashboard
 
-    try:
-        run_dashboard(endpoint, swarm, stop=stop, security=security)
-    finally:
-        stop.set()
+    for failure in range(1, DASHBOARD_RETRIES + 1):
+        try:
+            run_dashboard(endpoint, swarm, stop=stop, security=security)
+        except Exception as exc:  # a bug in the view: seen, and the swarm goes on
+            again = failure < DASHBOARD_RETRIES
+            log(
+                f"dashboard failed ({type(exc).__name__}: {exc}); {'drawing it again' if again else 'log lines from now on'}"
+            )
+            if stop.wait(DASHBOARD_PAUSE_S):
+                return
+            continue
+        stop.set()  # q (or Ctrl-C in the view): the swarm goes down
+        return
+    drawing.clear()
 
 
 def render_status(data: dict):
@@ -289,6 +310,8 @@ def render_status(data: dict):
         table.caption += "\n* runs elsewhere (`arph agent`): watched, never restarted by this supervisor"
     if data["faults"]:
         table.caption += "  faults " + ", ".join(f"{j}: {f['kind']}" for j, f in data["faults"].items())
+    for alarm in data.get("alarms") or ():
+        table.caption += f"\n[bold red]ALARM[/] {escape(str(alarm))}"
     return table
 
 

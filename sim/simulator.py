@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import threading
 import time
 
@@ -34,11 +35,13 @@ import numpy as np
 import zenoh
 
 from arph.bus import access, keys, realtime
+from arph.bus.limits import GOAL_BOUND_M, MAX_TICK_SKEW, check_goal
 from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, State, encode
 from arph.bus.node import Node
 from arph.sim.mobile import load_robot
-from arph.sim.world import World
+from arph.sim.world import Resume, World
 
+PENDING_GOALS = 64  # goals put within one tick that are kept (the newest); a flood of them costs no memory
 STALE_TICKS = 3  # real time: a command answering a tick older than this is ignored (deadman)
 LOCKSTEP_WATCH_S = 0.1  # lockstep: how often the main thread looks up from the deadline watch (to stop)
 
@@ -138,7 +141,10 @@ def run(args: argparse.Namespace) -> None:
     dt = 0.01 if args.lockstep else 1.0 / args.rate
     world = World(arm, dt, seed=args.seed, body=body)
     if args.state:
-        restore(world, json.loads(args.state))
+        try:
+            world.resume(Resume.checked(arm, body, json.loads(args.state), args.goal_bound))
+        except ValueError as exc:  # the supervisor checks it first: this is the last line of defence
+            print(f"simulator: not resuming the saved state ({exc}): starting afresh", file=sys.stderr, flush=True)
     answering = arm.joints + ((keys.BASE,) if body is not None else ())  # who commands: the inbox's slots
     inbox = Inbox(arm.n, base=body is not None)
     alive: set[int] = set()
@@ -152,6 +158,10 @@ def run(args: argparse.Namespace) -> None:
         slot = {keys.cmd(s, name): i for i, name in enumerate(answering)}  # a command's key -> its inbox slot
 
         def on_cmd(cmd: Command | BaseCommand, key: str) -> None:
+            now = world.tick  # an int read under the GIL: the tick published last
+            if not now - MAX_TICK_SKEW <= cmd.tick <= now:  # an answer to a tick never published, or long gone
+                node.drops.count(key, f"{key}: answers tick {cmd.tick}, the simulator is at {now}")
+                return
             if inbox.put(slot[key], cmd):
                 try:
                     idle = next_tick(set())
@@ -168,12 +178,14 @@ def run(args: argparse.Namespace) -> None:
                     world.set_fault(arm.joints.index(name), f.kind, f.q, f.amp)
 
         def on_goal(g: Goal, key: str) -> None:
-            dim = arm.dim if body is None else body.dim
-            if len(g.p) == dim:
-                with lock:
-                    pending_goal.append((np.array(g.p), g.follow))
-            else:
-                node.drops.count(key, f"goal of dimension {len(g.p)} for a {dim}-D arm")
+            try:
+                p = check_goal(g.p, arm.dim if body is None else body.dim, args.goal_bound)
+            except ValueError as exc:
+                node.drops.count(key, str(exc))
+                return
+            with lock:
+                del pending_goal[:-PENDING_GOALS]  # a flood keeps the newest
+                pending_goal.append((np.array(p), g.follow))
 
         def on_alive(sample: zenoh.Sample) -> None:
             name = keys.last(sample.key_expr)
@@ -314,21 +326,6 @@ def status_info(world: World, rate: RateMeter, alive: set[int], arm) -> dict:
     } | ({} if world.base is None else {"base": [float(x) for x in world.base], "beyond_reach_m": world.beyond_reach()})
 
 
-def restore(world: World, state: dict) -> None:
-    """Resume from a saved state (joint values, faults, goal) after a restart: nothing is lost."""
-    if state.get("q") is not None:
-        world.q = world.arm.clip(np.array(state["q"], dtype=float))
-    for name, f in (state.get("faults") or {}).items():
-        world.set_fault(world.arm.index(name), f["kind"], f.get("q"), f.get("amp", 0.0))
-    world.tick = int(state.get("tick", 0))
-    if state.get("base") is not None and world.base is not None:
-        world.base = np.array(state["base"], dtype=float)
-    if state.get("goal") is not None:
-        world.goal = np.array(state["goal"], dtype=float)
-        world.goal_seq = int(state.get("goal_seq", 1))
-        world.goal_since = world.tick
-
-
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="arph-simulator", description=__doc__.splitlines()[0])
     p.add_argument("--swarm", default="default")
@@ -339,6 +336,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--deadline", type=float, default=0.05, help="lockstep: seconds to wait for a late agent")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--state", default="", help="JSON state to resume from")
+    p.add_argument(
+        "--goal-bound", type=float, default=GOAL_BOUND_M, help="goals farther from the origin are dropped (m)"
+    )
     realtime.add_flag(p)
     access.add_bus_flags(p)
     run(p.parse_args(argv))

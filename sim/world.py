@@ -9,10 +9,13 @@ blackboard keeps reporting the value the encoder had when it died).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal
 from arph.sim.arm import Arm
 from arph.sim.joints import advance
 from arph.sim.mobile import MobileArm
@@ -59,13 +62,12 @@ class World:
         """Inject (or with ``none`` repair) a fault; a lock without an angle holds where it is."""
         if kind not in FAULTS:
             raise ValueError(f"unknown fault {kind!r}; valid: {', '.join(FAULTS)}")
-        if kind == "locked":
+        if kind in ("locked", "encoder"):  # an angle the joint can have (an encoder reads within its range too)
             q = float(self.q[joint]) if q is None else float(np.clip(q, self.arm.lower[joint], self.arm.upper[joint]))
-        elif kind == "encoder":
-            q = float(self.q[joint]) if q is None else float(q)
         else:
             q = None
-        self.faults[joint] = JointFault(kind, q, amp if kind == "noisy" else 0.0)
+        amp = float(np.clip(amp, 0.0, math.radians(MAX_NOISE_DEG))) if kind == "noisy" else 0.0
+        self.faults[joint] = JointFault(kind, q, amp)
         self._faulted()
 
     def _faulted(self) -> None:
@@ -127,3 +129,86 @@ class World:
 
     def fault_table(self) -> dict[str, dict]:
         return {self.arm.joints[j]: f.describe() for j, f in enumerate(self.faults) if f.kind != "none"}
+
+    def resume(self, state: Resume) -> None:
+        """Take up a checked saved state (after a restart): joints, faults, base, goal."""
+        if state.q is not None:
+            self.q = self.arm.clip(np.array(state.q, dtype=float))
+        for name, (kind, q, amp) in state.faults.items():
+            self.set_fault(self.arm.index(name), kind, q, amp)
+        self.tick = state.tick
+        if state.base is not None and self.base is not None:
+            self.base = np.array(state.base, dtype=float)
+        if state.goal is not None:
+            self.goal = np.array(state.goal, dtype=float)
+            self.goal_seq = state.goal_seq
+            self.goal_since = self.tick
+
+
+MAX_RESUME_TICK = 2**62  # far beyond any run, far from int64's end: the ticks after it stay int64
+MAX_GOAL_SEQ = 2**62
+
+
+@dataclass(frozen=True)
+class Resume:
+    """What a restarted simulator takes up: the supervisor's copy of the world, checked before it is used,
+    so a value that killed the last process (or a forged heartbeat's) cannot kill the next one."""
+
+    q: tuple[float, ...] | None = None
+    tick: int = 0
+    goal: tuple[float, ...] | None = None
+    goal_seq: int = 1
+    base: tuple[float, ...] | None = None
+    faults: dict[str, tuple[str, float | None, float]] = field(default_factory=dict)
+
+    @staticmethod
+    def checked(arm: Arm, body: MobileArm | None, raw: Any, goal_bound: float = GOAL_BOUND_M) -> Resume:
+        """``raw`` (a JSON object) as a Resume for this robot; ValueError names the first field that does not fit."""
+        if not isinstance(raw, dict):
+            raise ValueError("the saved state is not a map")
+        q = raw.get("q")
+        if q is not None:
+            q = tuple(_finite_list(q, arm.n, "q"))
+        tick = _count(raw.get("tick", 0), "tick", MAX_RESUME_TICK)
+        goal = raw.get("goal")
+        if goal is not None:
+            dim = arm.dim if body is None else 3
+            goal = tuple(check_goal(goal if isinstance(goal, list | tuple) else [goal], dim, goal_bound))
+        base = raw.get("base")
+        if base is not None and body is not None:
+            base = tuple(_finite_list(base, 3, "base"))
+            if math.hypot(base[0], base[1]) > goal_bound:
+                raise ValueError(f"saved base {math.hypot(base[0], base[1]):.3g} m away is beyond the goal bound")
+        faults = {}
+        for name, f in (raw.get("faults") or {}).items():
+            arm.index(name)
+            if not isinstance(f, dict) or f.get("kind") not in FAULTS:
+                raise ValueError(f"saved fault of {name} is not a fault")
+            fq, amp = f.get("q"), f.get("amp", 0.0)
+            fq = None if fq is None else _finite_list([fq], 1, f"fault q of {name}")[0]
+            amp = _finite_list([amp], 1, f"fault amp of {name}")[0]
+            faults[str(name)] = (str(f["kind"]), fq, amp)
+        seq = _count(raw.get("goal_seq", 1), "goal_seq", MAX_GOAL_SEQ)
+        return Resume(q, tick, goal, max(seq, 1), base if body is not None else None, faults)
+
+    def without_goal(self) -> Resume:
+        return Resume(self.q, self.tick, None, self.goal_seq, self.base, self.faults)
+
+    def as_json(self) -> dict:
+        faults = {j: {"kind": k, "q": q, "amp": amp} for j, (k, q, amp) in self.faults.items()}
+        return {"q": self.q, "tick": self.tick, "goal": self.goal, "goal_seq": self.goal_seq, "base": self.base,
+                "faults": faults}  # fmt: skip
+
+
+def _finite_list(value: Any, n: int, what: str) -> list[float]:
+    if not isinstance(value, list | tuple) or len(value) != n:
+        raise ValueError(f"saved {what} is not {n} numbers")
+    if not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in value):
+        raise ValueError(f"saved {what} holds a value that is not a finite number")
+    return [float(x) for x in value]
+
+
+def _count(value: Any, what: str, most: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= most:
+        raise ValueError(f"saved {what} is not a count in [0, {most}]")
+    return value

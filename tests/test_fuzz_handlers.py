@@ -308,7 +308,27 @@ def test_supervisor_verbs_always_answer(supervisor, verb, args, raw):
     """Any control query gets exactly one well-formed reply: a result or a one-line refusal."""
     for payload in (_pack({"v": VERSION, "args": args}), raw):
         query = FakeQuery(keys.control("fuzz", verb), payload)
-        supervisor._handler(verb)(query)
+        supervisor._serve(verb)(query)
         assert len(query.replies) == 1
         reply = decode(Reply, query.replies[0])
         assert reply.ok or reply.reason
+
+
+@pytest.mark.parametrize("selector", ["arph/**", "arph/fuzz/**", "arph/fuzz/control/*", "arph/*/control/down"])
+def test_a_wildcard_query_runs_no_verb(supervisor, selector):
+    """A selector that merely overlaps a verb's key (``arph/**`` overlaps ``control/down``) runs nothing."""
+    supervisor.node.sent.clear()
+    for verb in keys.VERBS:
+        query = FakeQuery(selector, _pack({"v": VERSION, "args": {"joint": "joint1", "p": [0.1, 0.2]}}))
+        supervisor._serve(verb)(query)
+        assert query.replies == []
+    assert supervisor.node.sent == [] and not supervisor.node.stop.is_set()
+
+
+@pytest.mark.parametrize("verb", keys.VERBS)
+def test_a_query_without_its_request_is_refused(supervisor, verb):
+    query = FakeQuery(keys.control("fuzz", verb), None)
+    supervisor._serve(verb)(query)
+    reply = decode(Reply, query.replies[0])
+    assert not reply.ok and "without its request" in reply.reason
+    assert not supervisor.node.stop.is_set()
