@@ -1,0 +1,68 @@
+"""Hostile input through real processes: the state machine of ``arph.bench.hostile`` against live swarms.
+
+Each swarm is a real ``arph up`` (supervisor, router, simulator, one process per agent) in lockstep on a
+free loopback port; the machine's client is one more zenoh session, as an attacker's would be.  After
+every step every process has its pid, status answers, no alarm, and a fresh goal is reached; the
+dashboard's store, subscribed through all of it, still draws."""
+
+from __future__ import annotations
+
+import io
+import os
+
+import pytest
+from hypothesis import HealthCheck, settings
+from hypothesis.stateful import invariant, run_state_machine_as_test
+from rich.console import Console
+
+from arph.bench.hostile import HostileSwarm, Target
+from arph.cli.dashboard import DashStore, render
+
+from .conftest import Swarm
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+# Rounds (steps) per swarm in CI; ARPH_HOSTILE_SCALE multiplies them for a longer local run.
+SCALE = int(os.environ.get("ARPH_HOSTILE_SCALE", "1"))
+
+
+class Watched(HostileSwarm):
+    """The dashboard's store, subscribed to every key while the rules run, draws every snapshot."""
+
+    store: DashStore
+
+    @invariant()
+    def dashboard_draws(self) -> None:
+        console = Console(file=io.StringIO(), width=120, height=40)
+        console.print(render(self.store.snapshot(), 120, 40))
+
+
+@pytest.mark.parametrize(
+    ("args", "examples", "steps"),
+    [
+        (("--arm", "planar5", "--mode", "model"), 8, 12),
+        (("--arm", "planar5", "--mode", "blind"), 4, 12),
+        (("--arm", "mobile-manus", "--mode", "model"), 4, 12),
+    ],
+    ids=["planar5-model", "planar5-blind", "mobile-manus-model"],
+)
+def test_no_input_takes_a_process_down(args, examples, steps):
+    swarm = Swarm(*args, "--lockstep")
+    target = None
+    try:
+        target = Target(swarm.endpoint, swarm.name)
+        with DashStore(swarm.endpoint, swarm.name) as store:
+            store.start()
+            machine = Watched.against(target)
+            machine.store = store
+            run_state_machine_as_test(
+                machine,
+                settings=settings(
+                    max_examples=examples * SCALE, stateful_step_count=steps, deadline=None, database=None,
+                    suppress_health_check=list(HealthCheck), derandomize=False,
+                ),
+            )  # fmt: skip
+    finally:
+        if target is not None:
+            target.close()
+        swarm.close()
