@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import re
 
+from arph.bus.limits import MAX_NAME
+
 PREFIX = "arph"
 BASE = "base"
 VERBS = ("break", "repair", "freeze", "thaw", "kill", "status", "goal", "down", "hang")  # hang: fault injection
@@ -17,9 +19,12 @@ _NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
 def check_name(name: str) -> str:
-    """Return ``name`` if it is a safe single key chunk, else raise ValueError saying why."""
+    """Return ``name`` if it is a safe single key chunk of at most ``MAX_NAME`` characters, else raise
+    ValueError saying why (in one line: the name is shown as a repr, cut short)."""
     if not isinstance(name, str):
         raise ValueError(f"name must be a string, got {type(name).__name__}")
+    if len(name) > MAX_NAME:
+        raise ValueError(f"invalid name {name[:20]!r}...: {len(name)} characters, at most {MAX_NAME}")
     if not _NAME.fullmatch(name):
         raise ValueError(
             f"invalid name {name!r}: use only letters, digits, '_' and '-' (no '/', '*', '$', '?', '#', spaces)"

@@ -3,6 +3,7 @@
 import pytest
 
 from arph.bus import keys
+from arph.bus.limits import MAX_NAME
 
 
 def test_concrete_keys():
@@ -47,15 +48,21 @@ def test_last():
     assert keys.last("arph/x/status/sim/") == "sim"
 
 
-@pytest.mark.parametrize("name", ["a", "Swarm_1", "arm-2", "0"])
+@pytest.mark.parametrize("name", ["a", "Swarm_1", "arm-2", "0", "x" * MAX_NAME])
 def test_check_name_ok(name):
     assert keys.check_name(name) == name
 
 
-@pytest.mark.parametrize("name", ["", "a/b", "a*", "**", "$x", "a?", "#", "a b", "é", "a\n", None, 3])
+@pytest.mark.parametrize("name", ["", "a/b", "a*", "**", "$x", "a?", "#", "a b", "é", "a\n", None, 3, "x" * (MAX_NAME + 1)])
 def test_check_name_rejects(name):
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(ValueError, match="name") as err:
         keys.check_name(name)
+    assert "\n" not in str(err.value)
+
+
+def test_check_name_says_how_long_a_name_may_be():
+    with pytest.raises(ValueError, match=f"{MAX_NAME + 1} characters, at most {MAX_NAME}"):
+        keys.check_name("x" * (MAX_NAME + 1))
 
 
 @pytest.mark.parametrize("fn", [keys.root, keys.goal, keys.ee, keys.state])
