@@ -4,17 +4,44 @@ The base pose is (x, y, heading) of the wheel axle's midpoint in the world; the 
 foot is at ``mount`` in the platform frame.  ``fk(q, base)`` is the end effector in the
 world, vectorised like the arm's own; ``drive`` advances the base by the unicycle model
 under speed and acceleration limits.  Pure: no I/O, no clock.
+
+A robot file is checked as an arm file is (``sim/arm.py``): its base limits are finite,
+> 0 and within ``BASE_LIMITS``' bounds, its mount at most ``MAX_OFFSET_M`` from the deck's
+origin, its home posture finite with one angle per joint, its home base finite and within
+``GOAL_BOUND_M`` of the world origin; else ``ArmError`` says which value, in one line.
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
 
 import numpy as np
 
-from arph.sim.arm import Arm, ArmError, builtin_arms, load_arm
+from arph.bus.limits import GOAL_BOUND_M
+from arph.sim.arm import (
+    MAX_OFFSET_M,
+    MAX_SPEED_RAD_S,
+    Arm,
+    ArmError,
+    Fields,
+    builtin_arms,
+    check_label,
+    load_arm,
+    parse_toml,
+)
+
+MAX_BASE_SPEED_M_S = 100.0  # a motorway's speed: beyond it no indoor platform goes
+MAX_BASE_ACCEL = 1000.0  # m/s² and rad/s²: a hundred g, beyond any platform's motors
+DEG = math.pi / 180
+BASE_LIMITS = (  # key in [base], its unit in SI, its bound in SI: the fields of BaseLimits, in order
+    ("max_speed_m_s", 1.0, MAX_BASE_SPEED_M_S),
+    ("max_turn_deg_s", DEG, MAX_SPEED_RAD_S),
+    ("max_accel_m_s2", 1.0, MAX_BASE_ACCEL),
+    ("max_turn_accel_deg_s2", DEG, MAX_BASE_ACCEL),
+)
 
 
 @dataclass(frozen=True)
@@ -101,24 +128,40 @@ def load_mobile(name: str) -> MobileArm:
     if not is_mobile(name):
         mobiles = [a for a in builtin_arms() if is_mobile(a)]
         raise ArmError(f"{name!r} is not a mobile manipulator; valid: {', '.join(mobiles)}")
-    data = _data(name)
-    base = data["base"]
-    limits = BaseLimits(
-        max_v=float(base["max_speed_m_s"]),
-        max_w=float(np.radians(base["max_turn_deg_s"])),
-        max_dv=float(base["max_accel_m_s2"]),
-        max_dw=float(np.radians(base["max_turn_accel_deg_s2"])),
-    )
-    home = data.get("home", {})
-    arm = load_arm(data["arm"])
-    home_q = np.radians(home["q_deg"]) if "q_deg" in home else None
-    if home_q is not None and len(home_q) != arm.n:
-        raise ArmError(f"{name}: [home] q_deg has {len(home_q)} values for {arm.n} joints")
+    return mobile_from_toml((resources.files("arph.sim") / "models" / f"{name}.toml").read_text(), name)
+
+
+def mobile_from_toml(text: str, name: str, source: str | None = None) -> MobileArm:
+    """The mobile manipulator a TOML robot file describes (its arm loaded by ``load_arm``); ``source`` names
+    the file in errors (default: ``robot <name>``)."""
+    source = source or f"robot {name}"
+    data = parse_toml(text, source)
+    if data.text("kind") != "mobile":
+        raise ArmError(f"{source}: not a mobile manipulator (kind = \"mobile\")")
+    arm = load_arm(data.text("arm"))
+    base = data.table("base")
+    mount = base.numbers("mount", 3)
+    if not math.hypot(*mount) <= MAX_OFFSET_M:
+        raise ArmError(f"{base.where}: mount is {math.hypot(*mount):g} m from the deck's origin, beyond {MAX_OFFSET_M:g} m")
+    limits = BaseLimits(*(_base_limit(base, key, unit, bound) for key, unit, bound in BASE_LIMITS))
+    home = data.table("home", {})
+    home_q = np.radians(home.numbers("q_deg", arm.n)) if "q_deg" in home.raw else None
     home_base = None
-    if "base" in home:
-        x, y, heading = home["base"]
-        home_base = np.array([x, y, np.radians(heading)], float)
-    return MobileArm(data.get("name", name), arm, np.array(base["mount"], float), limits, home_q, home_base)
+    if "base" in home.raw:
+        x, y, heading = home.numbers("base", 3)
+        if not math.hypot(x, y) <= GOAL_BOUND_M:
+            raise ArmError(f"{home.where}: base is {math.hypot(x, y):g} m from the origin, beyond {GOAL_BOUND_M:g} m")
+        home_base = np.array([x, y, math.radians(heading)])
+    label = check_label(data.text("name", name), source)
+    return MobileArm(label, arm, np.array(mount), limits, home_q, home_base)
+
+
+def _base_limit(base: Fields, key: str, unit: float, bound: float) -> float:
+    """One of the base's limits in SI units: > 0 and at most ``bound``."""
+    value = base.number(key) * unit
+    if not 0 < value <= bound:
+        raise ArmError(f"{base.where}: {key} is {value / unit:g}, not > 0 and at most {bound / unit:g}")
+    return value
 
 
 def load_robot(name: str) -> tuple[Arm, MobileArm | None]:

@@ -13,6 +13,12 @@ Defaults: a continuous joint gets ±180° (every orientation); a joint without a
 ``DEFAULT_SPEED`` rad/s.  Every joint places the end effector (``position_joints``
 empty).  Meshes are never loaded, so a URDF whose mesh files are missing still loads.
 
+The result keeps the bounds of ``sim/arm.py`` (``check_arm``), with one difference: a
+revolute joint's limits beyond one turn either way are clamped to ±2π, not refused.
+Exporters write huge limits (±1e16, ±3.4e38) for a joint that turns freely and ±2π
+rounded outwards (6.28318530718) for two full turns; both mean "as far as it goes".
+Non-finite limits, and limits that leave no motion once clamped, are still refused.
+
 A file is parsed once per content: the result is cached as exact JSON (keyed by the
 file's SHA-256), because importing yourdfpy (it pulls in trimesh and scipy) costs
 every process about a second of CPU, and ``arph up`` starts one per joint at once: on
@@ -29,26 +35,41 @@ from pathlib import Path
 
 import numpy as np
 
-from arph.sim.arm import Arm, ArmError
+from arph.sim.arm import (
+    DEFAULT_SPEED,
+    MAX_TURN_RAD,
+    Arm,
+    ArmError,
+    check_arm,
+    check_transform,
+    one_line,
+    speed_or_default,
+    unit_axis,
+)
 from arph.sim.kinematics import SpatialChain
 
-DEFAULT_SPEED = 1.0  # rad/s, for a joint whose <limit> gives no velocity
+__all__ = ["DEFAULT_SPEED", "arm_from_urdf", "cache_dir"]  # DEFAULT_SPEED: arm.py's, the one URDF uses too
 TURNING = ("revolute", "continuous")
 REFUSED = ("prismatic", "planar", "floating")
-CACHE_FORMAT = b"arph-urdf-1\n"  # change it when the conversion changes: old entries then miss
+CACHE_FORMAT = b"arph-urdf-2\n"  # change it when the conversion changes: old entries then miss
 
 
 def arm_from_urdf(path: str | Path) -> Arm:
-    """The serial arm in a URDF file; ``ArmError`` names what makes it unusable."""
+    """The serial arm in a URDF file; ``ArmError`` names what makes it unusable.  Both ways to it, the cache
+    and the parse, end in ``check_arm``: a cache entry that fails it is parsed afresh, which says why."""
     path = Path(path)
     if not path.is_file():
         raise ArmError(f"{path}: no such file")
-    cached = cache_dir() / f"{hashlib.sha256(CACHE_FORMAT + path.read_bytes()).hexdigest()}.json"
     try:
-        return _from_json(json.loads(cached.read_text()))
-    except (OSError, ValueError, KeyError, TypeError):
-        pass  # not cached yet (or unreadable): parse
-    arm = _convert(path)
+        content = path.read_bytes()
+    except OSError as exc:
+        raise ArmError(f"{path}: cannot read it: {exc.strerror}") from None
+    cached = cache_dir() / f"{hashlib.sha256(CACHE_FORMAT + content).hexdigest()}.json"
+    try:
+        return check_arm(_from_json(json.loads(cached.read_text())), str(path))
+    except (OSError, ValueError, KeyError, TypeError):  # ArmError is a ValueError
+        pass  # not cached yet, unreadable or not a usable arm: parse
+    arm = check_arm(_convert(path), str(path))
     try:  # atomically: the swarm's processes may read it while it is written
         cached.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile("w", dir=cached.parent, suffix=".tmp", delete=False) as f:
@@ -80,7 +101,7 @@ def _from_json(d: dict) -> Arm:
 def _convert(path: Path) -> Arm:
     """Parse and convert, no cache."""
     robot = _read(path)
-    name = robot.name
+    name = robot.name or path.stem
     joints = robot.joints
     for j in joints:
         if j.type not in TURNING + REFUSED + ("fixed",):
@@ -92,26 +113,24 @@ def _convert(path: Path) -> Arm:
     offsets, axes, lower, upper, speed = [], [], [], [], []
     pending = np.eye(4)  # fixed transforms since the last joint frame
     for j in chain:
-        pending = pending @ (np.eye(4) if j.origin is None else np.asarray(j.origin, float))
+        if j.origin is not None:
+            check_transform(j.origin, f"{path}: joint {j.name!r}: its origin")
+            pending = pending @ np.asarray(j.origin, float)
         if j.type == "fixed":
             continue
         if j.type in REFUSED:
             raise ArmError(f"{path}: joint {j.name!r} is {j.type}; arph drives revolute and continuous joints only")
         if j.mimic is not None:
             raise ArmError(f"{path}: joint {j.name!r} mimics {j.mimic.joint!r}; arph's joints move independently")
-        axis = np.asarray(j.axis, float)
-        if not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-12:
-            raise ArmError(f"{path}: joint {j.name!r} has no usable axis ({axis.tolist()})")
+        axis = unit_axis(j.axis, f"{path}: joint {j.name!r}")
         lo, hi, v = _limits(path, j)
         offsets.append(pending)
-        axes.append(axis / np.linalg.norm(axis))
+        axes.append(axis)
         lower.append(lo)
         upper.append(hi)
         speed.append(v)
         pending = np.eye(4)
     names = tuple(j.name for j in chain if j.type in TURNING)
-    if len(set(names)) < len(names):
-        raise ArmError(f"{path}: two joints of the chain share a name: {', '.join(names)}")
     return Arm(
         name,
         names,
@@ -134,13 +153,13 @@ def _read(path: Path):
     try:
         root = etree.parse(str(path)).getroot()
     except etree.XMLSyntaxError as exc:
-        raise ArmError(f"{path}: not valid XML: {_short(str(exc))}") from None
+        raise ArmError(f"{path}: not valid XML: {one_line(str(exc))}") from None
     if root.tag != "robot":
         raise ArmError(f"{path}: the root element is <{root.tag}>, not <robot>: not a URDF")
     try:
         urdf = URDF.load(str(path), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False)
     except Exception as exc:  # yourdfpy raises whatever its parsing hits (KeyError, ValueError, ...)
-        raise ArmError(f"{path}: yourdfpy cannot read it: {type(exc).__name__}: {_short(str(exc))}") from None
+        raise ArmError(f"{path}: yourdfpy cannot read it: {type(exc).__name__}: {one_line(str(exc))}") from None
     return urdf.robot
 
 
@@ -193,23 +212,18 @@ def _chain(path: Path, robot) -> list:
 
 
 def _limits(path: Path, j) -> tuple[float, float, float]:
-    """(lower, upper, max speed) in rad and rad/s, with the module's defaults."""
+    """(lower, upper, max speed) in rad and rad/s, with the module's defaults and clamp."""
     limit = j.limit
-    velocity = None if limit is None else limit.velocity
-    if velocity is not None and velocity < 0:
-        raise ArmError(f"{path}: joint {j.name!r} has a negative velocity limit {velocity}")
-    speed = float(velocity) if velocity else DEFAULT_SPEED
+    speed = speed_or_default(None if limit is None else limit.velocity)
     if j.type == "continuous":
         return -np.pi, np.pi, speed
     if limit is None:
         raise ArmError(f"{path}: revolute joint {j.name!r} has no <limit> (URDF requires lower and upper)")
     lo = 0.0 if limit.lower is None else float(limit.lower)  # URDF's default
     hi = 0.0 if limit.upper is None else float(limit.upper)
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-        raise ArmError(f"{path}: joint {j.name!r} cannot move: limits {lo}..{hi} rad are not finite with lower < upper")
-    return lo, hi, speed
-
-
-def _short(message: str, width: int = 160) -> str:
-    line = message.strip().splitlines()[0] if message.strip() else "(no message)"
-    return line if len(line) <= width else line[: width - 1] + "…"
+    clamped = [min(max(x, -MAX_TURN_RAD), MAX_TURN_RAD) for x in (lo, hi)]
+    if not (np.isfinite(lo) and np.isfinite(hi) and clamped[0] < clamped[1]):
+        raise ArmError(
+            f"{path}: joint {j.name!r} cannot move: limits {lo:g}..{hi:g} rad are not finite with lower < upper within ±2π"
+        )
+    return clamped[0], clamped[1], speed
