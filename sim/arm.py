@@ -12,9 +12,9 @@ joint and the problem:
 - 1 to ``MAX_JOINTS`` joints, with unique names that are key chunks (``keys.check_name``);
 - every offset (a planar link, a joint origin, the tool) at most ``MAX_OFFSET_M`` long;
 - every axis non-zero (normalised on reading);
-- position limits finite, lower <= upper, within one turn either way (``MAX_TURN_RAD``).
-  A TOML file beyond it is refused: a person wrote it, so it is a typo.  (A URDF file's
-  limits are clamped instead: ``sim/urdf.py`` says why.);
+- position limits finite, lower <= upper, within one turn either way (``MAX_TURN_RAD``);
+  a TOML file's beyond it are refused (a person wrote them: a typo), a URDF file's are
+  clamped to it (an exporter wrote them: ``sim/urdf.py`` says why);
 - speeds within ``MIN_SPEED_RAD_S``..``MAX_SPEED_RAD_S``; zero or absent: ``DEFAULT_SPEED``.
 
 In a TOML file a missing key or a value of the wrong type is an ``ArmError`` too (``Fields``).
@@ -124,7 +124,6 @@ class Arm:
     def zero(self) -> np.ndarray:
         """The start pose: every joint at 0, or at the nearest limit if 0 is outside."""
         return self.clip(np.zeros(self.n))
-
 
 
 def builtin_arms() -> list[str]:
@@ -352,15 +351,20 @@ def _check_shapes(arm: Arm, source: str) -> None:
 def _check_range(lo: float, hi: float, where: str) -> None:
     for what, x in (("lower", lo), ("upper", hi)):
         if not abs(x) <= MAX_TURN_RAD:  # nan too
-            raise ArmError(f"{where}: {what} limit {math.degrees(x):g}° is not within ±360° (one turn either way)")
+            raise ArmError(f"{where}: {what} limit {_angle(x)} is not within ±360° (one turn either way)")
     if lo > hi:
-        raise ArmError(f"{where}: lower limit {math.degrees(lo):g}° is above upper limit {math.degrees(hi):g}°")
+        raise ArmError(f"{where}: lower limit {_angle(lo)} is above upper limit {_angle(hi)}")
 
 
 def _check_speed(speed: float, where: str) -> None:
     if not MIN_SPEED_RAD_S <= speed <= MAX_SPEED_RAD_S:
         bounds = f"{math.degrees(MIN_SPEED_RAD_S):.2g}..{math.degrees(MAX_SPEED_RAD_S):.0f}°/s"
-        raise ArmError(f"{where}: speed limit {math.degrees(speed):g}°/s is not within {bounds}")
+        raise ArmError(f"{where}: speed limit {_angle(speed, '/s')} is not within {bounds}")
+
+
+def _angle(rad: float, per: str = "") -> str:
+    """An angle (``per``: a rate) in both units: a TOML file says degrees, a URDF file radians."""
+    return f"{math.degrees(rad):g}°{per} ({rad:g} rad{per})"
 
 
 def _check_link(chain: PlanarChain | SpatialChain, i: int, where: str) -> None:

@@ -137,12 +137,14 @@ def mobile_from_toml(text: str, name: str, source: str | None = None) -> MobileA
     source = source or f"robot {name}"
     data = parse_toml(text, source)
     if data.text("kind") != "mobile":
-        raise ArmError(f"{source}: not a mobile manipulator (kind = \"mobile\")")
+        raise ArmError(f'{source}: not a mobile manipulator (kind = "mobile")')
     arm = load_arm(data.text("arm"))
     base = data.table("base")
     mount = base.numbers("mount", 3)
     if not math.hypot(*mount) <= MAX_OFFSET_M:
-        raise ArmError(f"{base.where}: mount is {math.hypot(*mount):g} m from the deck's origin, beyond {MAX_OFFSET_M:g} m")
+        raise ArmError(
+            f"{base.where}: mount is {math.hypot(*mount):g} m from the deck's origin, beyond {MAX_OFFSET_M:g} m"
+        )
     limits = BaseLimits(*(_base_limit(base, key, unit, bound) for key, unit, bound in BASE_LIMITS))
     home = data.table("home", {})
     home_q = np.radians(home.numbers("q_deg", arm.n)) if "q_deg" in home.raw else None

@@ -10,7 +10,7 @@ step angles, one independent joint each.
 
 Defaults: a continuous joint gets ±180° (every orientation); a joint without a
 ``velocity`` (or with ``velocity="0"``, as CAD exporters write when unknown) gets
-``DEFAULT_SPEED`` rad/s.  Every joint places the end effector (``position_joints``
+``DEFAULT_SPEED`` rad/s (``sim/arm.py``).  Every joint places the end effector (``position_joints``
 empty).  Meshes are never loaded, so a URDF whose mesh files are missing still loads.
 
 The result keeps the bounds of ``sim/arm.py`` (``check_arm``), with one difference: a
@@ -31,12 +31,12 @@ import hashlib
 import json
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from arph.sim.arm import (
-    DEFAULT_SPEED,
     MAX_TURN_RAD,
     Arm,
     ArmError,
@@ -48,7 +48,6 @@ from arph.sim.arm import (
 )
 from arph.sim.kinematics import SpatialChain
 
-__all__ = ["DEFAULT_SPEED", "arm_from_urdf", "cache_dir"]  # DEFAULT_SPEED: arm.py's, the one URDF uses too
 TURNING = ("revolute", "continuous")
 REFUSED = ("prismatic", "planar", "floating")
 CACHE_FORMAT = b"arph-urdf-2\n"  # change it when the conversion changes: old entries then miss
@@ -157,7 +156,9 @@ def _read(path: Path):
     if root.tag != "robot":
         raise ArmError(f"{path}: the root element is <{root.tag}>, not <robot>: not a URDF")
     try:
-        urdf = URDF.load(str(path), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False)
+        with warnings.catch_warnings():  # an rpy of inf has a nan cosine: refused below, not a warning on stderr
+            warnings.simplefilter("ignore", RuntimeWarning)
+            urdf = URDF.load(str(path), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False)
     except Exception as exc:  # yourdfpy raises whatever its parsing hits (KeyError, ValueError, ...)
         raise ArmError(f"{path}: yourdfpy cannot read it: {type(exc).__name__}: {one_line(str(exc))}") from None
     return urdf.robot

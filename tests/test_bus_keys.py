@@ -53,7 +53,9 @@ def test_check_name_ok(name):
     assert keys.check_name(name) == name
 
 
-@pytest.mark.parametrize("name", ["", "a/b", "a*", "**", "$x", "a?", "#", "a b", "é", "a\n", None, 3, "x" * (MAX_NAME + 1)])
+@pytest.mark.parametrize(
+    "name", ["", "a/b", "a*", "**", "$x", "a?", "#", "a b", "é", "a\n", None, 3, "x" * (MAX_NAME + 1)]
+)
 def test_check_name_rejects(name):
     with pytest.raises(ValueError, match="name") as err:
         keys.check_name(name)

@@ -13,8 +13,8 @@ import pytest
 from typer.testing import CliRunner
 
 from arph.cli.app import app
-from arph.sim.arm import ArmError, load_arm
-from arph.sim.urdf import DEFAULT_SPEED, cache_dir
+from arph.sim.arm import DEFAULT_SPEED, ArmError, load_arm
+from arph.sim.urdf import cache_dir
 
 yourdfpy = pytest.importorskip("yourdfpy")
 runner = CliRunner()
