@@ -276,12 +276,14 @@ def speed_or_default(speed: float | None, unit: float = 1.0) -> float:
 
 
 def unit_axis(axis: Sequence[float], where: str) -> np.ndarray:
-    """``axis`` normalised; scaled by its largest component first, so that neither 1e-320 nor 1e308 makes
-    its norm 0 or inf.  A non-finite or zero axis is an ArmError."""
+    """``axis`` normalised.  An axis whose norm would underflow or overflow (1e-320, 1e308) is scaled by its
+    largest component first; any other is divided by its norm alone, as it always was (the same bits).
+    A non-finite or zero axis is an ArmError."""
     v = np.asarray(axis, float)
     if v.shape != (3,) or not np.isfinite(v).all() or not v.any():
         raise ArmError(f"{where} has no usable axis ({v.tolist()}: not a finite, non-zero 3-vector)")
-    v = v / np.abs(v).max()
+    if not 1e-150 < np.abs(v).max() < 1e150:
+        v = v / np.abs(v).max()
     return v / np.linalg.norm(v)
 
 
