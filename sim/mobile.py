@@ -160,10 +160,10 @@ def mobile_from_toml(text: str, name: str, source: str | None = None) -> MobileA
 
 def _base_limit(base: Fields, key: str, unit: float, bound: float) -> float:
     """One of the base's limits in SI units: > 0 and at most ``bound``."""
-    value = base.number(key) * unit
-    if not 0 < value <= bound:
-        raise ArmError(f"{base.where}: {key} is {value / unit:g}, not > 0 and at most {bound / unit:g}")
-    return value
+    written = base.number(key)
+    if not 0 < written * unit <= bound:
+        raise ArmError(f"{base.where}: {key} is {written:g}, not > 0 and at most {bound / unit:g}")
+    return written * unit
 
 
 def load_robot(name: str) -> tuple[Arm, MobileArm | None]:
