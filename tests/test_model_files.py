@@ -156,7 +156,7 @@ def toml_mutations(draw, model: dict) -> dict:
         elif what == "cross":
             j["lower_deg"], j["upper_deg"] = draw(st.floats(1, 180)), draw(st.floats(-180, 0))
         elif what == "name":
-            j["name"] = draw(st.sampled_from([*BAD_NAMES, "joint1"]))  # joint1: a duplicate, but for joint1
+            j["name"] = draw(st.sampled_from([*BAD_NAMES, "joint1"]))  # joint1: a duplicate (unless it lands on joint1)
         elif what == "top":
             hostile = [*HOSTILE_VALUES, MISSING, "mobile", "cylindrical", ["nope"], ["joint1"], [{"a": 1}]]
             _set(model, draw(st.sampled_from(TOP_KEYS)), draw(st.sampled_from(hostile)))
@@ -243,7 +243,6 @@ def urdf_mutations(draw, joints: list[dict]) -> tuple[str, list[dict]]:
     hostile = st.sampled_from(HOSTILE_TEXT)
     for _ in range(draw(st.integers(1, 3))):
         j = draw(st.sampled_from(joints))
-        limit = j.setdefault("limit", {})
         what = draw(st.sampled_from(["vector", "element", "zero axis", "limit", "no limit", "cross", "name", "type",
                                      "many", "robot"]))  # fmt: skip
         if what == "vector":
@@ -257,14 +256,14 @@ def urdf_mutations(draw, joints: list[dict]) -> tuple[str, list[dict]]:
             j["axis"] = "0 0 0"
         elif what == "limit":
             _set(
-                limit,
+                j.setdefault("limit", {}),
                 draw(st.sampled_from(["lower", "upper", "velocity"])),
                 draw(st.sampled_from([*HOSTILE_TEXT, MISSING])),
             )
         elif what == "no limit":
-            j.pop("limit")
+            j.pop("limit", None)
         elif what == "cross":
-            limit["lower"], limit["upper"] = 1.0, -1.0
+            j.setdefault("limit", {}).update(lower=1.0, upper=-1.0)
         elif what == "name":
             j["name"] = draw(st.sampled_from([*BAD_NAMES, "j1"]))
         elif what == "type":
