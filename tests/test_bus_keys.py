@@ -34,7 +34,7 @@ def test_wildcards(fn):
 
 def test_verbs():
     contract = ("break", "repair", "freeze", "thaw", "kill", "status", "goal", "down")
-    assert keys.VERBS[: len(contract)] == contract and keys.VERBS[len(contract) :] == ("hang",)
+    assert keys.VERBS[: len(contract)] == contract and keys.VERBS[len(contract) :] == ("hang", "restart")
     for verb in keys.VERBS:
         assert keys.last(keys.control("sw", verb)) == verb
     with pytest.raises(ValueError, match="unknown control verb"):

@@ -28,10 +28,14 @@ class Swarm:
         argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", *where, "--swarm", self.name, *args]
         out = None if os.environ.get("ARPH_TEST_LOG") else subprocess.DEVNULL  # ARPH_TEST_LOG=1 shows the swarm's log
         self.proc = subprocess.Popen(argv, stdout=out, stderr=out)
-        self.wait_until(
-            lambda s: all(a["state"] == "running" for a in s["agents"] if a.get("managed", True)),
-            timeout=30, what="every process it started running",
-        )  # fmt: skip
+        try:
+            self.wait_until(
+                lambda s: all(a["state"] == "running" for a in s["agents"] if a.get("managed", True)),
+                timeout=30, what="every process it started running",
+            )  # fmt: skip
+        except BaseException:  # no swarm left behind by a start that failed
+            self.close()
+            raise
 
     def call(self, verb: str, **args) -> dict:
         return call(verb, args, self.endpoint, self.name)

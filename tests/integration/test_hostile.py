@@ -18,8 +18,6 @@ from rich.console import Console
 from arph.bench.hostile import HostileSwarm, Target
 from arph.cli.dashboard import DashStore, render
 
-from .conftest import Swarm
-
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 # Rounds (steps) per swarm in CI; ARPH_HOSTILE_SCALE multiplies them for a longer local run.
@@ -46,11 +44,10 @@ class Watched(HostileSwarm):
     ],
     ids=["planar5-model", "planar5-blind", "mobile-manus-model"],
 )
-def test_no_input_takes_a_process_down(args, examples, steps):
-    swarm = Swarm(*args, "--lockstep")
-    target = None
+def test_no_input_takes_a_process_down(swarm_factory, args, examples, steps):
+    swarm = swarm_factory(*args, "--lockstep")
+    target = Target(swarm.endpoint, swarm.name)
     try:
-        target = Target(swarm.endpoint, swarm.name)
         with DashStore(swarm.endpoint, swarm.name) as store:
             store.start()
             machine = Watched.against(target)
@@ -63,6 +60,4 @@ def test_no_input_takes_a_process_down(args, examples, steps):
                 ),
             )  # fmt: skip
     finally:
-        if target is not None:
-            target.close()
-        swarm.close()
+        target.close()
