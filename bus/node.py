@@ -260,6 +260,8 @@ class Node:
         self._last_status = now
         if callable(info):
             info = info()
+        if self.withheld.total:  # what it did not send is part of what it reports
+            info = dict(info or {}, withheld=self.withheld.total)
         fields = dict(name=self.name, role=self.role, pid=os.getpid(), tick=tick, t=time.time(), state=state,
                       dropped=self.drops.total, zid=self.zid)  # fmt: skip
         try:

@@ -114,6 +114,15 @@ def _number(value: Any) -> float | None:
     return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
+def _items(value: Any) -> list:
+    """A reply's list, or nothing when it holds something else."""
+    return list(value) if isinstance(value, list | tuple) else []
+
+
+def _map(value: Any) -> dict:
+    return value if isinstance(value, dict) else {}
+
+
 def family(key: str, root: str) -> str:
     """The key family a sample counts under: ``status/joint3`` -> ``status``, ``pose/ee`` stays ``pose/ee``."""
     rel = key[len(root) + 1 :] if key.startswith(root + "/") else key
@@ -307,7 +316,7 @@ class DashStore:
             dropped = {"dash": self.drops.total}
             if reply is None:
                 return Snapshot(self.endpoint, self.swarm, error=self._error, dropped=dropped)
-            joints = tuple(str(j) for j in reply.get("joints") or ())
+            joints = tuple(str(j) for j in _items(reply.get("joints")))
             reply_q = _floats(reply.get("q")) or ()
             q = tuple(self._joint(j, reply_q[i] if i < len(reply_q) else None, now) for i, j in enumerate(joints))
             bus_ee = self._ee is not None and now - self._ee[2] < FRESH_S
@@ -325,7 +334,7 @@ class DashStore:
                 goal=self._goal, ee=ee, distance=_distance(self._goal, ee), history=tuple(self._history),
                 joints=joints, q=q, faults=dict(self._faults), agents=self._agents(reply, now), rates=rates,
                 dropped=dropped, base=self._base, status_age=now - self._reply_at, error=self._error,
-                alarms=tuple(str(a) for a in reply.get("alarms") or () if isinstance(a, str)),
+                alarms=tuple(a for a in _items(reply.get("alarms")) if isinstance(a, str)),
             )  # fmt: skip
 
     def _joint(self, name: str, replied: float | None, now: float) -> float | None:
@@ -336,11 +345,11 @@ class DashStore:
     def _agents(self, reply: dict, now: float) -> tuple[AgentRow, ...]:
         """The supervisor's view (pid, state, restarts) with the bus's fresher heartbeats and telemetry."""
         rows = []
-        for a in reply.get("agents") or ():
+        for a in _items(reply.get("agents")):
             if not isinstance(a, dict):
                 continue
             name, pid = str(a.get("name", "?")), a.get("pid")
-            info = dict(a.get("info") or {})
+            info = dict(_map(a.get("info")))
             age = _number(a.get("heartbeat_age_s"))
             age = None if age is None else age + now - self._reply_at
             seen = self._status.get(name)
@@ -561,7 +570,7 @@ def _top_panel(s: Snapshot) -> Panel:
     if arm is None or len(s.q) != arm.n:
         why = f"no model of arm {s.arm!r} here" if arm is None else "no joint values yet"
         return Panel(Text(why, style="dim"), title="top view")
-    q = np.array([0.0 if v is None else v for v in s.q])
+    q = arm.clip(np.array([0.0 if v is None else v for v in s.q]))  # the arm cannot be beyond its limits
     if mobile is None:
         points = arm.points(q)
     else:  # world frame, centred on the arm's foot as the base drives

@@ -75,6 +75,11 @@ def compose(layers: Sequence[tuple[BrailleCanvas, str]]) -> list[Text]:
     return out
 
 
+def _drawable(p: Sequence[float]) -> bool:
+    """A point with finite x and y (what is not cannot be placed on the canvas)."""
+    return len(p) >= 2 and math.isfinite(p[0]) and math.isfinite(p[1])
+
+
 class TopView:
     """The arm seen from above, sized to whatever region it is given (a Layout region or a panel body).
 
@@ -89,10 +94,10 @@ class TopView:
         goal: Sequence[float] | None = None,
         ee: Sequence[float] | None = None,
     ):
-        self.points = [tuple(p[:2]) for p in points] if points is not None else []
-        self.reach = reach if reach > 0 else 1.0
-        self.goal = None if goal is None else tuple(goal[:2])
-        self.ee = None if ee is None else tuple(ee[:2])
+        self.points = [tuple(p[:2]) for p in points if _drawable(p)] if points is not None else []
+        self.reach = reach if math.isfinite(reach) and reach > 0 else 1.0
+        self.goal = tuple(goal[:2]) if goal is not None and _drawable(goal) else None
+        self.ee = tuple(ee[:2]) if ee is not None and _drawable(ee) else None
 
     def __rich_console__(self, console: Console, options: ConsoleOptions) -> RenderResult:
         width = max(1, options.max_width)

@@ -9,6 +9,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from rich.console import Console
 
 from arph.bus.messages import Blackboard, EePose, Fault, Goal, Status, encode
@@ -249,3 +251,59 @@ def test_store_history_rates_and_staleness_follow_the_clock(store):
     assert store.snapshot().ee == (0.5, 0.5 + 599e-4)  # the bus is still fresh ...
     store.clock.now += 1.0
     assert store.snapshot().ee == (1.0, 0.0)  # ... until it has been silent a second: then the reply's
+
+
+# --- total: any snapshot renders, any reply makes a snapshot -------------------------------------------------------
+
+HOSTILE_NUMBERS = st.one_of(
+    st.none(), st.floats(), st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324]), st.integers(),
+)  # fmt: skip
+ANYTHING = st.recursive(
+    st.one_of(HOSTILE_NUMBERS, st.booleans(), st.text(max_size=30)),
+    lambda inner: st.one_of(st.lists(inner, max_size=8), st.dictionaries(st.text(max_size=10), inner, max_size=8)),
+    max_leaves=30,
+)
+rows = st.builds(
+    AgentRow, name=st.text(max_size=20), role=st.text(max_size=10), pid=st.one_of(st.none(), st.integers()),
+    state=st.sampled_from(["running", "frozen", "dead", "restarting", "?"]), restarts=st.integers(),
+    direction=st.one_of(st.none(), st.integers(-2, 2)), step=HOSTILE_NUMBERS, heartbeat_age=HOSTILE_NUMBERS,
+)  # fmt: skip
+points = st.one_of(st.none(), st.lists(HOSTILE_NUMBERS, max_size=5).map(tuple))
+snapshots = st.builds(
+    Snapshot, endpoint=st.just(EP), swarm=st.just(SWARM),
+    arm=st.one_of(st.none(), st.sampled_from(["planar5", "manus", "mobile-manus", "nope", ""])),
+    mode=st.text(max_size=10), clock=st.text(max_size=10), tick=st.one_of(st.none(), st.integers()),
+    rate_hz=HOSTILE_NUMBERS, goal=points, ee=points, distance=HOSTILE_NUMBERS,
+    history=st.lists(st.one_of(st.floats(), st.sampled_from([math.nan, math.inf, 1e308, -1e308])), max_size=150).map(tuple),
+    joints=st.lists(st.text(max_size=8), max_size=8).map(tuple), q=st.lists(HOSTILE_NUMBERS, max_size=8).map(tuple),
+    faults=st.dictionaries(st.text(max_size=8), st.tuples(st.text(max_size=8), HOSTILE_NUMBERS), max_size=4),
+    agents=st.lists(rows, max_size=8).map(tuple),
+    rates=st.dictionaries(st.sampled_from(dashboard.FAMILIES), HOSTILE_NUMBERS.filter(lambda v: v is not None)),
+    dropped=st.dictionaries(st.text(max_size=8), st.integers()), base=points, status_age=HOSTILE_NUMBERS,
+    error=st.text(max_size=40), alarms=st.lists(st.text(max_size=60), max_size=3).map(tuple),
+)  # fmt: skip
+
+
+@settings(max_examples=150, deadline=None)
+@given(snap=snapshots, width=st.integers(1, 160), height=st.integers(1, 50))
+def test_any_snapshot_renders(snap, width, height):
+    """NaN, inf, huge, empty, points of the wrong size, unknown arms: the render draws, never raises."""
+    text_of(render(snap, width, height), width, height)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(reply=st.dictionaries(st.sampled_from(list(STATUS_REPLY) + ["alarms", "base", "x"]), ANYTHING))
+def test_any_status_reply_makes_a_snapshot_that_renders(monkeypatch, reply):
+    """What a status reply holds is another process's data: whatever it is, the store's snapshot draws."""
+    session = FakeSession()  # the same patches for every example: they only differ in the reply
+    monkeypatch.setattr(dashboard, "open_session", lambda conf: session)
+    monkeypatch.setattr(dashboard, "call", lambda verb, args, ep, swarm, **kw: STATUS_REPLY | reply)
+    with DashStore(EP, SWARM, clock=FakeClock()) as s:
+        s.connect()
+        s.poll()
+        text_of(render(s.snapshot(), 120, 40))
+
+
+def test_an_alarm_is_shown():
+    text = text_of(render(planar5_snapshot(alarms=("simulator gave up after 5 restarts",)), 120, 40))
+    assert "ALARM simulator gave up after 5 restarts" in text
