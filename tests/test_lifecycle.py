@@ -104,3 +104,28 @@ def test_external_agent_joins_leaves_and_rejoins_without_restarts():
     w.joined(201.0)
     assert w.state is State.EXTERNAL
     assert [e for _, e in w.events] == ["external", "dead", "external"]
+
+
+def test_an_exit_within_the_start_up_is_young_and_an_operator_restart_does_not_count():
+    w = running(max_restarts=2, startup_s=5.0)
+    w.exited(3.0, 1)  # 3 s after its start: it may have died of what it resumed
+    assert w.died_young and w.state is State.RESTARTING
+    assert w.due(10.0) == "start"
+    w.started(10.0)
+    w.heartbeat(10.2)
+    w.exited(20.0, None, by_operator=True)  # `arph restart`: not a failure
+    assert not w.died_young and w.state is State.RESTARTING and w.restart_at == pytest.approx(20.05)
+    assert w.due(20.1) == "start" and len(w.history) == 1
+
+
+def test_a_process_that_gave_up_is_revived_with_its_count_started_afresh():
+    w = running(max_restarts=1)
+    w.exited(1.0, 1)
+    w.due(2.0)
+    w.started(2.0)
+    w.exited(2.5, 1)
+    assert w.state is State.GAVE_UP
+    w.revive(3.0)
+    assert w.state is State.RESTARTING and w.due(3.0) == "start" and w.history == []
+    with pytest.raises(ValueError, match="not ended"):
+        running().revive(1.0)
