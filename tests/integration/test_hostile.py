@@ -11,7 +11,7 @@ import io
 import os
 
 import pytest
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 from hypothesis.stateful import invariant, run_state_machine_as_test
 from rich.console import Console
 
@@ -20,7 +20,8 @@ from arph.cli.dashboard import DashStore, render
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-# Rounds (steps) per swarm in CI; ARPH_HOSTILE_SCALE multiplies them for a longer local run.
+# Rounds (steps) per swarm in CI; ARPH_HOSTILE_SCALE multiplies them for a longer local run.  Generation
+# only: a failure that takes a swarm down cannot be replayed on it, so it is reported as found, unshrunk.
 SCALE = int(os.environ.get("ARPH_HOSTILE_SCALE", "1"))
 
 
@@ -56,7 +57,7 @@ def test_no_input_takes_a_process_down(swarm_factory, args, examples, steps):
                 machine,
                 settings=settings(
                     max_examples=examples * SCALE, stateful_step_count=steps, deadline=None, database=None,
-                    suppress_health_check=list(HealthCheck), derandomize=False,
+                    suppress_health_check=list(HealthCheck), phases=(Phase.generate,),
                 ),
             )  # fmt: skip
     finally:
