@@ -49,6 +49,7 @@ class RestartPolicy:
     heartbeat_s: float = 0.5  # silent this long while alive: frozen or hung
     hang_restart_s: float = 2.0  # hung this long (not frozen by the operator): kill and restart
     startup_s: float = 5.0  # a process that ends sooner after its start died of its start (of what it resumed)
+    first_heartbeat_s: float = 20.0  # a starting process (importing, connecting) is not hung before this
 
 
 @dataclass
@@ -159,8 +160,8 @@ class Watch:
             if stopped or self.frozen_by_operator:
                 self._go(State.FROZEN, now)
                 return None
-            if self.state is State.STARTING and now - self.started_at < 5.0:
-                return None  # still importing and connecting
+            if self.state is State.STARTING and now - self.started_at < self.policy.first_heartbeat_s:
+                return None  # still importing and connecting: many at once on a loaded machine take long
             self._go(State.HUNG, now)
             if now - self.silent_since >= self.policy.hang_restart_s:
                 return "kill"

@@ -176,10 +176,11 @@ class HostileSwarm(RuleBasedStateMachine):
     """Rules: hostile actions on ``target``; invariant: the swarm is intact and still works."""
 
     target: Target
+    rounds = 0  # invariant checks passed, over every example run against this target
 
     @classmethod
     def against(cls, target: Target) -> type[HostileSwarm]:
-        return type(cls.__name__, (cls,), {"target": target})
+        return type(cls.__name__, (cls,), {"target": target, "rounds": 0})
 
     # --- what may be sent ----------------------------------------------------------------------------------------
 
@@ -302,6 +303,7 @@ class HostileSwarm(RuleBasedStateMachine):
         goal = t.fresh_goal(status)
         t.call("goal", p=goal)
         reach(t, goal)
+        type(self).rounds += 1
 
 
 def reach(t: Target, goal: list[float], timeout: float = GOAL_S, tolerance: float = 1e-3) -> dict:

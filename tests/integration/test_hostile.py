@@ -60,5 +60,7 @@ def test_no_input_takes_a_process_down(swarm_factory, args, examples, steps):
                     suppress_health_check=list(HealthCheck), phases=(Phase.generate,),
                 ),
             )  # fmt: skip
+            print(f"\n{swarm.name} {' '.join(args)}: {machine.rounds} rounds, nothing found")
+            assert machine.rounds >= examples * steps // 2
     finally:
         target.close()
