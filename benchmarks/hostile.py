@@ -177,10 +177,11 @@ class HostileSwarm(RuleBasedStateMachine):
 
     target: Target
     rounds = 0  # invariant checks passed, over every example run against this target
+    failures: list[str]  # what broke, as first seen (a replay on a swarm taken down sees something else)
 
     @classmethod
     def against(cls, target: Target) -> type[HostileSwarm]:
-        return type(cls.__name__, (cls,), {"target": target, "rounds": 0})
+        return type(cls.__name__, (cls,), {"target": target, "rounds": 0, "failures": []})
 
     # --- what may be sent ----------------------------------------------------------------------------------------
 
@@ -285,13 +286,22 @@ class HostileSwarm(RuleBasedStateMachine):
         replies = list(t.session.get(selector, payload=payload, timeout=QUERY_S))
         if selector == keys.control(t.swarm, verb):  # its own key: exactly one well-formed reply
             answers = [r.ok for r in replies if r.ok is not None]
-            assert len(answers) == 1, f"{verb}: {len(answers)} replies"
+            if len(answers) != 1:
+                self.failures.append(f"{verb} on its own key: {len(answers)} replies instead of one")
+                raise AssertionError(self.failures[-1])
             decode(Reply, answers[0].payload.to_bytes())
 
     # --- what must hold after every step -----------------------------------------------------------------------
 
     @invariant()
     def intact_and_working(self) -> None:
+        try:
+            self._intact_and_working()
+        except Exception as exc:
+            self.failures.append(f"after {self.rounds} rounds: {type(exc).__name__}: {exc}")
+            raise
+
+    def _intact_and_working(self) -> None:
         t = self.target
         started = time.monotonic()
         status = t.status()

@@ -48,10 +48,10 @@ class Watched(HostileSwarm):
 def test_no_input_takes_a_process_down(swarm_factory, args, examples, steps):
     swarm = swarm_factory(*args, "--lockstep")
     target = Target(swarm.endpoint, swarm.name)
+    machine = Watched.against(target)
     try:
         with DashStore(swarm.endpoint, swarm.name) as store:
             store.start()
-            machine = Watched.against(target)
             machine.store = store
             run_state_machine_as_test(
                 machine,
@@ -64,3 +64,4 @@ def test_no_input_takes_a_process_down(swarm_factory, args, examples, steps):
             assert machine.rounds >= examples * steps // 2
     finally:
         target.close()
+        assert not machine.failures, machine.failures[0]  # as first seen, not as a replay saw it
