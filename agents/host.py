@@ -21,7 +21,6 @@ liveliness token; SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import math
 import signal
@@ -30,6 +29,7 @@ import time
 from collections.abc import Sequence
 from typing import NamedTuple
 
+import msgspec
 import numpy as np
 
 from arph.agents.base import BaseAgent
@@ -110,18 +110,18 @@ class Episode:
             self.goal = goal
             self.policy.reset()
 
-    def follow(self, g: int, p: Sequence[float]) -> None:
+    def follow(self, seq: int, p: Sequence[float]) -> None:
         """The goal moved within its episode (a trajectory): the same policy state, the new point."""
-        if self.goal is not None and self.goal.seq == g and p and tuple(p) != self.goal.p:
-            self.goal = dataclasses.replace(self.goal, p=tuple(p))
+        if self.goal is not None and self.goal.seq == seq and p and tuple(p) != self.goal.p:
+            self.goal = msgspec.structs.replace(self.goal, p=tuple(p))
 
-    def answer(self, tick: int, g: int, q=None, ee=None, base=None, shown=None, again=False):
-        """My answer to a tick of goal ``g`` (a joint's step, the base's (v, w)); None (no motion) without
+    def answer(self, tick: int, seq: int, q=None, ee=None, base=None, shown=None, again=False):
+        """My answer to a tick of goal ``seq`` (a joint's step, the base's (v, w)); None (no motion) without
         a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
         where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
         command the codec refuses)."""
         goal = self.goal
-        if not g or goal is None or goal.seq != g or len(goal.p) != self.arm.dim or tick < goal.since:
+        if not seq or goal is None or goal.seq != seq or len(goal.p) != self.arm.dim or tick < goal.since:
             return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
@@ -132,7 +132,7 @@ class Episode:
 
 def goal_of(m: State) -> Goal | None:
     """The goal a state sample says is in effect (no query needed)."""
-    return Goal(p=m.goal, seq=m.g, since=m.since) if m.g and m.goal else None
+    return Goal(p=m.goal, seq=m.seq, since=m.since) if m.seq and m.goal else None
 
 
 def _turn(cmd: Command | BaseCommand) -> tuple[int, int]:
@@ -207,7 +207,7 @@ class BaseWatch(CommandWatch):
         cmd = self.get(tick, until) if len(vw) == 2 else None
         if cmd is None:
             return None
-        v, w = self.body.limit(cmd.lin, cmd.ang, vw[0], vw[1], self.dt)
+        v, w = self.body.limit(cmd.vw[0], cmd.vw[1], vw[0], vw[1], self.dt)
         return float(v), float(w)
 
 
@@ -307,7 +307,7 @@ def run(args: argparse.Namespace) -> None:
         # blind joints see the end effector only; the base agent (hybrid) reads the whole tick, as model joints do
         blind = args.mode == "blind" and not is_base
         # the fields of each tick, read only (``view``: the codec's struct of them, no message built)
-        read = node.newest(keys.ee(s), EePose, view=True) if blind else node.newest(keys.state(s), State, view=True)
+        read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
         # a model joint agent of a mobile arm judges its step against the commands of the base and of the joints
         # before it (holding ones need not)
         judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
@@ -317,24 +317,24 @@ def run(args: argparse.Namespace) -> None:
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
             whole = not blind  # a State's fields (else an EePose's)
-            if m.g and (episode.goal is None or episode.goal.seq != m.g):
-                episode.adopt(goal_of(m) if whole else fetch_goal(node, m.g))
-            episode.follow(m.g, m.goal)
+            if m.seq and (episode.goal is None or episode.goal.seq != m.seq):
+                episode.adopt(goal_of(m) if whole else fetch_goal(node, m.seq))
+            episode.follow(m.seq, m.goal)
             if not whole:
-                dq = episode.answer(m.tick, m.g, ee=m.p) or 0.0
+                dq = episode.answer(m.tick, m.seq, ee=m.p) or 0.0
                 send.put(Command, dq=dq, tick=m.tick)
             elif is_base:
                 dq = 0.0  # (v, w), not a joint step: the telemetry shows them
-                v, w = episode.answer(m.tick, m.g, q=m.q, base=m.base) or (0.0, 0.0)
-                send.put(BaseCommand, lin=v, ang=w, tick=m.tick)
+                v, w = episode.answer(m.tick, m.seq, q=m.q, base=m.base) or (0.0, 0.0)
+                send.put(BaseCommand, vw=(v, w), tick=m.tick)
             elif watch is None:
-                dq = episode.answer(m.tick, m.g, q=m.q, base=m.base) or 0.0
+                dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base) or 0.0
                 send.put(Command, dq=dq, tick=m.tick)
             else:  # in rounds, each revising the last, shown the others' newer steps
                 shown = watch.shown(m.tick, m.vw)
                 for r in range(ROUNDS):
                     shown = watch.again(m.tick, r) if r else shown
-                    dq = episode.answer(m.tick, m.g, q=m.q, base=m.base, shown=shown, again=r > 0) or 0.0
+                    dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0) or 0.0
                     send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, args.mode, dq))

@@ -25,16 +25,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from arph.bus import keys, realtime
-from arph.bus.messages import (
-    DropCounter,
-    Message,
-    MessageError,
-    Status,
-    decode_or_drop,
-    encode,
-    payload,
-    read_or_drop,
-)
+from arph.bus.messages import DropCounter, Message, MessageError, Status, decode_or_drop, encode
 from arph.bus.session import config, fast_publisher, open_session
 
 M = TypeVar("M", bound=Message)
@@ -108,10 +99,9 @@ class Publication:
         self._pub.put(data)
 
     def put(self, cls: type[Message], **fields: Any) -> None:
-        """Publish ``cls(**fields)`` without building it where the codec need not (``messages.payload``);
-        fields the codec refuses are withheld (counted, logged once), never raised."""
+        """Publish ``cls(**fields)``; fields the codec refuses are withheld (counted, logged once), never raised."""
         try:
-            data = payload(cls, **fields)
+            data = encode(cls(**fields))
         except MessageError as exc:
             self._withheld.refuse(self._key, exc)
             return
@@ -186,14 +176,11 @@ class Node:
         return not self.stop.is_set()
 
     def subscribe(
-        self, key: str, cls: type[M] | Mapping[str, type[M]], handler: Callable[[M, str], None], view: bool = False
+        self, key: str, cls: type[M] | Mapping[str, type[M]], handler: Callable[[M, str], None]
     ) -> None:
         """Decode every sample on ``key`` as ``cls``; a bad one is dropped and counted, never raised.
         ``cls`` may map a key's last chunk to its class: one subscription (one callback thread) for
-        several keys; a sample on a key it does not name is dropped and counted too.  ``view``: for a
-        handler that only reads the fields, hand them over as the codec's struct when it is sure of
-        them (``messages.read_or_drop``: the same verdicts and values, no message built)."""
-        decode = read_or_drop if view else decode_or_drop
+        several keys; a sample on a key it does not name is dropped and counted too."""
 
         def on_sample(sample: zenoh.Sample) -> None:
             where = str(sample.key_expr)
@@ -201,23 +188,21 @@ class Node:
             if kind is None:
                 self.drops.count(where, f"{where}: no such sender")
                 return
-            msg = decode(kind, sample.payload.to_bytes(), self.drops, where)
+            msg = decode_or_drop(kind, sample.payload.to_bytes(), self.drops, where)
             if msg is not None:
                 handler(msg, where)
 
         self._declared.append(self.session.declare_subscriber(key, on_sample))
 
-    def newest(self, key: str, cls: type[M], view: bool = False) -> Callable[[], tuple[M, str] | None]:
+    def newest(self, key: str, cls: type[M]) -> Callable[[], tuple[M, str] | None]:
         """A blocking read of the newest good sample on ``key`` as ``cls``: a reader that fell behind
         skips to the present.  Every sample is decoded (the skipped ones when the reader wakes), so
         each bad one is dropped and counted even when a good one supersedes it.  zenoh queues them
         (a ring of NEWEST_BACKLOG, no Python thread in between: the reader is the one woken, as a
         callback would be); only a reader stuck that many samples behind loses the oldest uncounted.
-        The read returns None once the node closes (how a reading thread ends).  ``view``: as in ``subscribe``."""
+        The read returns None once the node closes (how a reading thread ends)."""
         sub = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(NEWEST_BACKLOG))
         self._declared.append(sub)
-        decode = read_or_drop if view else decode_or_drop
-
         def read() -> tuple[M, str] | None:
             newest = None
             try:
@@ -225,7 +210,7 @@ class Node:
                     sample = sub.recv()
                     while sample is not None:
                         where = str(sample.key_expr)
-                        msg = decode(cls, sample.payload.to_bytes(), self.drops, where)
+                        msg = decode_or_drop(cls, sample.payload.to_bytes(), self.drops, where)
                         if msg is not None:
                             newest = msg, where
                         sample = sub.try_recv()

@@ -95,7 +95,7 @@ class Inbox:
                     if j < self.n:
                         dq[j] = cmd.dq
                     else:
-                        vw = np.array([cmd.lin, cmd.ang])
+                        vw = np.array(cmd.vw)
                 self.commands[j] = None
             return dq, vw
 
@@ -201,7 +201,7 @@ def run(args: argparse.Namespace) -> None:
         # One subscription for every commander (a joint's Command, the base's BaseCommand): one callback
         # thread, which takes the answers in turn, instead of one per commander contending for the GIL.
         commands = dict.fromkeys(arm.joints, Command) | ({keys.BASE: BaseCommand} if body is not None else {})
-        node.subscribe(keys.cmd(s), commands, on_cmd, view=True)  # the inbox only reads a command's fields
+        node.subscribe(keys.cmd(s), commands, on_cmd)
         node.subscribe(keys.fault(s), Fault, on_fault)
         node.subscribe(keys.goal(s), Goal, on_goal)
         node.declare(node.session.liveliness().declare_subscriber(keys.alive(s), on_alive, history=True))
@@ -230,14 +230,14 @@ def run(args: argparse.Namespace) -> None:
             now = time.time()
             # The agents' feed first; then the contract keys, each built only if someone listens.
             if state.listened:
-                state.put(State, tick=k, t=now, q=enc, ee=ee, g=g, goal=goal, since=since, base=base, vw=vw)
+                state.put(State, tick=k, t=now, q=enc, ee=ee, seq=g, goal=goal, since=since, base=base, vw=vw)
             if pose.listened:
-                pose(EePose(p=ee, tick=k, t=now, g=g, goal=goal))
+                pose(EePose(p=ee, tick=k, t=now, seq=g, goal=goal))
             if base_pose is not None and base_pose.listened:
                 base_pose(BasePose(p=base, tick=k, t=now))
             for j in range(arm.n):
                 if board[j].listened:
-                    board[j](Blackboard(q=enc[j], tick=k, t=now, g=g))
+                    board[j](Blackboard(q=enc[j], tick=k, t=now, seq=g))
             # The heartbeat (a status every status_period) while the agents think, not between the clock's
             # wake-up and the next publish: there it delayed one tick in fifty at 500 Hz.
             rate.tick()
