@@ -1,12 +1,17 @@
 """Who may do what on a swarm's bus: the users file of ``arph up --auth`` and the zenoh rules it becomes.
 
 The embedded router does the enforcing (zenoh's ``transport/auth/usrpwd`` and ``access_control``), so
-a hostile or careless client is stopped before any arph process sees its message. Operators may do
-everything under ``arph/<swarm>/**``; viewers may only read: subscribe, query the status and the goal,
-receive samples and replies. Everything else is denied by default, and the writes that would move the
-arm (``goal``, ``cmd/**``, ``fault/**``) and the control verbs other than ``status`` are also denied by
-explicit rules, so the intent survives a change of the default. The processes of the swarm itself
-authenticate as an internal operator made up for the run, whose password travels in the environment.
+a hostile or careless client is stopped before any arph process sees its message. Only the swarm's
+own processes, which authenticate as an internal ``swarm`` user made up for the run (its password
+travels in the environment), may write its telemetry (``status/**``, ``state``, ``pose/**``,
+``blackboard/**``), declare liveliness tokens and serve queryables. Operators read everything, use
+every control verb and write what moves the arm (``goal``, ``cmd/**``, ``fault/**``); agents (one
+joint's ``arph agent`` on another host) read what viewers read, ask for the goal and write their
+commands, heartbeats and liveliness tokens; viewers only read. Everything else is denied by default,
+and what a role must never do is also denied by explicit rules, so the intent survives a change of
+the default. zenoh applies a rule to a message only when the rule's key expression includes the
+message's, so a write on a wildcard key (``arph/<swarm>/**``) would pass every deny on the keys it
+reaches: writes are therefore allowed on the families a role writes, never on the whole swarm.
 """
 
 from __future__ import annotations
@@ -25,20 +30,42 @@ from typing import Any
 
 from arph.bus import keys
 
-ROLES = ("operator", "viewer")
+ROLES = ("operator", "viewer", "agent")  # of a users file
+SWARM_ROLE = "swarm"  # the swarm's own processes: never in a users file
 USER_ENV = "ARPH_USER"
 PASSWORD_ENV = "ARPH_PASSWORD"
 _USER = re.compile(r"[A-Za-z0-9._@-]+")
 
-# zenoh 1.10's ACL message kinds (zenoh-config AclMessage), all of them for operators.
+# zenoh 1.10's ACL message kinds (zenoh-config AclMessage), all of them for the swarm.
 MESSAGES = (
     "put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
     "liveliness_token", "declare_liveliness_subscriber", "liveliness_query",
 )  # fmt: skip
-VIEWER_ASKS = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query")  # ingress: reading
-VIEWER_GETS = ("put", "delete", "reply", "declare_subscriber", "declare_queryable", "liveliness_token")  # egress
-VIEWER_QUERIES = ("control/status", "goal")  # the only queryables a viewer may ask
-VIEWER_NEVER_WRITES = ("goal", "cmd/**", "fault/**")
+READS = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query")  # ingress: reading
+RECEIVES = ("put", "delete", "reply", "declare_subscriber", "declare_queryable", "liveliness_token")  # egress
+ARM_WRITES = ("goal", "cmd/**", "fault/**")  # what moves the arm
+SWARM_WRITES = ("status/**", "state", "pose/**", "blackboard/**")  # the swarm's own telemetry
+TOKENS = "alive/**"
+READER_QUERIES = ("control/status", "goal")  # the only queryables a viewer or an agent may ask
+_READER = (
+    ("read", READS, "ingress", ("**",)),
+    ("query", ("query",), "ingress", READER_QUERIES),
+    ("receive", RECEIVES, "egress", ("**",)),
+)
+# What each role of a users file may do: (rule name, message kinds, flow, keys under arph/<swarm>/).
+GRANTS = {
+    "operator": (
+        ("read", (*READS, "query", "reply"), "ingress", ("**",)),
+        ("write", ("put", "delete"), "ingress", ARM_WRITES),
+        ("receive", MESSAGES, "egress", ("**",)),
+    ),
+    "viewer": _READER,
+    "agent": (
+        *_READER,
+        ("write", ("put",), "ingress", ("cmd/**", "status/**")),
+        ("token", ("liveliness_token",), "ingress", (TOKENS,)),
+    ),
+}
 
 
 class UsersError(ValueError):
@@ -75,7 +102,8 @@ def parse_users(text: str, source: str = "users file") -> list[User]:
         if not password:
             raise UsersError(f"{where}: empty password for user {name!r}")
         if role not in ROLES:
-            raise UsersError(f"{where}: unknown role {role!r} for user {name!r}; expected {' or '.join(ROLES)}")
+            expected = f"{', '.join(ROLES[:-1])} or {ROLES[-1]}"
+            raise UsersError(f"{where}: unknown role {role!r} for user {name!r}; expected {expected}")
         if name in seen:
             raise UsersError(f"{where}: duplicate user {name!r} (first on line {seen[name]})")
         seen[name] = n
@@ -94,11 +122,11 @@ def load_users(path: str | os.PathLike) -> list[User]:
 
 
 def internal_user(users: list[User]) -> User:
-    """The operator the swarm's own processes authenticate as: fresh name and password for this run."""
+    """The user the swarm's own processes authenticate as: fresh name and password for this run."""
     taken = {u.name for u in users}
     while (name := f"arph-run-{secrets.token_hex(4)}") in taken:
         pass
-    return User(name, secrets.token_urlsafe(24), "operator")
+    return User(name, secrets.token_urlsafe(24), SWARM_ROLE)
 
 
 def _rule(rule_id: str, permission: str, messages, flows, key_exprs) -> dict[str, Any]:
@@ -106,24 +134,38 @@ def _rule(rule_id: str, permission: str, messages, flows, key_exprs) -> dict[str
             "key_exprs": list(key_exprs)}  # fmt: skip
 
 
+def role_rules(swarm: str, role: str) -> list[dict[str, Any]]:
+    """The rules of one role: its grants, then explicit denials of what it is not granted and must never do
+    (write the arm's or the swarm's keys, declare a liveliness token, use a verb, serve a queryable)."""
+    root = keys.root(swarm)
+    under = lambda ks: [f"{root}/{k}" for k in ks]  # noqa: E731
+    if role == SWARM_ROLE:
+        return [_rule("swarm-all", "allow", MESSAGES, ("ingress", "egress"), under(["**"]))]
+    grants = GRANTS[role]
+
+    def granted(message: str) -> set[str]:
+        return {k for _, messages, flow, ks in grants if message in messages and flow == "ingress" for k in ks}
+
+    verbs = [f"control/{v}" for v in keys.VERBS if v != "status"]
+    puts, deletes = granted("put"), granted("delete")
+    denials = [
+        ("no-writes", ("put", "delete"), [k for k in ARM_WRITES + SWARM_WRITES if k not in puts | deletes]),
+        ("no-deletes", ("delete",), sorted(puts - deletes)),
+        ("no-tokens", ("liveliness_token",), [] if TOKENS in granted("liveliness_token") else [TOKENS]),
+        ("no-verbs", ("query",), [] if "**" in granted("query") else verbs),
+    ]
+    return [
+        *(_rule(f"{role}-{name}", "allow", messages, [flow], under(ks)) for name, messages, flow, ks in grants),
+        *(_rule(f"{role}-{name}", "deny", messages, ["ingress"], under(ks)) for name, messages, ks in denials if ks),
+        _rule(f"{role}-no-queryables", "deny", ["declare_queryable"], ["ingress"], ["**"]),  # cannot pose as the swarm
+    ]
+
+
 def access_control(swarm: str, users: list[User]) -> dict[str, Any]:
     """The zenoh ``access_control`` section for a swarm: default deny, rules keyed by username."""
-    root = keys.root(swarm)
-    by_role = {role: [u.name for u in users if u.role == role] for role in ROLES}
-    both = ("ingress", "egress")
-    writes = [f"{root}/{k}" for k in VIEWER_NEVER_WRITES]
-    verbs = [f"{root}/control/{v}" for v in keys.VERBS if v != "status"]
-    rules = {
-        "operator": [_rule("operator-all", "allow", MESSAGES, both, [f"{root}/**"])],
-        "viewer": [
-            _rule("viewer-subscribe", "allow", VIEWER_ASKS, ["ingress"], [f"{root}/**"]),
-            _rule("viewer-query", "allow", ["query"], ["ingress"], [f"{root}/{k}" for k in VIEWER_QUERIES]),
-            _rule("viewer-receive", "allow", VIEWER_GETS, ["egress"], [f"{root}/**"]),
-            _rule("viewer-no-writes", "deny", ["put", "delete"], ["ingress"], writes),
-            _rule("viewer-no-verbs", "deny", ["query"], ["ingress"], verbs),
-        ],
-    }
-    present = [role for role in ROLES if by_role[role]]  # zenoh refuses a subject with no usernames
+    by_role = {role: [u.name for u in users if u.role == role] for role in (SWARM_ROLE, *ROLES)}
+    present = [role for role, names in by_role.items() if names]  # zenoh refuses a subject with no usernames
+    rules = {role: role_rules(swarm, role) for role in present}
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -165,16 +207,17 @@ def credentials(user: str | None, password: str | None) -> dict[str, Any]:
 def run_user(users: list[User] | None, joining: bool, environ: Mapping[str, str] | None = None) -> User | None:
     """Who the swarm's own processes are on the bus.
 
-    With ``--auth`` (the embedded router admits ``users``): a fresh internal operator. Joining another
-    router: the user of ``$ARPH_USER``/``$ARPH_PASSWORD`` if set. Otherwise nobody (a router without a
-    dictionary refuses a session that offers credentials).
+    With ``--auth`` (the embedded router admits ``users``): a fresh internal swarm user. Joining another
+    router: the user of ``$ARPH_USER``/``$ARPH_PASSWORD`` if set, which that router must grant the swarm's
+    rights (``--swarm-user`` of ``main``). Otherwise nobody (a router without a dictionary refuses a
+    session that offers credentials).
     """
     environ = os.environ if environ is None else environ
     if users is not None and not joining:
         return internal_user(users)
     if joining and environ.get(USER_ENV):
         creds = credentials(environ.get(USER_ENV), environ.get(PASSWORD_ENV))
-        return User(creds["user"], creds["password"], "operator")
+        return User(creds["user"], creds["password"], SWARM_ROLE)
     return None
 
 
@@ -230,11 +273,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("users", help="users file: user:password:role lines")
     p.add_argument("--swarm", default="default")
     p.add_argument("--dictionary", help="also write the router's user:password file here (mode 0600)")
+    p.add_argument("--swarm-user", metavar="NAME", help="the login of the swarm's own processes (arph up --connect): "
+                   "every right on the swarm, a fresh password written only to --dictionary")  # fmt: skip
     args = p.parse_args(argv)
     try:
         users = load_users(args.users)
     except UsersError as exc:
         raise SystemExit(f"error: {exc}") from None
+    if args.swarm_user is not None:
+        if not args.dictionary:
+            p.error("--swarm-user needs --dictionary: its password is written only there")
+        if not _USER.fullmatch(args.swarm_user) or args.swarm_user in {u.name for u in users}:
+            p.error(f"--swarm-user {args.swarm_user!r} must be a new name of letters, digits, '.', '_', '@' or '-'")
+        users.append(User(args.swarm_user, secrets.token_urlsafe(24), SWARM_ROLE))
     if args.dictionary:
         fd = os.open(args.dictionary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         with os.fdopen(fd, "w", encoding="utf-8") as f:

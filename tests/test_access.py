@@ -1,8 +1,8 @@
 """Access control without a swarm: the users file, the zenoh rules it becomes, and `arph up`'s checks.
 
 The router enforces the rules, so what matters here is that zenoh accepts the generated section
-and that, read with zenoh's own semantics (a matching deny wins, then a matching allow, else the
-default), it lets operators do everything and viewers only read.
+and that, read with zenoh's own semantics (``allowed``), only the swarm's own processes write its
+telemetry, operators move the arm, agents run a joint and viewers only read.
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ from arph.cli import swarm as swarm_cli
 from arph.cli.app import app
 
 USERS = """
-# operators move the arm, viewers watch
+# operators move the arm, viewers watch, agents run a joint from another host
 alice : a-secret : operator
 bob:b:secret:with:colons:viewer
 
 carol:c-secret:viewer
+dave:d-secret:agent
 """
 
 
@@ -41,6 +42,7 @@ def test_parse_users():
         ("alice", "a-secret", "operator"),
         ("bob", "b:secret:with:colons", "viewer"),  # the user ends at the first ':', the role starts after the last
         ("carol", "c-secret", "viewer"),
+        ("dave", "d-secret", "agent"),
     ]
 
 
@@ -51,7 +53,8 @@ def test_parse_users():
         ("alice:pw", "line 1: bad format"),
         ("# ok\nal ice:pw:operator", "line 2: bad format, user 'al ice'"),
         (":pw:operator", "line 1: bad format, user ''"),
-        ("alice:pw:admin", "line 1: unknown role 'admin' for user 'alice'; expected operator or viewer"),
+        ("alice:pw:admin", "line 1: unknown role 'admin' for user 'alice'; expected operator, viewer or agent"),
+        ("robot:pw:swarm", "line 1: unknown role 'swarm'"),  # the swarm's own role is made up for a run
         ("alice::viewer", "line 1: empty password for user 'alice'"),
         ("alice:  :viewer", "line 1: empty password"),
         ("alice:a:operator\n\nalice:b:viewer", "line 3: duplicate user 'alice' (first on line 1)"),
@@ -76,6 +79,33 @@ def test_load_users(tmp_path):
 
 # --- the rules, read the way zenoh reads them --------------------------------------------------------------------
 
+S = "s1"
+ME = access.User("arph-run-0000", "not-a-secret", access.SWARM_ROLE)  # the swarm's own processes
+ROLE_OF = {"alice": "operator", "bob": "viewer", "dave": "agent", ME.name: access.SWARM_ROLE}
+# One key of every family under arph/<swarm>/, by family.
+FAMILY = {
+    "goal": keys.goal(S), "cmd": keys.cmd(S, "joint1"), "fault": keys.fault(S, "joint2"),
+    "status": keys.status(S, "simulator"), "state": keys.state(S), "pose": keys.ee(S), "base": keys.base_pose(S),
+    "blackboard": keys.blackboard(S, "joint1"), "alive": keys.alive(S, "joint3"),
+    "control/status": keys.control(S, "status"), "control/kill": keys.control(S, "kill"),
+}  # fmt: skip
+READ = {"declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"}
+VIEWER_MAY = {(m, f) for m in READ for f in FAMILY} | {("query", "goal"), ("query", "control/status")}
+# What each role may send the router (ingress), as (message kind, family); the rest of MESSAGES x FAMILY is denied.
+MAY = {
+    access.SWARM_ROLE: {(m, f) for m in access.MESSAGES for f in FAMILY},
+    "operator": {(m, f) for m in READ | {"query", "reply"} for f in FAMILY}
+    | {(m, f) for m in ("put", "delete") for f in ("goal", "cmd", "fault")},
+    "viewer": VIEWER_MAY,
+    "agent": VIEWER_MAY | {("put", "cmd"), ("put", "status"), ("liveliness_token", "alive")},
+}
+RECEIVES = {  # what the router may send each role (egress), on every family
+    access.SWARM_ROLE: set(access.MESSAGES),
+    "operator": set(access.MESSAGES),
+    "viewer": {"put", "delete", "reply", "declare_subscriber", "declare_queryable", "liveliness_token"},
+}
+RECEIVES["agent"] = RECEIVES["viewer"]
+
 
 def _zenoh_acl(swarm: str, users) -> dict:
     """The section as zenoh parsed it (an unknown field or value would raise here)."""
@@ -83,75 +113,132 @@ def _zenoh_acl(swarm: str, users) -> dict:
     return json.loads(conf.get_json("access_control"))
 
 
+def _acl(default: str = "deny") -> dict:
+    return _zenoh_acl(S, [*_users(), ME]) | {"default_permission": default}
+
+
 def allowed(acl: dict, user: str, message: str, flow: str, key: str) -> bool:
-    """zenoh's decision for one message: any matching deny rule wins; else a matching allow; else the default."""
-    subjects = {s["id"] for s in acl["subjects"] if user in (s["usernames"] or [])}
-    rule_ids = {r for p in acl["policies"] if subjects & set(p["subjects"]) for r in p["rules"]}
-    matching = [
-        r["permission"]
-        for r in acl["rules"]
-        if r["id"] in rule_ids
-        and message in r["messages"]
-        and flow in r["flows"]
-        and any(zenoh.KeyExpr(k).includes(zenoh.KeyExpr(key)) for k in r["key_exprs"])
-    ]
-    if "deny" in matching:
-        return False
-    return "allow" in matching or acl["default_permission"] == "allow"
+    """zenoh 1.x's decision for one message, as its router makes it (``policy_decision_point`` in
+    zenoh/src/net/routing/interceptor/authorization.rs, ``AclActionMethods::action`` in access_control.rs).
+
+    A rule applies when one of its key expressions includes the message's key (a rule on ``a/b`` says
+    nothing of a message on ``a/*``). For each subject the user matches: a matching deny, else (under a
+    default of allow) allow, else a matching allow, else deny. The user may when any of its subjects
+    allows; a user of no subject gets the default.
+    """
+    subjects = [s["id"] for s in acl["subjects"] if user in (s["usernames"] or [])]
+    default = acl["default_permission"] == "allow"
+
+    def decides(subject: str) -> bool:
+        rule_ids = {r for p in acl["policies"] if subject in p["subjects"] for r in p["rules"]}
+        matching = {
+            r["permission"]
+            for r in acl["rules"]
+            if r["id"] in rule_ids
+            and message in r["messages"]
+            and flow in r["flows"]
+            and any(zenoh.KeyExpr(k).includes(zenoh.KeyExpr(key)) for k in r["key_exprs"])
+        }
+        return "deny" not in matching and (default or "allow" in matching)
+
+    return any(decides(s) for s in subjects) if subjects else default
+
+
+def test_the_model_reads_rules_as_zenoh_does():
+    rule = lambda i, permission, key: {"id": i, "permission": permission, "messages": ["put"],  # noqa: E731
+                                       "flows": ["ingress"], "key_exprs": [key]}  # fmt: skip
+    acl = {
+        "default_permission": "deny",
+        "rules": [rule("all", "allow", "a/**"), rule("no-b", "deny", "a/b"), rule("b", "allow", "a/b")],
+        "subjects": [{"id": "x", "usernames": ["u", "v"]}, {"id": "y", "usernames": ["v"]}],
+        "policies": [{"id": "x", "rules": ["all", "no-b"], "subjects": ["x"]}, {"id": "y", "rules": ["b"], "subjects": ["y"]}],
+    }  # fmt: skip
+    assert allowed(acl, "u", "put", "ingress", "a/c") and not allowed(acl, "u", "put", "ingress", "a/b")  # deny wins
+    assert allowed(acl, "u", "put", "ingress", "a/*")  # no deny includes a/*, though it reaches a/b
+    assert allowed(acl, "v", "put", "ingress", "a/b")  # another subject of v allows it
+    assert not allowed(acl, "u", "put", "egress", "a/c") and not allowed(acl, "w", "put", "ingress", "a/c")
+    assert allowed(acl | {"default_permission": "allow"}, "u", "delete", "ingress", "a/c")
+    assert not allowed(acl | {"default_permission": "allow"}, "u", "put", "ingress", "a/b")
 
 
 def test_generated_acl_is_accepted_by_zenoh():
-    acl = _zenoh_acl("s1", _users())
+    acl = _acl()
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
-    assert {s["id"]: s["usernames"] for s in acl["subjects"]} == {"operators": ["alice"], "viewers": ["bob", "carol"]}
+    assert {s["id"]: s["usernames"] for s in acl["subjects"]} == {
+        "swarms": [ME.name], "operators": ["alice"], "viewers": ["bob", "carol"], "agents": ["dave"],
+    }  # fmt: skip
     assert {r["id"] for r in acl["rules"]} == {r for p in acl["policies"] for r in p["rules"]}
     assert all(set(r["messages"]) <= set(access.MESSAGES) for r in acl["rules"])
 
 
-def test_operators_may_do_everything_in_their_swarm_only():
-    acl = _zenoh_acl("s1", _users())
+@pytest.mark.parametrize("user", sorted(ROLE_OF), ids=ROLE_OF.get)
+def test_every_role_on_every_family(user):
+    """What each role may send and receive on one key of each family, under the generated default (deny)."""
+    acl, role = _acl(), ROLE_OF[user]
     for message in access.MESSAGES:
-        for flow in ("ingress", "egress"):
-            for key in ("arph/s1/goal", "arph/s1/cmd/joint1", "arph/s1/control/kill", "arph/s1/**"):
-                assert allowed(acl, "alice", message, flow, key), (message, flow, key)
-            assert not allowed(acl, "alice", message, flow, "arph/other/goal")
-            assert not allowed(acl, "alice", message, flow, "@/admin")
+        for family, key in FAMILY.items():
+            assert allowed(acl, user, message, "ingress", key) is ((message, family) in MAY[role]), (message, key)
+            assert allowed(acl, user, message, "egress", key) is (message in RECEIVES[role]), (message, key)
+        assert not allowed(acl, user, message, "ingress", "arph/other/goal")  # another swarm
+        assert not allowed(acl, user, message, "ingress", "@/admin")
 
 
-def test_viewers_only_read():
-    acl = _zenoh_acl("s1", _users())
-    root = keys.root("s1")
-    for key in (keys.goal("s1"), keys.cmd("s1", "joint1"), keys.cmd("s1"), keys.fault("s1", "joint2"), f"{root}/**"):
-        for message in ("put", "delete"):
-            assert not allowed(acl, "bob", message, "ingress", key), (message, key)
-        assert allowed(acl, "bob", "put", "egress", key)  # receiving what others publish is reading
-    for verb in keys.VERBS:
-        assert allowed(acl, "bob", "query", "ingress", keys.control("s1", verb)) is (verb == "status")
-        assert allowed(acl, "alice", "query", "ingress", keys.control("s1", verb))
-    assert allowed(acl, "bob", "reply", "egress", keys.control("s1", "status"))
-    assert allowed(acl, "bob", "query", "ingress", keys.goal("s1"))
-    assert not allowed(acl, "bob", "query", "ingress", keys.control("s1"))  # a wildcard would reach every verb
-    assert not allowed(acl, "bob", "query", "ingress", f"{root}/**")
-    for message in ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"):
-        assert allowed(acl, "carol", message, "ingress", keys.all_keys("s1"))
-    for message in ("declare_queryable", "liveliness_token"):
-        assert not allowed(acl, "bob", message, "ingress", keys.control("s1", "goal"))  # cannot pose as the swarm
-    assert not allowed(acl, "mallory", "declare_subscriber", "ingress", keys.all_keys("s1"))
+@pytest.mark.parametrize("user", ["alice", "bob", "dave"], ids=ROLE_OF.get)
+def test_explicit_denials_survive_an_allow_default(user):
+    """Under a default of allow, each role is still refused what it must never do."""
+    acl, role = _acl("allow"), ROLE_OF[user]
+    never = [("put", f) for f in ("goal", "cmd", "fault", "status", "state", "pose", "base", "blackboard")]
+    never += [("delete", f) for _, f in never] + [("liveliness_token", "alive"), ("query", "control/kill")]
+    never += [("declare_queryable", f) for f in FAMILY]
+    for message, family in never:
+        if (message, family) not in MAY[role]:
+            assert not allowed(acl, user, message, "ingress", FAMILY[family]), (message, family)
+    assert allowed(acl, user, "query", "ingress", keys.control(S, "status"))
+    for key in (keys.control(S), keys.all_keys(S), "**"):  # a wildcard queryable would catch queries too
+        assert not allowed(acl, user, "declare_queryable", "ingress", key)
 
 
-def test_explicit_denials_survive_an_allow_default():
-    acl = _zenoh_acl("s1", _users()) | {"default_permission": "allow"}
-    assert not allowed(acl, "bob", "put", "ingress", keys.goal("s1"))
-    assert not allowed(acl, "bob", "put", "ingress", keys.cmd("s1", "joint3"))
-    assert not allowed(acl, "bob", "put", "ingress", keys.fault("s1", "joint3"))
-    assert not allowed(acl, "bob", "query", "ingress", keys.control("s1", "kill"))
-    assert allowed(acl, "bob", "query", "ingress", keys.control("s1", "status"))
+def test_writes_on_wildcard_keys_are_denied():
+    """A put on a wildcard key reaches every subscriber it intersects, and no deny on a narrower key
+    applies to it: only the default stops it, so no role but the swarm is allowed a write on the whole swarm."""
+    acl, root = _acl(), keys.root(S)
+    for key in (f"{root}/**", f"{root}/*", f"{root}/*/simulator", f"{root}/st$*", "arph/**", "**"):
+        for user in ("alice", "bob", "dave"):
+            for message in ("put", "delete", "liveliness_token"):
+                assert not allowed(acl, user, message, "ingress", key), (user, message, key)
+        assert allowed(acl, ME.name, "put", "ingress", key) is zenoh.KeyExpr(keys.all_keys(S)).includes(
+            zenoh.KeyExpr(key))  # fmt: skip
+    for key in (keys.cmd(S), keys.status(S), keys.alive(S)):  # within what agents write: allowed
+        assert allowed(acl, "dave", "liveliness_token" if "alive" in key else "put", "ingress", key)
+    assert not allowed(acl, "dave", "put", "ingress", f"{root}/*/joint1")
+    assert not allowed(acl, "bob", "query", "ingress", keys.control(S))  # a wildcard would reach every verb
+    assert allowed(acl, "alice", "query", "ingress", keys.control(S))
 
 
 def test_only_present_roles_get_a_subject():
     acl = _zenoh_acl("s1", access.parse_users("alice:a:operator"))  # zenoh refuses an empty usernames list
     assert [s["id"] for s in acl["subjects"]] == ["operators"]
     assert [p["id"] for p in acl["policies"]] == ["operators"]
+
+
+def test_standalone_rules_with_a_swarm_user(tmp_path, capsys):
+    users = tmp_path / "users.txt"
+    users.write_text(USERS)
+    dictionary = tmp_path / "dict.txt"
+    access.main([str(users), "--swarm", S, "--dictionary", str(dictionary), "--swarm-user", "robot"])
+    acl = json.loads(capsys.readouterr().out)["access_control"]
+    assert {s["id"]: s["usernames"] for s in acl["subjects"]}["swarms"] == ["robot"]
+    lines = dictionary.read_text().splitlines()
+    assert stat.S_IMODE(dictionary.stat().st_mode) == 0o600 and len(lines) == 5
+    robot = lines[-1].split(":", 1)
+    assert robot[0] == "robot" and len(robot[1]) >= 24
+    assert allowed(acl, "robot", "put", "ingress", keys.status(S, "simulator"))
+    assert not allowed(acl, "alice", "put", "ingress", keys.status(S, "simulator"))
+    for argv, message in [(["--swarm-user", "robot"], "needs --dictionary"),
+                          (["--swarm-user", "alice", "--dictionary", str(dictionary)], "must be a new name")]:  # fmt: skip
+        with pytest.raises(SystemExit):
+            access.main([str(users), *argv])
+        assert message in capsys.readouterr().err
 
 
 def test_router_config_keys():
@@ -187,11 +274,11 @@ def test_dictionary_file_is_private_and_removed(tmp_path):
 def test_run_user_and_child_env():
     users = _users()
     me = access.run_user(users, joining=False)
-    assert me.role == "operator" and me.name.startswith("arph-run-") and len(me.password) >= 24
+    assert me.role == "swarm" and me.name.startswith("arph-run-") and len(me.password) >= 24
     assert me.name not in {u.name for u in users} and access.run_user(users, joining=False) != me
     assert access.run_user(None, joining=False, environ={"ARPH_USER": "alice", "ARPH_PASSWORD": "x"}) is None
     env = {"ARPH_USER": "alice", "ARPH_PASSWORD": "a-secret"}
-    assert access.run_user(None, joining=True, environ=env) == access.User("alice", "a-secret", "operator")
+    assert access.run_user(None, joining=True, environ=env) == access.User("alice", "a-secret", "swarm")
     inherited = {"PATH": "/bin", "ARPH_USER": "alice", "ARPH_PASSWORD": "a-secret"}
     assert access.child_env(None, inherited) == {"PATH": "/bin"}  # a router without --auth refuses credentials
     assert access.child_env(me, inherited) == {"PATH": "/bin", "ARPH_USER": me.name, "ARPH_PASSWORD": me.password}
