@@ -1,13 +1,18 @@
-"""`arph up --auth` on real processes: the router admits only known users and itself drops a viewer's writes.
+"""`arph up --auth` on real processes: the router admits only known users and itself drops what a role may not write.
 
 The checks that matter are made against the router, not the CLI: a viewer's raw zenoh put on
-``goal`` or ``cmd/<joint>`` must never reach anyone, while the same put by an operator does.
+``goal`` or ``cmd/<joint>``, and an operator's on the swarm's own telemetry or its liveliness token,
+must never reach anyone, while an operator's goal does; an agent-role user runs a joint from outside.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import queue
+import signal
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,7 +22,7 @@ import pytest
 from typer.testing import CliRunner
 
 from arph.bus import keys
-from arph.bus.messages import Command, Goal, encode
+from arph.bus.messages import Blackboard, Command, EePose, Goal, State, Status, encode
 from arph.bus.session import config, open_session
 from arph.cli.app import app
 from arph.cli.client import SwarmError, call
@@ -27,11 +32,19 @@ from .conftest import Swarm
 pytestmark = pytest.mark.integration
 OPERATOR = ("op", "op-secret")
 VIEWER = ("view", "view-secret")
+AGENT = ("far", "far-secret")
 runner = CliRunner()
 
 
 class AuthSwarm(Swarm):
     """A swarm run with ``--auth``; the fixture's own calls (waiting, status) go as the operator."""
+
+    def __init__(self, *args: str):
+        try:
+            super().__init__(*args)
+        except BaseException:  # never came up: end what it started, which no fixture will close
+            self.close()
+            raise
 
     def call(self, verb: str, **args) -> dict:
         return self.call_as(OPERATOR, verb, **args)
@@ -43,10 +56,11 @@ class AuthSwarm(Swarm):
         return open_session(config("client", connect=[self.endpoint], user=who[0], password=who[1]))
 
 
-def _start(folder: Path) -> AuthSwarm:
+def _start(folder: Path, *args: str) -> AuthSwarm:
     users = folder / "users.txt"
-    users.write_text(f"# test users\n{':'.join(OPERATOR)}:operator\n{':'.join(VIEWER)}:viewer\n")
-    return AuthSwarm("--auth", str(users), "--lockstep")
+    roles = [(OPERATOR, "operator"), (VIEWER, "viewer"), (AGENT, "agent")]
+    users.write_text("# test users\n" + "".join(f"{':'.join(who)}:{role}\n" for who, role in roles))
+    return AuthSwarm("--auth", str(users), "--lockstep", *args)
 
 
 @pytest.fixture(scope="module")
@@ -104,33 +118,62 @@ def test_wrong_or_no_credentials_cannot_connect(swarm, who):
     assert result.exit_code == 1 and "authentication failed at" in result.output, result.output
 
 
+@contextlib.contextmanager
+def _listening(swarm: AuthSwarm, writer: tuple[str, str], listener: tuple[str, str], keys_: list[str]):
+    """Sessions of ``writer`` and ``listener``, and the queue of (key, payload) the listener's subscribers on
+    ``keys_`` get."""
+    got: queue.SimpleQueue = queue.SimpleQueue()
+    with contextlib.ExitStack() as stack:
+        out, watch = swarm.session(writer), swarm.session(listener)
+        stack.callback(out.close)
+        stack.callback(watch.close)
+        for key in keys_:
+            watch.declare_subscriber(key, lambda sample: got.put((str(sample.key_expr), sample.payload.to_bytes())))
+        time.sleep(0.3)  # let the router learn the subscriptions
+        yield out, watch, got
+
+
 def test_router_drops_a_viewers_raw_puts(swarm):
     """Subscribe as operator; the viewer's puts never arrive, the operator's do."""
     s = swarm.name
-    got: queue.SimpleQueue = queue.SimpleQueue()
-    targets = [(keys.goal(s), Goal(p=(0.123, 0.456))), (keys.cmd(s, "joint1"), Command(dq=0.0123, tick=-42)),
-               (keys.fault(s, "joint1"), None)]  # fmt: skip
-    with contextlib.ExitStack() as stack:
-        op, viewer = swarm.session(OPERATOR), swarm.session(VIEWER)
-        stack.callback(op.close)
-        stack.callback(viewer.close)
-        for key, _ in targets:
-            op.declare_subscriber(key, lambda sample: got.put((str(sample.key_expr), sample.payload.to_bytes())))
-        time.sleep(0.3)  # let the router learn the subscriptions
-        for key, msg in targets:
-            viewer.put(key, encode(msg) if msg else b"\x01")
+    targets = {keys.goal(s): encode(Goal(p=(0.123, 0.456))), keys.cmd(s, "joint1"): encode(Command(dq=0.0123, tick=-42)),
+               keys.fault(s, "joint1"): b"\x01"}  # fmt: skip
+    with _listening(swarm, VIEWER, OPERATOR, list(targets)) as (viewer, op, got):
+        for key, data in targets.items():
+            viewer.put(key, data)
         assert not _markers(got, targets, 1.0), "the router let a viewer's put through"
         viewer_pub = viewer.declare_publisher(keys.goal(s))  # a declared publisher is no way round it
-        viewer_pub.put(encode(targets[0][1]))
+        viewer_pub.put(targets[keys.goal(s)])
         assert not _markers(got, targets, 0.3)
-        for key, msg in targets:
-            op.put(key, encode(msg) if msg else b"\x01")
-        assert _markers(got, targets, 1.0) == {key for key, _ in targets}
+        for key, data in targets.items():
+            op.put(key, data)
+        assert _markers(got, targets, 1.0) == set(targets)
 
 
-def _markers(got: queue.SimpleQueue, targets, within: float) -> set[str]:
+def test_router_drops_an_operators_forged_telemetry(swarm):
+    """An operator's raw puts on the swarm's own keys (a forged heartbeat, state, pose, blackboard), also
+    through wildcard keys that reach them all, never arrive at a viewer subscribed there; its goal does."""
+    s, root = swarm.name, keys.root(swarm.name)
+    heartbeat = Status(name="simulator", role="simulator", pid=1, tick=-42, t=0.0, state="running", zid="forged")
+    forged = {
+        keys.status(s, "simulator"): encode(heartbeat),
+        keys.state(s): encode(State(tick=-42, t=0.0, q=(0.0,) * 5, ee=(0.123, 0.456))),
+        keys.ee(s): encode(EePose(p=(0.123, 0.456), tick=-42, t=0.0)),
+        keys.blackboard(s, "joint1"): encode(Blackboard(q=0.0123, tick=-42, t=0.0)),
+        f"{root}/**": b"\x02", f"{root}/*": b"\x03", f"{root}/st$*": b"\x04", keys.status(s): b"\x05",
+    }  # fmt: skip
+    goal = {keys.goal(s): encode(Goal(p=(0.123, 0.456)))}
+    with _listening(swarm, OPERATOR, VIEWER, [k for k in forged if "*" not in k] + list(goal)) as (op, _, got):
+        for key, data in forged.items():
+            op.put(key, data)
+        op.declare_publisher(keys.state(s)).put(forged[keys.state(s)])  # nor a declared publisher
+        assert not _markers(got, forged, 1.0), "the router let an operator forge the swarm's telemetry"
+        op.put(keys.goal(s), goal[keys.goal(s)])
+        assert _markers(got, goal, 1.0) == set(goal)
+
+
+def _markers(got: queue.SimpleQueue, wanted: dict[str, bytes], within: float) -> set[str]:
     """Keys on which one of our marker payloads arrived (the swarm's own traffic is ignored)."""
-    wanted = {key: (encode(msg) if msg else b"\x01") for key, msg in targets}
     seen: set[str] = set()
     deadline = time.monotonic() + within
     while time.monotonic() < deadline and seen != set(wanted):
@@ -141,6 +184,74 @@ def _markers(got: queue.SimpleQueue, targets, within: float) -> set[str]:
         if wanted.get(key) == data:
             seen.add(key)
     return seen
+
+
+@pytest.fixture
+def far_swarm(tmp_path):
+    """A swarm run with ``--auth ... --except joint3``: joint3's agent is to join from outside."""
+    s = _start(tmp_path, "--except", "joint3")
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def test_an_agent_user_runs_a_joint_from_outside(far_swarm, tmp_path):
+    """An operator's liveliness token for joint3 (or on a wildcard reaching it) is seen by no one and the
+    supervisor does not take joint3 for joined; then `arph agent joint3` with an agent-role user's
+    credentials joins the swarm and the goal is reached."""
+    _forged_tokens_are_not_seen(far_swarm)
+    where = ["--connect", far_swarm.endpoint, "--swarm", far_swarm.name]
+    for verb, args in [("goal", {"p": [0.1, 0.6]}), ("kill", {"agent": "joint2"})]:
+        with pytest.raises(SwarmError, match=f"user 'far' may not use '{verb}'"):
+            far_swarm.call_as(AGENT, verb, **args)
+    env = os.environ | {"ARPH_USER": AGENT[0], "ARPH_PASSWORD": AGENT[1]}
+    log = tmp_path / "agent.log"
+    agent = subprocess.Popen([sys.executable, "-m", "arph.cli.app", "agent", "joint3", *where], env=env,
+                             stdin=subprocess.DEVNULL, stdout=log.open("wb"), stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        joined = far_swarm.wait_until(
+            lambda s: far_swarm.agent(s, "joint3")["detail"] == "external" and far_swarm.agent(s, "joint3")["pid"],
+            30, "joint3 joined",
+        )  # fmt: skip
+        joint3 = far_swarm.agent(joined, "joint3")
+        assert (joint3["state"], joint3["pid"], joint3["managed"]) == ("running", agent.pid, False)
+        status = far_swarm.reach([0.3, 0.4])
+        assert abs(status["q"][2]) > 1e-3, "joint3, commanded from outside, never moved"
+    finally:
+        if agent.poll() is None:
+            agent.send_signal(signal.SIGINT)
+            try:
+                agent.wait(10)
+            except subprocess.TimeoutExpired:
+                agent.kill()
+                agent.wait()
+    assert "joint3: stopped" in log.read_text(), log.read_text()
+
+
+def _forged_tokens_are_not_seen(swarm: AuthSwarm) -> None:
+    """A viewer's liveliness subscriber sees an agent-role user's token and none of an operator's."""
+    s, root = swarm.name, keys.root(swarm.name)
+    with contextlib.ExitStack() as stack:
+        op, agent, viewer = (swarm.session(who) for who in (OPERATOR, AGENT, VIEWER))
+        for session in (op, agent, viewer):
+            stack.callback(session.close)
+        seen: queue.SimpleQueue = queue.SimpleQueue()
+        viewer.liveliness().declare_subscriber(keys.alive(s), lambda sample: seen.put(str(sample.key_expr)))
+        time.sleep(0.3)
+        tokens = [op.liveliness().declare_token(k) for k in (keys.alive(s, "joint3"), f"{root}/**", f"{root}/*/joint3")]
+        tokens.append(agent.liveliness().declare_token(keys.alive(s, "joint9")))  # no such joint: ignored
+        deadline, keys_seen = time.monotonic() + 1.0, set()
+        while time.monotonic() < deadline:
+            with contextlib.suppress(queue.Empty):
+                keys_seen.add(seen.get(timeout=0.05))
+        assert keys_seen == {keys.alive(s, "joint9")}
+        replies = viewer.liveliness().get(keys.alive(s, "joint3"), timeout=0.5)
+        assert not [r for r in replies if r.ok is not None]
+        joint3 = swarm.agent(swarm.status(), "joint3")
+        assert (joint3["state"], joint3["detail"]) == ("dead", "absent")
+        for token in tokens:
+            token.undeclare()
 
 
 def test_credentials_travel_by_environment_and_the_dictionary_is_private(tmp_path):
@@ -166,7 +277,7 @@ def _check_credentials(swarm: AuthSwarm) -> None:
     dictionaries = [f for f in Path(tempfile.gettempdir()).glob("arph-users-*") if f"{user}:" in _read(f)]
     assert len(dictionaries) == 1
     assert dictionaries[0].stat().st_mode & 0o777 == 0o600
-    assert {line.split(":")[0] for line in _read(dictionaries[0]).splitlines()} == {"op", "view", user}
+    assert {line.split(":")[0] for line in _read(dictionaries[0]).splitlines()} == {"op", "view", "far", user}
     swarm.close()
     assert not dictionaries[0].exists(), "the router's dictionary outlived the swarm"
 
