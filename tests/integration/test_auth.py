@@ -163,17 +163,21 @@ def test_router_drops_an_operators_forged_telemetry(swarm):
         f"{root}/**": b"\x02", f"{root}/*": b"\x03", f"{root}/st$*": b"\x04", keys.status(s): b"\x05",
     }  # fmt: skip
     goal = {keys.goal(s): encode(Goal(p=(0.123, 0.456)))}
-    with _listening(swarm, OPERATOR, VIEWER, [k for k in forged if "*" not in k] + list(goal)) as (op, _, got):
+    listened = [k for k in forged if "*" not in k]
+    with _listening(swarm, OPERATOR, VIEWER, [*listened, *goal]) as (op, _, got):
         for key, data in forged.items():
             op.put(key, data)
-        op.declare_publisher(keys.state(s)).put(forged[keys.state(s)])  # nor a declared publisher
+        pub = op.declare_publisher(keys.state(s))  # nor a declared publisher
+        pub.put(forged[keys.state(s)])
         assert not _markers(got, forged, 1.0), "the router let an operator forge the swarm's telemetry"
         op.put(keys.goal(s), goal[keys.goal(s)])
         assert _markers(got, goal, 1.0) == set(goal)
+        heard = _markers(got, dict.fromkeys(listened), 2.0)  # the subscriptions were no sham
+        assert heard == set(listened), "the swarm's own telemetry never reached the viewer"
 
 
-def _markers(got: queue.SimpleQueue, wanted: dict[str, bytes], within: float) -> set[str]:
-    """Keys on which one of our marker payloads arrived (the swarm's own traffic is ignored)."""
+def _markers(got: queue.SimpleQueue, wanted: dict[str, bytes | None], within: float) -> set[str]:
+    """Keys on which one of our marker payloads arrived (the swarm's own traffic is ignored; None: any payload)."""
     seen: set[str] = set()
     deadline = time.monotonic() + within
     while time.monotonic() < deadline and seen != set(wanted):
@@ -181,7 +185,7 @@ def _markers(got: queue.SimpleQueue, wanted: dict[str, bytes], within: float) ->
             key, data = got.get(timeout=0.05)
         except queue.Empty:
             continue
-        if wanted.get(key) == data:
+        if key in wanted and wanted[key] in (None, data):
             seen.add(key)
     return seen
 
