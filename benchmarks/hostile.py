@@ -200,16 +200,16 @@ class HostileSwarm(RuleBasedStateMachine):
         ticks = self._ticks()
         shapes = {
             "goal": lambda: _shaped(p=vectors, seq=ints, since=ints, follow=st.booleans()),
-            "cmd": lambda: _shaped(dq=finite, tick=ticks, round=ints, final=st.booleans(), lin=finite, ang=finite),
+            "cmd": lambda: _shaped(dq=finite, tick=ticks, round=ints, final=st.booleans(), vw=vectors),
             "fault": lambda: _shaped(
                 kind=st.sampled_from([*FAULT_KINDS, "LOCKED", ""]), q=st.none() | finite, amp=finite
             ),  # fmt: skip
             "state": lambda: _shaped(
-                tick=ticks, t=finite, q=vectors, ee=vectors, g=ints, goal=vectors, since=ints, base=vectors, vw=vectors
+                tick=ticks, t=finite, q=vectors, ee=vectors, seq=ints, goal=vectors, since=ints, base=vectors, vw=vectors
             ),  # fmt: skip
-            "pose/ee": lambda: _shaped(p=vectors, tick=ticks, t=finite, g=ints, goal=vectors),
+            "pose/ee": lambda: _shaped(p=vectors, tick=ticks, t=finite, seq=ints, goal=vectors),
             "pose/base": lambda: _shaped(p=vectors, tick=ticks, t=finite),
-            "blackboard": lambda: _shaped(q=finite, tick=ticks, t=finite, g=ints),
+            "blackboard": lambda: _shaped(q=finite, tick=ticks, t=finite, seq=ints),
         }
         return _payload(shapes[family]())
 

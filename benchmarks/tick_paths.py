@@ -34,7 +34,8 @@ def best_us(fn: Callable[[], object], calls: int = CALLS) -> float:
 
 def main() -> None:
     q, ee = [0.1, -0.2, 0.3, 0.0, 1.5], [0.5, 0.3]  # a planar5 tick, as World.reading gives it
-    state = encode(State(tick=1234, t=time.time(), q=q, ee=ee, g=3, goal=(0.5, 0.3), since=1000))
+    seq = {"seq" if hasattr(State, "__struct_fields__") else "g": 3}  # the goal sequence's name in this checkout
+    state = encode(State(tick=1234, t=time.time(), q=q, ee=ee, goal=(0.5, 0.3), since=1000, **seq))
     command = encode(Command(dq=0.0123, tick=1234))
     drops = DropCounter()
     out = {
@@ -42,7 +43,7 @@ def main() -> None:
         "agent: encode(Command(...))": best_us(lambda: encode(Command(dq=0.0123, tick=1234))),
         "sim: decode_or_drop(Command)": best_us(lambda: decode_or_drop(Command, command, drops, "k")),
         "sim: encode(State(...))": best_us(
-            lambda: encode(State(tick=1234, t=1.5, q=q, ee=ee, g=3, goal=(0.5, 0.3), since=1000))
+            lambda: encode(State(tick=1234, t=1.5, q=q, ee=ee, goal=(0.5, 0.3), since=1000, **seq))
         ),
         "observer: read a state sample": best_us(lambda: perf._read_arph_tick(state)),
         "observer: read a cmd sample": best_us(lambda: perf._read_arph_reply(command)),
@@ -53,7 +54,7 @@ def main() -> None:
             "agent: payload(Command, ...)": best_us(lambda: messages.payload(Command, dq=0.0123, tick=1234)),
             "sim: read_or_drop(Command)": best_us(lambda: messages.read_or_drop(Command, command, drops, "k")),
             "sim: payload(State, ...)": best_us(
-                lambda: messages.payload(State, tick=1234, t=1.5, q=q, ee=ee, g=3, goal=(0.5, 0.3), since=1000)
+                lambda: messages.payload(State, tick=1234, t=1.5, q=q, ee=ee, goal=(0.5, 0.3), since=1000, **seq)
             ),
         }
     endpoint = f"tcp/127.0.0.1:{free_port()}"

@@ -177,7 +177,7 @@ def test_one_subscription_decodes_each_key_as_its_class_and_counts_strangers():
             node.subscribe(keys.cmd("t3"), {"joint1": Command, keys.BASE: BaseCommand}, lambda m, k: got.put((m, k)))
             sent = {
                 keys.cmd("t3", "joint1"): Command(dq=0.1, tick=3),
-                keys.cmd("t3", keys.BASE): BaseCommand(0.2, 0.3, 3),
+                keys.cmd("t3", keys.BASE): BaseCommand(vw=(0.2, 0.3), tick=3),
             }
             heard: dict = {}
             deadline = time.monotonic() + 2.0

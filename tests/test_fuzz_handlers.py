@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import fields
 
 import msgpack
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -61,7 +61,7 @@ trees = st.recursive(
     ),
     max_leaves=30,
 )
-versions = st.one_of(st.just(VERSION), st.sampled_from([0, 2, -1, 1.0, "1", True, None, 2**64 - 1]), scalars)
+versions = st.one_of(st.just(VERSION), st.sampled_from([0, 1, 3, -1, 2.0, "2", True, None, 2**64 - 1]), scalars)
 
 
 def _pack(obj) -> bytes | None:
@@ -74,7 +74,7 @@ def _pack(obj) -> bytes | None:
 @st.composite
 def message_shaped(draw, cls):
     """A map with the schema's field names (some), a version, random values and extra keys."""
-    names = [f.name for f in fields(cls)]
+    names = [f.name for f in msgspec.structs.fields(cls)]
     obj = {name: draw(trees) for name in draw(st.lists(st.sampled_from(names), unique=True))}
     if draw(st.booleans()):
         obj["v"] = draw(versions)
@@ -101,7 +101,7 @@ def _check_decode(cls, data) -> None:
         assert drops.last_error and "\n" not in drops.last_error
     else:
         assert isinstance(msg, cls) and drops.total == 0
-        assert all(_finite(getattr(msg, f.name)) for f in fields(cls))
+        assert all(_finite(getattr(msg, f.name)) for f in msgspec.structs.fields(cls))
         assert decode(cls, encode(msg)) == msg  # what got through can be sent on unchanged
 
 
@@ -132,12 +132,12 @@ class TestCodec:
         """A valid message with one field spoiled, or with another version, is dropped."""
         good = msgpack.unpackb(encode(_sample(cls)))
         drops = DropCounter()
-        for name in [f.name for f in fields(cls) if f.name in good]:
+        for name in [f.name for f in msgspec.structs.fields(cls) if f.name in good]:
             spoiled = {**good, name: bad}
             if _accepts(cls, name, bad):
                 continue
             assert decode_or_drop(cls, _pack(spoiled) or b"\xc1", drops) is None
-        for version in (0, 2, "1", 1.5, None):
+        for version in (0, 1, VERSION + 1, "2", 2.0, None):
             assert decode_or_drop(cls, msgpack.packb({**good, "v": version}), drops) is None
         assert decode_or_drop(cls, b"\x00" * 70_000, drops) is None  # too big
         assert drops.total >= 6
@@ -146,13 +146,13 @@ class TestCodec:
 def _sample(cls):
     """One valid message of each type, with a value in every field."""
     return {
-        "Blackboard": lambda: Blackboard(q=0.1, tick=3, t=1.0, g=1),
-        "EePose": lambda: cls(p=(0.1, 0.2), tick=3, t=1.0, g=1),
-        "State": lambda: cls(tick=3, t=1.0, q=(0.1, -0.2, 0.3), ee=(0.1, 0.2), g=1, goal=(0.4, 0.5), since=2),
+        "Blackboard": lambda: Blackboard(q=0.1, tick=3, t=1.0, seq=1),
+        "EePose": lambda: cls(p=(0.1, 0.2), tick=3, t=1.0, seq=1),
+        "State": lambda: cls(tick=3, t=1.0, q=(0.1, -0.2, 0.3), ee=(0.1, 0.2), seq=1, goal=(0.4, 0.5), since=2),
         "BasePose": lambda: cls(p=(0.1, 0.2, 0.3), tick=3, t=1.0),
         "Goal": lambda: cls(p=(0.1, 0.2), seq=1, since=2),
         "Command": lambda: Command(dq=0.01, tick=3),
-        "BaseCommand": lambda: cls(lin=0.1, ang=0.2, tick=3),
+        "BaseCommand": lambda: cls(vw=(0.1, 0.2), tick=3),
         "Fault": lambda: Fault(kind="locked", q=0.5, amp=0.0),
         "Status": lambda: cls(name="j", role="agent", pid=1, tick=1, t=1.0, state="running", dropped=0, info={"a": 1}),
         "Request": lambda: Request(args={"joint": "joint1"}),
@@ -163,9 +163,9 @@ def _sample(cls):
 def _accepts(cls, name, value) -> bool:
     """Whether the schema itself allows ``value`` in field ``name`` (then it is no spoiler)."""
     try:
-        cls(**{**{f.name: getattr(_sample(cls), f.name) for f in fields(cls)}, name: value})
+        encode(cls(**{**{f.name: getattr(_sample(cls), f.name) for f in msgspec.structs.fields(cls)}, name: value}))
         return True
-    except ValueError:
+    except (ValueError, TypeError):
         return False
 
 
@@ -205,16 +205,17 @@ def test_simulator_inbox_survives_any_command(puts, tick, back):
 def test_ticks_beyond_int64_are_rejected_by_the_codec(tick):
     """Found by fuzzing: a uint64 tick overflowed the simulator's int64 arrays in its callback.
     The codec now stops it at the door, where it is counted as a drop."""
-    payload = msgpack.packb({"v": 1, "dq": 0.0, "tick": tick})
-    with pytest.raises(MessageError, match="out of range"):
+    payload = msgpack.packb({"v": VERSION, "dq": 0.0, "tick": tick})
+    with pytest.raises(MessageError, match="<= 9223372036854775807"):
         decode(Command, payload)
     counter = DropCounter()
     assert decode_or_drop(Command, payload, counter) is None and counter.total == 1
 
 
 states = st.builds(
-    State, tick=ticks, t=st.floats(allow_nan=False, allow_infinity=False), q=st.lists(angles, min_size=1, max_size=8),
-    ee=st.lists(angles, min_size=2, max_size=3), g=st.integers(0, 2**63 - 1),
+    State, tick=ticks, t=st.floats(allow_nan=False, allow_infinity=False),
+    q=st.lists(angles, min_size=1, max_size=8).map(tuple),
+    ee=st.lists(angles, min_size=2, max_size=3).map(tuple), seq=st.integers(0, 2**63 - 1),
     goal=st.one_of(st.just(()), st.lists(angles, min_size=2, max_size=3)), since=st.integers(0, 2**63 - 1),
 )  # fmt: skip
 
@@ -226,14 +227,14 @@ def test_agent_survives_any_state(samples, mode):
     answered with a finite step, or 0 where it does not fit the arm; never an exception."""
     episode = Episode(ARM, policy_for(ARM, None, ARM.joints[2], mode, 0.01, MsmaParams()))
     for m in samples:
-        if m.g and (episode.goal is None or episode.goal.seq != m.g):
+        if m.seq and (episode.goal is None or episode.goal.seq != m.seq):
             episode.adopt(goal_of(m))
-        episode.follow(m.g, m.goal)
-        answer = episode.answer(m.tick, m.g, q=m.q) if mode == "model" else episode.answer(m.tick, m.g, ee=m.ee)
+        episode.follow(m.seq, m.goal)
+        answer = episode.answer(m.tick, m.seq, q=m.q) if mode == "model" else episode.answer(m.tick, m.seq, ee=m.ee)
         dq = 0.0 if answer is None else answer
         assert math.isfinite(dq) and abs(dq) <= ARM.max_speed[2] * 0.01 + 1e-12
-        Status(name="joint3", role="agent", pid=1, tick=m.tick, t=0.0, state="running",
-               info=telemetry(episode, mode, dq))  # the heartbeat encodes  # fmt: skip
+        encode(Status(name="joint3", role="agent", pid=1, tick=m.tick, t=0.0, state="running",
+                      info=telemetry(episode, mode, dq)))  # the heartbeat encodes  # fmt: skip
 
 
 @FUZZ

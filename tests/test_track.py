@@ -250,9 +250,9 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
     bus, dt = Bus(), 0.06
     watch = BaseWatch(bus, BODY, dt, 0.5 * dt)
     assert watch.drive(0, (0.0, 0.0)) is None  # nothing heard from the base: no command, no wait
-    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=0), "cmd/base")
+    bus.put(BaseCommand(vw=(1.0, 0.0), tick=0), "cmd/base")
     assert watch.drive(0, (0.0, 0.0)) == pytest.approx(BODY.limit(1.0, 0.0, 0.0, 0.0, dt))  # within the limits
-    threading.Timer(0.005, bus.put, (BaseCommand(lin=0.0, ang=0.5, tick=1), "cmd/base")).start()
+    threading.Timer(0.005, bus.put, (BaseCommand(vw=(0.0, 0.5), tick=1), "cmd/base")).start()
     assert watch.drive(1, (0.03, 0.0)) == pytest.approx(BODY.limit(0.0, 0.5, 0.03, 0.0, dt))  # waited for it
     started = time.monotonic()
     assert watch.drive(2, (0.0, 0.0)) is None  # it answered the tick before: waited half a tick, in vain
@@ -261,20 +261,20 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
     assert watch.drive(4, (0.0, 0.0)) is None  # it fell behind (dead, frozen): no wait
     assert time.monotonic() - started < 0.5 * dt * 0.5
     time.sleep(0.5 * dt * 1.2)
-    bus.put(BaseCommand(lin=0.0, ang=0.0, tick=4), "cmd/base")  # a slow base: it answers, but after the wait
+    bus.put(BaseCommand(vw=(0.0, 0.0), tick=4), "cmd/base")  # a slow base: it answers, but after the wait
     started = time.monotonic()
     assert watch.drive(5, (0.0, 0.0)) is None  # the last wait was in vain: not again, though it answered 4
     assert time.monotonic() - started < 0.5 * dt * 0.5
-    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=6), "cmd/base")  # on time again: here before the joint asks
+    bus.put(BaseCommand(vw=(1.0, 0.0), tick=6), "cmd/base")  # on time again: here before the joint asks
     assert watch.drive(6, (0.0, 0.0)) is not None
-    threading.Timer(0.005, bus.put, (BaseCommand(lin=1.0, ang=0.0, tick=7), "cmd/base")).start()
+    threading.Timer(0.005, bus.put, (BaseCommand(vw=(1.0, 0.0), tick=7), "cmd/base")).start()
     assert watch.drive(7, (0.0, 0.0)) is not None  # and waited for once more
-    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=0), "cmd/base")  # the simulator restarted: ticks go back
+    bus.put(BaseCommand(vw=(1.0, 0.0), tick=0), "cmd/base")  # the simulator restarted: ticks go back
     assert watch.drive(0, (0.0, 0.0)) is not None
     assert watch.drive(1, (0.0, 0.0)) is None  # waited in vain: lagging
     assert watch.drive(2, (0.0, 0.0)) is None  # not waited for ...
-    bus.put(BaseCommand(lin=1.0, ang=0.0, tick=2), "cmd/base")  # ... but it came within the wait it would have had
-    threading.Timer(0.005, bus.put, (BaseCommand(lin=1.0, ang=0.0, tick=3), "cmd/base")).start()
+    bus.put(BaseCommand(vw=(1.0, 0.0), tick=2), "cmd/base")  # ... but it came within the wait it would have had
+    threading.Timer(0.005, bus.put, (BaseCommand(vw=(1.0, 0.0), tick=3), "cmd/base")).start()
     assert watch.drive(3, (0.0, 0.0)) is not None  # on time again: waited for
 
 
@@ -380,7 +380,7 @@ def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_other_joints_ro
     def put(name, dq, tick, round=0, final=False):
         bus.handlers[name](Command(dq=dq, tick=tick, round=round, final=final), name)
 
-    bus.handlers["base"](BaseCommand(lin=0.0, ang=0.0, tick=0), "base")
+    bus.handlers["base"](BaseCommand(vw=(0.0, 0.0), tick=0), "base")
     put("joint1", 0.01, 0)
     base_cmd, dq_cmd, dq_last = watch.shown(0, (0.0, 0.0))
     assert base_cmd == (0.0, 0.0) and dq_cmd[0] == 0.01 and np.isnan(dq_cmd[1:]).all()
@@ -391,7 +391,7 @@ def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_other_joints_ro
     assert again.dq_cmd[0] == 0.015 and again.dq_cmd[2] == 0.04 and again.base_cmd == (0.0, 0.0)
     put("joint3", 0.05, 0, 1, True)
 
-    bus.handlers["base"](BaseCommand(lin=0.0, ang=0.0, tick=1), "base")
+    bus.handlers["base"](BaseCommand(vw=(0.0, 0.0), tick=1), "base")
     put("joint1", 0.02, 1)
     _, dq_cmd, dq_last = watch.shown(1, (0.0, 0.0))
     assert dq_cmd[0] == 0.02 and dq_last[0] == 0.015 and dq_last[2] == 0.05  # the final steps of tick 0
