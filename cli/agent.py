@@ -20,7 +20,7 @@ from arph.bus import access, realtime
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User
+from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, seed_option
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_robot
 
@@ -29,7 +29,7 @@ def agent(
     name: Annotated[str, typer.Argument(help="The joint whose agent this is: joint1 ... jointN.")],
     arm: Annotated[str | None, typer.Option(help="Arm model (default: the swarm's).")] = None,
     mode: Annotated[str | None, typer.Option(help="Sensing mode model | blind (default: the swarm's).")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of its random choices (default: the swarm's).")] = None,
+    seed: Annotated[int | None, seed_option("Seed of its random choices (default: the swarm's).")] = None,
     connect: Connect = DEFAULT_ENDPOINT,
     swarm: Swarm = "default",
     user: User = None,

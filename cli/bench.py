@@ -11,6 +11,7 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from arph.agents.methods import METHODS, MethodError, controller
@@ -18,12 +19,13 @@ from arph.agents.msma import MsmaParams
 from arph.agents.policy import MODES
 from arph.cli import parse
 from arph.cli.errors import fail
+from arph.cli.options import output_option, seed_option, write_output
 from arph.sim.arm import ArmError, load_arm
 from arph.sim.harness import DT, BatchResult, run_batch
 from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reachable_grid
 
 app = typer.Typer(help="Benchmarks and experiments; each prints its figures.", no_args_is_help=True)
-console = Console()
+console = Console(emoji=False)
 
 
 @app.command()
@@ -39,10 +41,10 @@ def coverage(
     grid_points: Annotated[
         int, typer.Option(help="About how many points the systematic grid holds.")
     ] = PAPER_GRID_POINTS,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write the full result as JSON here.")] = None,
+    json_out: Annotated[Path | None, output_option("--json", help="Write the full result as JSON here.")] = None,
     tolerance: Annotated[float, typer.Option(help="Reached means within this many metres.")] = 0.001,
     max_ticks: Annotated[int, typer.Option(help="Give up on a goal after this many ticks.")] = 60000,
-    seed: Annotated[int, typer.Option(help="Seed for the agents' random choices and random goals.")] = 0,
+    seed: Annotated[int, seed_option("Seed for the agents' random choices and random goals.")] = 0,
 ) -> None:
     """Run a controller over thousands of goals from the start pose and report how many it reaches."""
     try:
@@ -51,8 +53,9 @@ def coverage(
         ctl = controller(method, model, mode, DT, MsmaParams(seed=seed))
         if not 0 < tolerance <= 0.001:
             raise ValueError(f"--tolerance must be in (0, 0.001] m, not {tolerance}")
-        if max_ticks < 1 or random < 0 or grid_points < 1:
-            raise ValueError("--max-ticks, --grid-points must be positive and --random not negative")
+        parse.count(max_ticks, "--max-ticks", 1, parse.MAX_TICKS)
+        parse.count(random, "--random", 0, parse.MAX_GOALS)
+        parse.count(grid_points, "--grid-points", 1, parse.MAX_GOALS)
         if goals is not None:
             targets, source = parse.goals_file(model, goals), f"{goals}"
         elif random:
@@ -65,7 +68,8 @@ def coverage(
         raise fail(str(exc)) from None
 
     names = {model.joints[j]: round(float(np.degrees(a)), 6) for j, a in locked.items()}
-    console.print(f"[bold]{method}[/] on {model.name}, mode {mode}, broken {names or 'none'}: {source}")
+    what = f"{model.name}, mode {mode}, broken {names or 'none'}: {source}"
+    console.print(f"[bold]{method}[/] on {escape(what)}")
     with _progress(len(targets)) as on_tick:
         result = run_batch(
             model, ctl, targets, sensing=mode, locked=locked, tolerance=tolerance, max_ticks=max_ticks, on_tick=on_tick
@@ -73,8 +77,8 @@ def coverage(
     summary = result.summary()
     console.print(_table(summary, mode, method))
     if json_out is not None:
-        json_out.write_text(json.dumps(_json(model.name, mode, method, tolerance, names, result)))
-        console.print(f"wrote {json_out}")
+        write_output(json_out, json.dumps(_json(model.name, mode, method, tolerance, names, result)))
+        console.print(f"wrote {escape(str(json_out))}")
 
 
 @contextlib.contextmanager

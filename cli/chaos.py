@@ -26,15 +26,18 @@ from rich.console import Console
 from rich.table import Table
 
 from arph.bus.session import DEFAULT_ENDPOINT
+from arph.cli import parse
 from arph.cli.client import Client, SwarmError
 from arph.cli.errors import fail
+from arph.cli.options import Connect, Swarm, output_option, seed_option, write_output
 from arph.sim.arm import load_arm
 from arph.sim.mobile import is_mobile
 from arph.sim.workspace import random_configurations
 
-console = Console()
+console = Console(emoji=False)
 KILL_SPACING_S = 10.0
 RSS_EVERY_S = 30.0
+MAX_GOAL_TIMEOUT_S = 3600.0  # --goal-timeout: a goal not reached in an hour is missed
 ACTIONS = ("goal", "goal", "goal", "break", "repair", "freeze", "thaw", "kill", "kill-simulator")
 
 
@@ -246,26 +249,29 @@ def parse_duration(text: str) -> float:
     try:
         value = float(text[:-1]) * units[text[-1]] if text and text[-1] in units else float(text)
     except ValueError:
-        raise ValueError(f"--duration takes e.g. 90s, 10m or 1h, not {text!r}") from None
+        raise ValueError(f"--duration takes e.g. 90s, 10m or 1h, not {text!r:.40}") from None
     if not 0 < value <= 24 * 3600:
-        raise ValueError(f"--duration must be between 0 and 24 h, not {text!r}")
+        raise ValueError(f"--duration must be between 0 and 24 h, not {text!r:.40}")
     return value
 
 
 def chaos(
     duration: Annotated[str, typer.Option(help="How long: 90s, 10m, 1h.")] = "60s",
-    seed: Annotated[int, typer.Option(help="Seed of the fault sequence.")] = 0,
+    seed: Annotated[int, seed_option("Seed of the fault sequence.")] = 0,
     period: Annotated[float, typer.Option(help="Seconds between injections.")] = 1.0,
     goal_timeout: Annotated[float, typer.Option(help="Seconds a reachable goal may take.")] = 20.0,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write the report here.")] = None,
-    connect: Annotated[str, typer.Option(help="Router endpoint of the swarm.")] = DEFAULT_ENDPOINT,
-    swarm: Annotated[str, typer.Option(help="Swarm name.")] = "default",
+    json_out: Annotated[Path | None, output_option("--json", help="Write the report here.")] = None,
+    connect: Connect = DEFAULT_ENDPOINT,
+    swarm: Swarm = "default",
 ) -> None:
     """Inject random faults and goals into a running swarm and report what survived."""
     try:
         seconds = parse_duration(duration)
-        if not 0.05 <= period <= 60:
-            raise ValueError(f"--period must be between 0.05 and 60 s, not {period}")
+        parse.between(period, "--period", 0.05, 60, " s")
+        parse.between(goal_timeout, "--goal-timeout", 0.1, MAX_GOAL_TIMEOUT_S, " s")
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+    try:
         run = Chaos(connect, swarm, seed, goal_timeout)
     except (ValueError, SwarmError) as exc:
         raise fail(str(exc), code=1) from None
@@ -277,4 +283,4 @@ def chaos(
         table.add_row(key, json.dumps(value) if isinstance(value, dict | list) else str(value))
     console.print(table)
     if json_out is not None:
-        json_out.write_text(json.dumps(report))
+        write_output(json_out, json.dumps(report))

@@ -14,6 +14,7 @@ import socket
 from arph.bus import access, keys
 from arph.bus.messages import MessageError, Reply, Request, decode, encode
 from arph.bus.session import config, open_session
+from arph.cli.errors import reason
 
 TIMEOUT_S = 1.5
 PROBE_S = 0.3  # how long to try a plain TCP connection when the zenoh session was refused
@@ -40,7 +41,7 @@ class Client:
         except Exception as exc:
             if _listening(connect):
                 raise SwarmError(_refused(connect, user)) from None
-            raise SwarmError(f"no swarm answering at {connect}: {str(exc).split('!')[0]}") from None
+            raise SwarmError(f"no swarm answering at {connect}: {reason(exc)}") from None
 
     def __enter__(self) -> Client:
         return self

@@ -2,15 +2,36 @@
 
 from __future__ import annotations
 
+import re
+
 import typer
 from rich.console import Console
 from rich.markup import escape
 
-stderr = Console(stderr=True, highlight=False)
+# emoji=False: user text such as an endpoint's ``:-1:`` must not become an emoji.
+stderr = Console(stderr=True, highlight=False, emoji=False)
+
+MAX_MESSAGE = 600  # characters of one error line: a long argument is cut short, not echoed whole
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+_RUST_SOURCE = re.compile(r"\s*\bat \S+\.rs:\d+\.?")  # zenoh's build paths: "... at /home/.../src/lib.rs:62."
+
+
+def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` as one printable line of at most ``limit`` characters: control characters (a newline
+    in an argument, a terminal escape) are shown escaped, as in a repr."""
+    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:
     """Print ``error: message`` and return the Exit to raise.  The message is shown as it is: text in
-    square brackets (a TOML table, a list of values) is not taken for rich markup."""
-    stderr.print(f"[bold red]error:[/] {escape(message)}", soft_wrap=True)
+    square brackets (a TOML table, a list of values) is not taken for rich markup, ``:name:`` for an emoji."""
+    stderr.print(f"[bold red]error:[/] {escape(one_line(message))}", soft_wrap=True)
     return typer.Exit(code)
+
+
+def reason(exc: BaseException) -> str:
+    """What a zenoh error says, for people: its first line, without the Rust source locations it carries."""
+    lines = str(exc).strip().splitlines()
+    text = _RUST_SOURCE.sub("", lines[0] if lines else "").strip().rstrip("!").strip()
+    return text or type(exc).__name__

@@ -19,17 +19,20 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from arph.bus import keys
 from arph.bus.messages import Blackboard, DropCounter, EePose, decode_or_drop
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT
+from arph.cli import parse
 from arph.cli.client import Client, SwarmError
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User
+from arph.cli.options import Connect, Password, Swarm, TlsCa, User, output_option, write_output
 
-console = Console(highlight=False)
+console = Console(highlight=False, emoji=False)
 FIRST_SAMPLE_S = 2.0  # nothing by then: say there is no swarm data here
+MAX_SECONDS = 7 * 24 * 3600.0  # --seconds: a week of listening, longer is Ctrl-C's (0)
 
 
 def summary(ages_s: list[float], ticks: list[int], received: list[float]) -> dict:
@@ -46,8 +49,8 @@ def summary(ages_s: list[float], ticks: list[int], received: list[float]) -> dic
 
 def lag(
     seconds: Annotated[float, typer.Option(help="How long to listen (0: until Ctrl-C).")] = 3.0,
-    trace: Annotated[Path | None, typer.Option(help="Write every sample here as a JSON line.")] = None,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures as JSON here.")] = None,
+    trace: Annotated[Path | None, output_option("--trace", help="Write every sample here as a JSON line.")] = None,
+    json_out: Annotated[Path | None, output_option("--json", help="Write the figures as JSON here.")] = None,
     connect: Connect = DEFAULT_ENDPOINT,
     swarm: Swarm = "default",
     user: User = None,
@@ -55,8 +58,10 @@ def lag(
     tls_ca: TlsCa = None,
 ) -> None:
     """Age of the swarm's blackboard and pose samples here (same-clock hosts): the cost of each router hop."""
-    if not (np.isfinite(seconds) and seconds >= 0):
-        raise fail(f"--seconds must be a non-negative number, not {seconds}")
+    try:
+        parse.between(seconds, "--seconds", 0, MAX_SECONDS)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
     try:
         client = Client(connect, swarm, user=user, password=password, tls_ca=tls_ca)
     except (SwarmError, ValueError) as exc:
@@ -65,7 +70,12 @@ def lag(
     ages: list[float] = []
     ticks: list[int] = []
     received: list[float] = []
-    out = None if trace is None else trace.open("w", encoding="utf-8")
+    try:
+        out = None if trace is None else trace.open("w", encoding="utf-8")
+    except OSError as exc:
+        client.close()
+        raise fail(f"cannot write {trace}: {exc.strerror or exc}", code=1) from None
+    lost: list[OSError] = []  # the trace's first write that failed (a full disk): it stops there
 
     def on_sample(cls, name: str):
         def handle(sample) -> None:
@@ -78,12 +88,15 @@ def lag(
                 ages.append(now - msg.t)
                 ticks.append(msg.tick)
                 received.append(now)
-                if out is not None:
+                if out is not None and not lost:
                     value = msg.q if cls is Blackboard else list(msg.p)
                     key = keys.last(sample.key_expr) if cls is Blackboard else name
-                    out.write(
-                        json.dumps({"recv": now, "key": key, "value": value, "tick": msg.tick, "t": msg.t}) + "\n"
-                    )
+                    try:
+                        out.write(
+                            json.dumps({"recv": now, "key": key, "value": value, "tick": msg.tick, "t": msg.t}) + "\n"
+                        )
+                    except OSError as exc:
+                        lost.append(exc)
 
         return handle
 
@@ -99,12 +112,17 @@ def lag(
         for sub in subs:
             sub.undeclare()
     if out is not None:
-        out.close()
+        try:
+            out.close()
+        except OSError as exc:
+            lost.append(exc)
+    if lost:
+        raise fail(f"cannot write {trace}: {lost[0].strerror or lost[0]}", code=1)
     with lock:
         figures = summary(ages, ticks, received) | {"connect": connect, "dropped": drops.total}
     console.print(
-        f"{figures['samples']} samples ({figures['ticks']} ticks) at {connect}: age median {figures['median_ms']:.2f} ms,"
+        f"{figures['samples']} samples ({figures['ticks']} ticks) at {escape(connect)}: age median {figures['median_ms']:.2f} ms,"
         f" p99 {figures['p99_ms']:.2f} ms, max {figures['max_ms']:.2f} ms; longest silence {figures['max_gap_ms']:.1f} ms"
     )
     if json_out is not None:
-        json_out.write_text(json.dumps(figures, indent=1))
+        write_output(json_out, json.dumps(figures, indent=1))

@@ -23,10 +23,14 @@ from typing import TYPE_CHECKING, Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from arph.agents.methods import controller
 from arph.agents.policy import Observation
+from arph.cli import parse
+from arph.cli.errors import fail
+from arph.cli.options import checked
 from arph.sim.arm import Arm, load_arm
 from arph.sim.harness import DT, run_batch
 from arph.sim.joints import advance
@@ -38,7 +42,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-console = Console()
+console = Console(emoji=False)
 
 # The paper's own figures, quoted where the report compares with them.
 PAPER_ERROR_MM = 3.0  # 4.2.2: "less than 3mm of difference between the real path and the desired one"
@@ -672,14 +676,27 @@ def job_count() -> int:
 
 
 def paper(
-    out: Annotated[Path, typer.Option("--out", help="Directory for the PNGs, report.md and results.json.")],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", help="Directory for the PNGs, report.md and results.json.", callback=checked(parse.output_dir)
+        ),
+    ],
     quick: Annotated[
         bool, typer.Option(help="Reduced sizes (a test run in well under 30 s), not the paper's.")
     ] = False,
 ) -> None:
     """Regenerate the paper's figures 4, 5, 6, 8 and 9 as PNGs and a report with our numbers next to the paper's."""
     sizes = QUICK if quick else FULL
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        _regenerate(out, sizes)
+    except OSError as exc:  # checked before the work; what fails while writing (a full disk) is one line too
+        raise fail(f"cannot write into {out}: {exc.strerror or exc}", code=1) from None
+
+
+def _regenerate(out: Path, sizes: Sizes) -> None:
+    """Every figure, report.md and results.json into ``out``."""
     arm, body = load_arm("planar5"), load_mobile("mobile-manus")
     started = time.perf_counter()
     columns = (TextColumn("{task.description:<58}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
@@ -695,4 +712,4 @@ def paper(
     seconds = time.perf_counter() - started
     write_report(out, sections, seconds, sizes)
     pngs = sum(len(s.pngs) for s in sections)
-    console.print(f"wrote {pngs} figures, {out / 'report.md'} and {out / 'results.json'} in {seconds:.0f} s")
+    console.print(escape(f"wrote {pngs} figures, {out / 'report.md'} and {out / 'results.json'} in {seconds:.0f} s"))

@@ -8,17 +8,83 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 from arph.sim.arm import Arm
 
+MAX_GOALS = 1_000_000  # goals of one batch (--random, --grid-points, a goals file): tens of MB per array
+MAX_TICKS = 1_000_000  # ticks a batch may give one goal (--max-ticks): 10,000 s of 10 ms ticks
+
 
 def finite(value: float, what: str) -> float:
     if not math.isfinite(value):
         raise ValueError(f"{what} must be a finite number, not {value}")
     return value
+
+
+def between(value: float, what: str, lo: float, hi: float, unit: str = "") -> float:
+    """``value`` if it is a number in [lo, hi] (NaN and infinities are not)."""
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{what} must be between {lo:g} and {hi:g}{unit}, not {value}")
+    return value
+
+
+def count(value: int, what: str, lo: int, hi: int) -> int:
+    """``value`` if it is an integer in [lo, hi]: a count that sizes memory or time is bounded."""
+    if not lo <= value <= hi:
+        raise ValueError(f"{what} must be an integer from {lo:,} to {hi:,}, not {value}")
+    return value
+
+
+def input_file(path: Path, what: str) -> Path:
+    """A file to read, refused in one line when it is missing, a folder or unreadable (a FIFO is not
+    waited for: it is opened without blocking)."""
+    try:
+        if path.is_dir():
+            raise ValueError(f"{what} {path}: a directory, not a file")
+        os.close(os.open(path, os.O_RDONLY | os.O_NONBLOCK))
+    except FileNotFoundError:
+        raise ValueError(f"{what} {path}: no such file") from None
+    except OSError as exc:
+        raise ValueError(f"{what} {path}: cannot read it ({exc.strerror or exc})") from None
+    return path
+
+
+def output_file(path: Path, what: str) -> Path:
+    """A file written when the work is done, checked before it starts: refused when it cannot be opened for
+    writing (a folder, no such folder, no permission). An existing file is left as it is, a new one is not
+    left behind; a FIFO nobody reads is refused rather than waited for."""
+    flags = os.O_WRONLY | os.O_APPEND | os.O_NONBLOCK
+    try:
+        try:
+            fd = os.open(path, flags | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            os.close(os.open(path, flags))
+        else:
+            os.close(fd)
+            os.unlink(path)
+    except OSError as exc:
+        raise ValueError(f"{what} {path}: cannot write it ({exc.strerror or exc})") from None
+    return path
+
+
+def output_dir(path: Path, what: str) -> Path:
+    """A folder files are written into when the work is done, checked before it starts: it is, or can be
+    made in, a writable folder. Nothing is created yet."""
+    try:
+        existing = path
+        while not existing.exists():
+            existing = existing.parent
+        if not existing.is_dir():
+            raise ValueError(f"{what} {path}: {existing} is not a directory")
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise ValueError(f"{what} {path}: cannot write into {existing} (permission denied)")
+    except OSError as exc:
+        raise ValueError(f"{what} {path}: cannot write there ({exc.strerror or exc})") from None
+    return path
 
 
 def joint_angle(arm: Arm, joint: str, degrees: float) -> tuple[int, float]:
@@ -37,11 +103,11 @@ def broken(arm: Arm, items: list[str]) -> dict[int, float]:
     for item in items:
         name, sep, value = item.partition("=")
         if not sep:
-            raise ValueError(f"--broken takes NAME=DEG (e.g. joint2=30), not {item!r}")
+            raise ValueError(f"--broken takes NAME=DEG (e.g. joint2=30), not {item!r:.80}")
         try:
             degrees = float(value)
         except ValueError:
-            raise ValueError(f"--broken {item!r}: {value!r} is not a number of degrees") from None
+            raise ValueError(f"--broken {item!r:.80}: {value!r:.40} is not a number of degrees") from None
         j, angle = joint_angle(arm, name.strip(), degrees)
         if j in out:
             raise ValueError(f"--broken names {name} twice")
@@ -70,13 +136,14 @@ def out_of_reach(arm: Arm, goal: np.ndarray) -> float:
 
 
 def goals_file(arm: Arm, path: Path) -> np.ndarray:
-    """A CSV with a header ``x,y`` (planar) or ``x,y,z``; every row a reachable-looking goal."""
+    """A CSV with a header ``x,y`` (planar) or ``x,y,z``; every row a reachable-looking goal, at most MAX_GOALS."""
     want = ["x", "y"] if arm.dim == 2 else ["x", "y", "z"]
     try:
+        input_file(path, "cannot read goals file")
         with path.open(newline="") as f:
-            rows = list(csv.reader(f))
+            rows = _rows(csv.reader(f), path)
     except OSError as exc:
-        raise ValueError(f"cannot read goals file {path}: {exc.strerror}") from None
+        raise ValueError(f"cannot read goals file {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ValueError(f"goals file {path} is not text") from None
     if not rows or [c.strip().lower() for c in rows[0]] != want:
@@ -90,7 +157,7 @@ def goals_file(arm: Arm, path: Path) -> np.ndarray:
         try:
             values = [float(c) for c in row]
         except ValueError:
-            raise ValueError(f"goals file {path} line {number}: not a number in {','.join(row)!r}") from None
+            raise ValueError(f"goals file {path} line {number}: not a number in {','.join(row)!r:.80}") from None
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"goals file {path} line {number}: NaN or infinite value")
         beyond = out_of_reach(arm, np.array(values))
@@ -100,3 +167,17 @@ def goals_file(arm: Arm, path: Path) -> np.ndarray:
     if not goals:
         raise ValueError(f"goals file {path} holds no goals")
     return np.array(goals)
+
+
+def _rows(reader, path: Path) -> list[list[str]]:
+    """The rows of a goals file, at most MAX_GOALS of them (and the header); csv's own refusals (a field
+    over its size limit) as a ValueError naming the line."""
+    rows = []
+    try:
+        for row in reader:
+            rows.append(row)
+            if len(rows) > MAX_GOALS + 1:
+                raise ValueError(f"goals file {path}: more than {MAX_GOALS:,} goals")
+    except csv.Error as exc:
+        raise ValueError(f"goals file {path} line {reader.line_num}: {exc}") from None
+    return rows

@@ -37,6 +37,7 @@ import psutil
 import typer
 import zenoh
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from arph.agents.methods import MethodError, controller
@@ -49,13 +50,13 @@ from arph.cli import ikpy_peer, parse
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.ikpy_peer import TOLERANCE_M, has_ikpy
-from arph.cli.options import RtPriority
+from arph.cli.options import RtPriority, output_option, seed_option, write_output
 from arph.sim.arm import Arm, ArmError, load_arm
 from arph.sim.harness import DT, run_batch
 from arph.sim.mobile import load_robot
 from arph.sim.workspace import random_reachable_goals
 
-console = Console()
+console = Console(emoji=False)
 
 DEFAULT_RATES = (500.0, 100.0)
 DEFAULT_BROKEN = ("joint2=30", "joint4=-40")
@@ -510,17 +511,16 @@ def loop(
     rate: Annotated[
         list[float] | None, typer.Option(help="Fixed rates (Hz) to measure after lockstep; repeatable [500, 100].")
     ] = None,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write every figure as JSON here.")] = None,
+    json_out: Annotated[Path | None, output_option("--json", help="Write every figure as JSON here.")] = None,
     rt_priority: RtPriority = 0,
 ) -> None:
     """Measure a real swarm's loop (ticks/s, sense->act latency, jitter, CPU, RSS) against bare zenoh."""
     rates = list(rate) if rate else list(DEFAULT_RATES)
     try:
         subject = LoopSubject.of(arm)
-        if not 0.5 <= seconds <= 600:
-            raise ValueError(f"--seconds must be in [0.5, 600], not {seconds}")
-        if not all(1 <= r <= 5000 for r in rates):
-            raise ValueError(f"--rate must be between 1 and 5000 Hz, not {rates}")
+        parse.between(seconds, "--seconds", 0.5, 600)
+        for r in rates:
+            parse.between(r, "--rate", 1, 5000, " Hz")
         realtime.check_priority(rt_priority)
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None
@@ -530,7 +530,9 @@ def loop(
         console.print(f"SCHED_FIFO priority {rt_priority} for both: simulator, agents, router threads (rt marks)")
         realtime_bus_threads(rt_priority)
     try:
-        console.print(f"lockstep swarm of {subject.name} ({len(subject.agents)} agents, model mode): {seconds:g} s ...")
+        console.print(
+            escape(f"lockstep swarm of {subject.name} ({len(subject.agents)} agents, model mode): {seconds:g} s ...")
+        )
         clocks["lockstep"] = measure_swarm(arm, subject, ["--lockstep"], seconds, None, rt_priority)
         console.print(f"raw zenoh ping-pong (1 + {len(subject.agents)} processes): {seconds:g} s ...")
         raw = measure_raw(
@@ -561,8 +563,8 @@ def loop(
         result = {"arm": subject.name, "agents": len(subject.agents), "seconds": seconds, "rt_priority": rt_priority,
                   "clocks": clocks, "raw": raw,
                   "raw_rates": raw_rates, "ratio_arph_over_raw": ratio}  # fmt: skip
-        json_out.write_text(json.dumps(result, indent=1))
-        console.print(f"wrote {json_out}")
+        write_output(json_out, json.dumps(result, indent=1))
+        console.print(f"wrote {escape(str(json_out))}")
 
 
 def _n(x: float | None, fmt: str = "{:.0f}") -> str:
@@ -659,22 +661,22 @@ def compare(
         list[str] | None, typer.Option(help="Lock NAME at DEG degrees (repeatable) [joint2=30, joint4=-40].")
     ] = None,
     goals: Annotated[int, typer.Option(help="How many random reachable goals.")] = 500,
-    seed: Annotated[int, typer.Option(help="Seed of the goals and of the agents' random choices.")] = 0,
+    seed: Annotated[int, seed_option("Seed of the goals and of the agents' random choices.")] = 0,
     max_ticks: Annotated[int, typer.Option(help="Give up on a goal after this many ticks.")] = 60000,
     process: Annotated[bool, typer.Option(help="Also time each batch method as its own process.")] = False,
     only: Annotated[
         list[str] | None,
         typer.Option("--method", help="Run only this method (repeatable): " + ", ".join(COMPARED) + "."),
     ] = None,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write every figure as JSON here.")] = None,
+    json_out: Annotated[Path | None, output_option("--json", help="Write every figure as JSON here.")] = None,
 ) -> None:
     """MSMA (model, blind), MD, DLS and IKPy (if installed) on the same goals with the same locked joints."""
     broken = list(broken) if broken else list(DEFAULT_BROKEN)
     try:
         model = load_arm(arm)
         locked = parse.broken(model, broken)
-        if goals < 1 or max_ticks < 1:
-            raise ValueError("--goals and --max-ticks must be positive")
+        parse.count(goals, "--goals", 1, parse.MAX_GOALS)
+        parse.count(max_ticks, "--max-ticks", 1, parse.MAX_TICKS)
         unknown = sorted(set(only or ()) - set(COMPARED))
         if unknown:
             raise ValueError(f"unknown method {', '.join(unknown)}; valid: {', '.join(COMPARED)}")
@@ -686,7 +688,7 @@ def compare(
         raise fail(str(exc)) from None
 
     names = {model.joints[j]: round(float(np.degrees(a)), 6) for j, a in locked.items()}
-    console.print(f"{goals} random reachable goals on {model.name}, broken {names}, seed {seed}")
+    console.print(escape(f"{goals} random reachable goals on {model.name}, broken {names}, seed {seed}"))
     methods: dict[str, dict] = {}
     for name, method, mode in chosen:
         r = run_batch(model, controllers[name], targets, sensing=mode, locked=locked, tolerance=TOLERANCE_M,
@@ -718,14 +720,14 @@ def compare(
     if both is not None:
         console.print(f"both as their own processes, IKPy / msma-model: [bold]{both:.2f}[/]")
     for note in notes:
-        console.print(note)
+        console.print(escape(note))
     if json_out is not None:
         result = {"arm": model.name, "broken": names, "goals": goals, "seed": seed, "tolerance_m": TOLERANCE_M,
                   "max_ticks": max_ticks, "methods": methods, "ikpy_over_msma_model": ratio,
                   "ikpy_over_msma_model_process": strict, "ikpy_process_over_msma_model_process": both,
                   "notes": notes}  # fmt: skip
-        json_out.write_text(json.dumps(result, indent=1))
-        console.print(f"wrote {json_out}")
+        write_output(json_out, json.dumps(result, indent=1))
+        console.print(f"wrote {escape(str(json_out))}")
 
 
 def _compare_table(methods: dict, n: int, max_ticks: int) -> Table:

@@ -34,6 +34,7 @@ from mcap.exceptions import InvalidMagic
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from rich.console import Console
+from rich.markup import escape
 
 from arph.bus import access, keys
 from arph.bus.messages import (
@@ -54,11 +55,12 @@ from arph.bus.messages import (
 )
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session
+from arph.cli import parse
 from arph.cli.client import SwarmError, call
-from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User
+from arph.cli.errors import fail, one_line, reason, stderr
+from arph.cli.options import Connect, Password, Swarm, TlsCa, User, checked
 
-console = Console(highlight=False)
+console = Console(highlight=False, emoji=False)
 RAW = "#raw"  # topic suffix of the samples that did not decode
 ALIVE = "alive"
 FAULT_COLOURS = {"locked": "tab:red", "noisy": "tab:orange", "encoder": "tab:purple"}
@@ -136,8 +138,14 @@ class McapLog:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close(), after the writer's finish()
-        self._mcap = Writer(self._file)
-        self._mcap.start(library="arph")
+        try:  # the header written through now: a file that takes no bytes (a full disk, /dev/full) fails here
+            self._mcap = Writer(self._file)
+            self._mcap.start(library="arph")
+            self._file.flush()
+        except BaseException:
+            with contextlib.suppress(OSError):
+                self._file.close()
+            raise
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self.counts: Counter[str] = Counter()  # messages per topic
@@ -285,8 +293,12 @@ def start_recording(
                     _record(session, endpoint, swarm, log, stop, security=security)
                 finally:
                     session.close()
-        finally:
             log.close()
+        except OSError as exc:  # the disk filled up: the swarm runs on, unrecorded
+            stderr.print(f"recording to {escape(one_line(str(path)))} stopped: {escape(exc.strerror or str(exc))}")
+        finally:
+            with contextlib.suppress(OSError):
+                log.close()
 
     thread = threading.Thread(target=run, name="arph-record")
     thread.start()
@@ -369,7 +381,13 @@ def load(path: str | Path) -> Recording:
 
 
 def _entry(rel: str, encoding: str, data: bytes, log_ns: int) -> Entry | None:
-    """One recorded message, or None if it does not hold what its key should."""
+    """One recorded message, or None if it does not hold what its key should (or its key is not one arph
+    could have put: a replay puts it again)."""
+    try:
+        for chunk in rel.split("/"):
+            keys.check_name(chunk)
+    except ValueError:
+        return None
     try:
         obj = json.loads(data) if encoding == "json" else None
     except ValueError:
@@ -631,12 +649,13 @@ def _interruptible() -> Iterator[threading.Event]:
 
 
 File = Annotated[Path, typer.Argument(help="MCAP file.", show_default=False)]
+NewFile = Annotated[Path, typer.Argument(help="MCAP file.", show_default=False, callback=checked(parse.output_file))]
 
 
 def register(app: typer.Typer) -> None:
     @app.command()
     def record(
-        path: File,
+        path: NewFile,
         connect: Connect = DEFAULT_ENDPOINT,
         swarm: Swarm = "default",
         duration: Annotated[float | None, typer.Option(help="Seconds to record; default: until Ctrl-C.")] = None,
@@ -646,7 +665,6 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Record a swarm's bus into an MCAP file (readable in Foxglove) until Ctrl-C or --duration."""
         try:
-            keys.check_name(swarm)
             if duration is not None and not (math.isfinite(duration) and duration > 0):
                 raise ValueError(f"--duration must be a positive number of seconds, not {duration}")
             security = _security(user, password, tls_ca)
@@ -655,25 +673,30 @@ def register(app: typer.Typer) -> None:
         try:
             session = open_session(config("client", connect=[connect], **security))
         except Exception as exc:
-            raise fail(f"no router at {connect}: {str(exc).split('!')[0]}", code=1) from None
-        try:
-            log = McapLog(path)
-        except OSError as exc:
-            session.close()
-            raise fail(f"cannot write {path}: {exc.strerror or exc}", code=1) from None
+            raise fail(f"no router at {connect}: {reason(exc)}", code=1) from None
         started = time.monotonic()
         until = math.inf if duration is None else started + duration
-        console.print(f"recording swarm {swarm!r} at {connect} into {path}" + ("" if duration else " (Ctrl-C stops)"))
+        log = None
         try:
+            log = McapLog(path)
+            console.print(
+                f"recording swarm {swarm!r} at {escape(connect)} into {escape(str(path))}"
+                + ("" if duration else " (Ctrl-C stops)")
+            )
             with _interruptible() as stop:
                 _record(session, connect, swarm, log, stop, until, security)
+            log.close()
+        except OSError as exc:
+            raise fail(f"cannot write {path}: {exc.strerror or exc}", code=1) from None
         finally:
             session.close()
-            log.close()
+            if log is not None:
+                with contextlib.suppress(OSError):
+                    log.close()
         total = sum(log.counts.values())
-        console.print(f"wrote {total} messages in {time.monotonic() - started:.1f} s to {path}")
+        console.print(f"wrote {total} messages in {time.monotonic() - started:.1f} s to {escape(str(path))}")
         for topic, n in sorted(log.counts.items()):
-            console.print(f"  {n:>8}  {topic}")
+            console.print(f"  {n:>8}  {escape(topic)}")
         if log.raw:
             console.print(f"[yellow]{log.raw} samples did not decode[/] (kept on their {RAW} topics)")
 
@@ -690,9 +713,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Put a recording back onto the bus at its pacing, as swarm --swarm (watch it with `arph dash`)."""
         try:
-            keys.check_name(swarm)
-            if not (math.isfinite(speed) and 0.01 <= speed <= 1000):
-                raise ValueError(f"--speed must be between 0.01 and 1000, not {speed}")
+            parse.between(speed, "--speed", 0.01, 1000)
             security = _security(user, password, tls_ca)
         except ValueError as exc:
             raise fail(str(exc)) from None
@@ -704,7 +725,11 @@ def register(app: typer.Typer) -> None:
                 raise fail(f"swarm {swarm!r} is running at {connect}: replay onto another --swarm name", code=1)
             status = ReplayStatus(rec, swarm, speed)
             _queryable = serve_status(session, swarm, status, path)  # noqa: F841 - kept declared while replaying
-            console.print(f"replaying {path} (swarm {rec.swarm!r}) as swarm {swarm!r} at {connect}, x{speed:g}")
+            console.print(
+                escape(
+                    f"replaying {path} (swarm {one_line(repr(rec.swarm))}) as swarm {swarm!r} at {connect}, x{speed:g}"
+                )
+            )
             with _interruptible() as stop:
                 sent = replay(rec, session, swarm, speed, stop, loop, status)
         finally:
@@ -714,7 +739,9 @@ def register(app: typer.Typer) -> None:
     @app.command("plot")
     def plot_command(
         path: File,
-        out: Annotated[Path, typer.Option(help="Directory for the PNG files.")] = Path("."),
+        out: Annotated[
+            Path, typer.Option(help="Directory for the PNG files.", callback=checked(parse.output_dir))
+        ] = Path("."),
     ) -> None:
         """Draw a recording: end-effector path with goals, distance to the goal, joint angles (faults shaded)."""
         rec = _load(path)
@@ -725,7 +752,7 @@ def register(app: typer.Typer) -> None:
         except OSError as exc:
             raise fail(f"cannot write into {out}: {exc.strerror or exc}", code=1) from None
         for f in files:
-            console.print(str(f))
+            console.print(escape(str(f)))
 
 
 def _replay_session(connect: str, security: dict) -> zenoh.Session:
@@ -735,10 +762,10 @@ def _replay_session(connect: str, security: dict) -> zenoh.Session:
         return open_session(config("client", connect=[connect], **security))
     except Exception as exc:
         if not is_loopback(connect) or security:
-            raise fail(f"no router at {connect}: {str(exc).split('!')[0]}", code=1) from None
+            raise fail(f"no router at {connect}: {reason(exc)}", code=1) from None
     try:
         session = open_session(config("router", listen=[connect]))
     except Exception as exc:
-        raise fail(f"no router at {connect}, and cannot listen there: {str(exc).split('!')[0]}", code=1) from None
-    console.print(f"no router at {connect}: serving one there for the replay")
+        raise fail(f"no router at {connect}, and cannot listen there: {reason(exc)}", code=1) from None
+    console.print(f"no router at {escape(connect)}: serving one there for the replay")
     return session

@@ -17,7 +17,9 @@ import typer
 from arph.bus import memory
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, open_session, router_config
-from arph.cli.errors import fail
+from arph.cli import parse
+from arph.cli.errors import fail, reason
+from arph.cli.options import checked
 
 
 def router(
@@ -26,7 +28,10 @@ def router(
     ] = None,
     connect: Annotated[list[str] | None, typer.Option(help="Another router to mesh with (repeat).")] = None,
     config: Annotated[
-        Path | None, typer.Option(help="A zenohd JSON5 configuration (auth, TLS...), taken as written.")
+        Path | None,
+        typer.Option(
+            help="A zenohd JSON5 configuration (auth, TLS...), taken as written.", callback=checked(parse.input_file)
+        ),
     ] = None,
     insecure: Annotated[
         bool, typer.Option(help="Allow listening beyond loopback without a configuration file.")
@@ -42,8 +47,6 @@ def router(
                     f"refusing to listen on {', '.join(wide)} beyond loopback without --insecure "
                     "(or a --config with authentication, see deploy/)"
                 )
-        elif not config.is_file():
-            raise ValueError(f"--config {config}: no such file")
         conf = router_config(listen, connect, None if config is None else str(config))
     except ValueError as exc:
         raise fail(str(exc)) from None
@@ -52,7 +55,7 @@ def router(
     try:
         session = open_session(conf)
     except Exception as exc:  # a port taken, an address not on this host, a bad certificate
-        raise fail(f"cannot start the router: {str(exc).splitlines()[0]}", code=1) from None
+        raise fail(f"cannot start the router: {reason(exc)}", code=1) from None
     with session:
         where = ", ".join(listen) if listen else f"the endpoints of {config}"
         typer.echo(f"router {session.zid()} on {where}" + (f", meshed with {', '.join(connect)}" if connect else ""))

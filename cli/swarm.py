@@ -17,18 +17,20 @@ from rich.markup import escape
 
 from arph.agents.msma import AGENTS
 from arph.agents.supervisor import Supervisor, SwarmSpec
-from arph.bus import access, realtime
+from arph.bus import access, limits, realtime
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback
+from arph.cli import parse
 from arph.cli.client import SwarmError, call
-from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User
+from arph.cli.errors import fail, reason
+from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, output_option, pem_file, seed_option
 from arph.cli.recording import start_recording
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_robot
 
-console = Console(highlight=False)
+console = Console(highlight=False, emoji=False)
 NUMBERS = {"ignore_unknown_options": True}  # so `arph goal -0.4 0.2` reads -0.4 as a number
 DASHBOARD_CLOSE_S = 6.0  # the live dashboard ends within ~5 s of `stop` (a status call in flight, its session)
+MIN_DEADLINE_S = 1e-3  # lockstep: below this no agent answers in time, so every tick is a deadline's (free-running)
 
 
 def _call(verb: str, args: dict, connect: str, swarm: str, user: str | None, password: str | None,
@@ -37,15 +39,6 @@ def _call(verb: str, args: dict, connect: str, swarm: str, user: str | None, pas
         return call(verb, args, connect, swarm, user=user, password=password, tls_ca=tls_ca)
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc), code=1) from None
-
-
-def _pem(option: str, path: str | None) -> str | None:
-    """An existing file, as an absolute path (the swarm's processes may run elsewhere)."""
-    if path is None:
-        return None
-    if not Path(path).is_file():
-        raise ValueError(f"{option} {path}: no such file")
-    return str(Path(path).resolve())
 
 
 def register(app: typer.Typer) -> None:
@@ -60,7 +53,7 @@ def register(app: typer.Typer) -> None:
         connect: Annotated[str | None, typer.Option(help="Join this router instead of embedding one.")] = None,
         headless: Annotated[bool, typer.Option(help="Plain log lines, no dashboard.")] = False,
         swarm: Swarm = "default",
-        seed: Annotated[int, typer.Option(help="Seed of the agents' random choices.")] = 0,
+        seed: Annotated[int, seed_option("Seed of the agents' random choices.")] = 0,
         insecure: Annotated[bool, typer.Option(help="Allow listening beyond loopback without auth.")] = False,
         auth: Annotated[
             Path | None, typer.Option(help="Users file (user:password:role lines, role operator|viewer).")
@@ -68,7 +61,9 @@ def register(app: typer.Typer) -> None:
         tls_cert: Annotated[str | None, typer.Option(help="Router certificate (PEM) of a tls/ --listen.")] = None,
         tls_key: Annotated[str | None, typer.Option(help="Its private key (PEM).")] = None,
         tls_ca: TlsCa = None,
-        record: Annotated[Path | None, typer.Option(help="Record the swarm's bus traffic to this MCAP file.")] = None,
+        record: Annotated[
+            Path | None, output_option("--record", help="Record the swarm's bus traffic to this MCAP file.")
+        ] = None,
         leave_out: Annotated[
             list[str] | None,
             typer.Option("--except", help="Start every agent but this one (repeat); run it elsewhere: `arph agent`."),
@@ -86,10 +81,8 @@ def register(app: typer.Typer) -> None:
                 raise ValueError(f"--except {', '.join(unknown)}: not an agent of {arm}; valid: {', '.join(joints)}")
             if mode not in AGENTS:
                 raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(sorted(AGENTS))}")
-            if not (math.isfinite(rate) and 1 <= rate <= 5000):
-                raise ValueError(f"--rate must be between 1 and 5000 Hz, not {rate}")
-            if not (math.isfinite(deadline) and 0 < deadline <= 10):
-                raise ValueError(f"--deadline must be in (0, 10] s, not {deadline}")
+            parse.between(rate, "--rate", 1, 5000, " Hz")
+            parse.between(deadline, "--deadline", MIN_DEADLINE_S, 10, " s")
             if auth is not None and connect is not None:
                 raise ValueError("--auth configures the embedded router: it cannot be used with --connect")
             users = None if auth is None else access.load_users(auth)
@@ -100,8 +93,7 @@ def register(app: typer.Typer) -> None:
                 raise ValueError(f"--listen {listen} needs --tls-cert, --tls-key and --tls-ca (the CA clients trust)")
             if not tls and (tls_cert or tls_key):
                 raise ValueError("--tls-cert/--tls-key are for the embedded router's tls/ --listen endpoint")
-            tls_cert, tls_key = _pem("--tls-cert", tls_cert), _pem("--tls-key", tls_key)
-            tls_ca = _pem("--tls-ca", tls_ca)
+            tls_cert, tls_key = pem_file(tls_cert, "--tls-cert"), pem_file(tls_key, "--tls-key")
             realtime.check_priority(rt_priority)
         except (ArmError, ValueError) as exc:
             raise fail(str(exc)) from None
@@ -138,7 +130,7 @@ def register(app: typer.Typer) -> None:
         try:
             Supervisor(spec, log=log).run(stop=stop)
         except Exception as exc:  # the router could not start (port taken...): say so plainly
-            raise fail(f"cannot run the swarm: {exc}", code=1) from None
+            raise fail(f"cannot run the swarm: {reason(exc)}", code=1) from None
         finally:
             stop.set()
             if live:  # its session closed before the interpreter finalizes (a zenoh call then aborts it)
@@ -161,8 +153,10 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Set the goal of the end effector."""
         p = [x, y] if z is None else [x, y, z]
-        if not all(math.isfinite(v) for v in p):
-            raise fail("a goal coordinate must be a finite number")
+        try:  # finite and within the bound; the supervisor checks the arm's dimension
+            limits.check_goal(p, len(p))
+        except ValueError as exc:
+            raise fail(str(exc)) from None
         data = _call("goal", {"p": p}, connect, swarm, user, password, tls_ca)
         console.print(f"goal set to {p}")
         if data.get("beyond_m", 0) > 0 and data.get("mobile"):
@@ -188,7 +182,7 @@ def register(app: typer.Typer) -> None:
             raise fail("the angle must be a finite number of degrees")
         data = _call("break", {"joint": joint, "kind": fault, "deg": deg}, connect, swarm, user, password, tls_ca)
         where = "" if data.get("q") is None else f" at {math.degrees(data['q']):.1f} deg"
-        console.print(f"{data['joint']}: {data['kind']}{where}")
+        console.print(escape(f"{data['joint']}: {data['kind']}{where}"))
 
     @app.command()
     def repair(
@@ -201,7 +195,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Clear a joint's fault."""
         data = _call("repair", {"joint": joint}, connect, swarm, user, password, tls_ca)
-        console.print(f"{data['joint']}: repaired")
+        console.print(escape(f"{data['joint']}: repaired"))
 
     def _signal_verb(verb: str, doc: str) -> None:
         def command(
@@ -213,7 +207,7 @@ def register(app: typer.Typer) -> None:
             tls_ca: TlsCa = None,
         ) -> None:
             data = _call(verb, {"agent": agent}, connect, swarm, user, password, tls_ca)
-            console.print(f"{verb}: {data['agent']} (pid {data['pid']})")
+            console.print(escape(f"{verb}: {data['agent']} (pid {data['pid']})"))
 
         command.__doc__ = doc
         app.command(verb)(command)

@@ -9,16 +9,19 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
+from arph.bus import limits
 from arph.cli import parse
 from arph.cli.errors import fail
+from arph.cli.options import output_option, seed_option, write_output
 from arph.cli.track_swarm import run_track_swarm
 from arph.sim.arm import ArmError
-from arph.sim.mobile import load_mobile
-from arph.sim.track import SCENARIOS, SHIFT, STEPS, run_track
+from arph.sim.mobile import MobileArm, load_mobile
+from arph.sim.track import SCENARIOS, SHIFT, STEPS, run_track, start
 
-console = Console()
+console = Console(emoji=False)
 METHODS = ("msma", "mim")
 
 # The paper's figures for the same task (section 4.2), for the side-by-side table.
@@ -36,9 +39,9 @@ def track(
     broken: Annotated[
         list[str] | None, typer.Option(help="Lock NAME at DEG from t = 0, e.g. joint1=-60 (repeatable).")
     ] = None,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write every sample and the summary here.")] = None,
+    json_out: Annotated[Path | None, output_option("--json", help="Write every sample and the summary here.")] = None,
     swarm: Annotated[bool, typer.Option(help="Run as real processes (arph up, 60 ms ticks, real time).")] = False,
-    seed: Annotated[int, typer.Option(help="Seed of the agents' random choices.")] = 0,
+    seed: Annotated[int, seed_option("Seed of the agents' random choices.")] = 0,
     shift: Annotated[
         str | None, typer.Option(help="Another line: the target's move per step, 'DX,DY,DZ' in cm (our frame, z up).")
     ] = None,
@@ -53,9 +56,7 @@ def track(
             raise ValueError("--swarm runs the MSMA agents; MIM is a central controller (batch only)")
         body = load_mobile("mobile-manus")
         locked = parse.broken(body.arm, broken or [])
-        step = SHIFT if shift is None else np.array([float(x) for x in shift.split(",")]) / 100
-        if step.shape != (3,) or not np.all(np.isfinite(step)):
-            raise ValueError(f"--shift wants three numbers DX,DY,DZ in cm, got {shift!r}")
+        step = SHIFT if shift is None else _shift(body, locked, shift)
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None
     if swarm:
@@ -76,6 +77,21 @@ def track(
         table.add_row(key, shown, PAPER.get(key, ""))
     console.print(table)
     if json_out is not None:
-        json_out.write_text(json.dumps({"scenario": scenario, "method": method, "broken": names,
-                                        "samples": result.samples(), "summary": summary}))  # fmt: skip
-        console.print(f"wrote {json_out}")
+        write_output(json_out, json.dumps({"scenario": scenario, "method": method, "broken": names,
+                                           "samples": result.samples(), "summary": summary}))  # fmt: skip
+        console.print(f"wrote {escape(str(json_out))}")
+
+
+def _shift(body: MobileArm, locked: dict[int, float], text: str) -> np.ndarray:
+    """``DX,DY,DZ`` cm -> m per step; the line's last target within the goal bound, as every goal is."""
+    try:
+        step = np.array([float(x) for x in text.split(",")]) / 100
+    except ValueError:
+        step = np.array([])
+    if step.shape != (3,) or not np.all(np.isfinite(step)):
+        raise ValueError(f"--shift wants three numbers DX,DY,DZ in cm, got {text!r:.80}")
+    try:
+        limits.check_goal(body.fk(*start(body, locked)) + STEPS * step, 3)
+    except ValueError as exc:
+        raise ValueError(f"--shift {text}: the line's last target is too far: {exc}") from None
+    return step

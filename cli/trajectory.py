@@ -18,18 +18,20 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from arph.bus import keys
+from arph.bus import keys, limits
 from arph.bus.messages import DropCounter, EePose, Goal, decode_or_drop, encode
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, fast_publisher
+from arph.cli import parse
 from arph.cli.client import Client, SwarmError
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User
 
 app = typer.Typer(help="Move the goal along a path while the swarm follows it.", no_args_is_help=True)
-console = Console(highlight=False)
+console = Console(highlight=False, emoji=False)
 NUMBERS = {"ignore_unknown_options": True}
 SETTLE_S = 2.0  # after the last point: how long the gripper gets to arrive
+MAX_LINE_S = 3600.0  # a line takes at most an hour: its goals are computed up front, --rate of them a second
 
 
 def line_points(start: np.ndarray, delta: np.ndarray, speed: float, rate: float) -> np.ndarray:
@@ -37,6 +39,15 @@ def line_points(start: np.ndarray, delta: np.ndarray, speed: float, rate: float)
     length = float(np.linalg.norm(delta))
     n = max(1, math.ceil(length / speed * rate))
     return start + np.outer(np.arange(1, n + 1) / n, delta)
+
+
+def _length(delta: np.ndarray) -> float:
+    """The line's length: finite, non-zero, within the goal bound (its end is a goal). NaN and infinite
+    coordinates fail the same test (``hypot`` is NaN or infinite then)."""
+    length = math.hypot(*delta)
+    if not 0 < length <= limits.GOAL_BOUND_M:
+        raise ValueError(f"the line is finite, non-zero metres, at most {limits.GOAL_BOUND_M:g} m long: DX DY [DZ]")
+    return length
 
 
 @app.command(context_settings=NUMBERS)
@@ -54,12 +65,17 @@ def line(
 ) -> None:
     """Drive the gripper from where it is along (DX, DY[, DZ]) at --speed; print the tracking error."""
     delta = np.array([dx, dy] if dz is None else [dx, dy, dz], dtype=float)
-    if not np.isfinite(delta).all() or not np.linalg.norm(delta) > 0:
-        raise fail("the line is finite, non-zero metres: DX DY [DZ]")
-    if not (math.isfinite(speed) and 0 < speed <= 2.0):
-        raise fail(f"--speed must be in (0, 2] m/s, not {speed}")
-    if not (math.isfinite(rate) and 1 <= rate <= 1000):
-        raise fail(f"--rate must be between 1 and 1000 goals/s, not {rate}")
+    try:
+        length = _length(delta)
+        if not (math.isfinite(speed) and 0 < speed <= 2.0):
+            raise ValueError(f"--speed must be in (0, 2] m/s, not {speed}")
+        if not length / speed <= MAX_LINE_S:
+            raise ValueError(
+                f"at --speed {speed:g} m/s the line takes {length / speed:.3g} s, more than {MAX_LINE_S:g} s"
+            )
+        parse.between(rate, "--rate", 1, 1000, " goals/s")
+    except ValueError as exc:
+        raise fail(str(exc)) from None
     try:
         client = Client(connect, swarm, user=user, password=password, tls_ca=tls_ca)
         status = client.call("status")
@@ -71,6 +87,10 @@ def line(
         start = np.array(status["ee"], dtype=float)
         if len(delta) != len(start):
             raise fail(f"{status['arm']} moves in {len(start)}-D: give {len(start)} coordinates, not {len(delta)}")
+        try:
+            limits.check_goal(start + delta, len(start))
+        except ValueError as exc:
+            raise fail(f"the line ends out of bounds: {exc}") from None
         points = line_points(start, delta, speed, rate)
         errors: list[float] = []
         lock, drops, stop = threading.Lock(), DropCounter(), threading.Event()
