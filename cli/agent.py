@@ -20,14 +20,14 @@ from arph.bus import access, realtime
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, seed_option
+from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, arm_option, seed_option
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_robot
 
 
 def agent(
     name: Annotated[str, typer.Argument(help="The joint whose agent this is: joint1 ... jointN.")],
-    arm: Annotated[str | None, typer.Option(help="Arm model (default: the swarm's).")] = None,
+    arm: Annotated[str | None, arm_option("Arm model (default: the swarm's).")] = None,
     mode: Annotated[str | None, typer.Option(help="Sensing mode model | blind (default: the swarm's).")] = None,
     seed: Annotated[int | None, seed_option("Seed of its random choices (default: the swarm's).")] = None,
     connect: Connect = DEFAULT_ENDPOINT,

@@ -19,7 +19,7 @@ from arph.agents.msma import MsmaParams
 from arph.agents.policy import MODES
 from arph.cli import parse
 from arph.cli.errors import fail
-from arph.cli.options import output_option, seed_option, write_output
+from arph.cli.options import arm_option, output_option, seed_option, write_output
 from arph.sim.arm import ArmError, load_arm
 from arph.sim.harness import DT, BatchResult, run_batch
 from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reachable_grid
@@ -30,7 +30,7 @@ console = Console(emoji=False)
 
 @app.command()
 def coverage(
-    arm: Annotated[str, typer.Option(help="Built-in arm name or model file.")] = "planar5",
+    arm: Annotated[str, arm_option("Built-in arm name or model file.")] = "planar5",
     mode: Annotated[str, typer.Option(help="Sensing mode: " + " | ".join(MODES))] = "model",
     method: Annotated[str, typer.Option(help="Controller: " + " | ".join(METHODS))] = "msma",
     broken: Annotated[

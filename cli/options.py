@@ -31,7 +31,12 @@ def checked(check: Callable[[Any, str], Any]) -> Callable[[typer.CallbackParam, 
 
 def pem_file(path: str | None, option: str) -> str | None:
     """An existing readable file, as an absolute path (the swarm's processes may run elsewhere)."""
-    return None if path is None else str(parse.input_file(Path(path), option).resolve())
+    return None if path is None else str(parse.whole_file(Path(path), option).resolve())
+
+
+def arm_option(help: str) -> Any:
+    """An ``--arm`` option: a built-in name or a model file (``parse.model``: a file of model size)."""
+    return typer.Option(help=help, callback=checked(parse.model))
 
 
 def seed_option(help: str) -> Any:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from arph.sim.arm import Arm
 
 MAX_GOALS = 1_000_000  # goals of one batch (--random, --grid-points, a goals file): tens of MB per array
 MAX_TICKS = 1_000_000  # ticks a batch may give one goal (--max-ticks): 10,000 s of 10 ms ticks
+MAX_INPUT_BYTES = 16 * 2**20  # a file read whole: a users file, a zenoh configuration, a PEM, an arm model
 
 
 def finite(value: float, what: str) -> float:
@@ -39,18 +41,41 @@ def count(value: int, what: str, lo: int, hi: int) -> int:
     return value
 
 
-def input_file(path: Path, what: str) -> Path:
+def input_file(path: Path, what: str, whole: bool = False) -> Path:
     """A file to read, refused in one line when it is missing, a folder or unreadable (a FIFO is not
-    waited for: it is opened without blocking)."""
+    waited for: it is opened without blocking). ``whole``: a file read whole (a configuration, a key, a
+    model) is a regular file of at most MAX_INPUT_BYTES: /dev/zero would never end."""
     try:
         if path.is_dir():
             raise ValueError(f"{what} {path}: a directory, not a file")
-        os.close(os.open(path, os.O_RDONLY | os.O_NONBLOCK))
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        try:
+            info = os.fstat(fd)
+        finally:
+            os.close(fd)
     except FileNotFoundError:
         raise ValueError(f"{what} {path}: no such file") from None
     except OSError as exc:
         raise ValueError(f"{what} {path}: cannot read it ({exc.strerror or exc})") from None
+    if whole and not stat.S_ISREG(info.st_mode):
+        raise ValueError(f"{what} {path}: not a regular file")
+    if whole and info.st_size > MAX_INPUT_BYTES:
+        raise ValueError(
+            f"{what} {path}: {info.st_size:,} bytes, more than the {MAX_INPUT_BYTES:,} such a file may hold"
+        )
     return path
+
+
+def whole_file(path: Path, what: str) -> Path:
+    """``input_file`` of a file read whole."""
+    return input_file(path, what, whole=True)
+
+
+def model(name: str, what: str = "--arm") -> str:
+    """A built-in arm's name, or a model file (.toml, .urdf) that ``whole_file`` takes."""
+    if Path(name).suffix.lower() in (".toml", ".urdf") and os.path.lexists(name):
+        whole_file(Path(name), what)
+    return name
 
 
 def output_file(path: Path, what: str) -> Path:

@@ -50,7 +50,7 @@ from arph.cli import ikpy_peer, parse
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.ikpy_peer import TOLERANCE_M, has_ikpy
-from arph.cli.options import RtPriority, output_option, seed_option, write_output
+from arph.cli.options import RtPriority, arm_option, output_option, seed_option, write_output
 from arph.sim.arm import Arm, ArmError, load_arm
 from arph.sim.harness import DT, run_batch
 from arph.sim.mobile import load_robot
@@ -506,7 +506,7 @@ def _ratio(a: float | None, b: float | None) -> float | None:
 
 
 def loop(
-    arm: Annotated[str, typer.Option(help="Built-in arm name or model file.")] = "planar5",
+    arm: Annotated[str, arm_option("Built-in arm name or model file.")] = "planar5",
     seconds: Annotated[float, typer.Option(help="Seconds each clock is measured.")] = 5.0,
     rate: Annotated[
         list[float] | None, typer.Option(help="Fixed rates (Hz) to measure after lockstep; repeatable [500, 100].")
@@ -656,7 +656,7 @@ def _wall(argv: list[str], env: dict[str, str] | None = None) -> float:
 
 
 def compare(
-    arm: Annotated[str, typer.Option(help="Built-in arm name or model file.")] = "planar5",
+    arm: Annotated[str, arm_option("Built-in arm name or model file.")] = "planar5",
     broken: Annotated[
         list[str] | None, typer.Option(help="Lock NAME at DEG degrees (repeatable) [joint2=30, joint4=-40].")
     ] = None,

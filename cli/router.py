@@ -31,7 +31,7 @@ def router(
     config: Annotated[
         Path | None,
         typer.Option(
-            help="A zenohd JSON5 configuration (auth, TLS...), taken as written.", callback=checked(parse.input_file)
+            help="A zenohd JSON5 configuration (auth, TLS...), taken as written.", callback=checked(parse.whole_file)
         ),
     ] = None,
     insecure: Annotated[

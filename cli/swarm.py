@@ -22,7 +22,19 @@ from arph.bus.session import DEFAULT_ENDPOINT, is_loopback
 from arph.cli import parse
 from arph.cli.client import SwarmError, call
 from arph.cli.errors import fail, reason
-from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, output_option, pem_file, seed_option
+from arph.cli.options import (
+    Connect,
+    Password,
+    RtPriority,
+    Swarm,
+    TlsCa,
+    User,
+    arm_option,
+    checked,
+    output_option,
+    pem_file,
+    seed_option,
+)
 from arph.cli.recording import start_recording
 from arph.sim.arm import ArmError
 from arph.sim.mobile import load_robot
@@ -44,7 +56,7 @@ def _call(verb: str, args: dict, connect: str, swarm: str, user: str | None, pas
 def register(app: typer.Typer) -> None:
     @app.command()
     def up(
-        arm: Annotated[str, typer.Option(help="Built-in arm or model file.")] = "planar5",
+        arm: Annotated[str, arm_option("Built-in arm or model file.")] = "planar5",
         mode: Annotated[str, typer.Option(help="Sensing mode: model | blind.")] = "model",
         rate: Annotated[float, typer.Option(help="Real-time tick rate, Hz.")] = 100.0,
         lockstep: Annotated[bool, typer.Option(help="Tick when every live agent answered (or a deadline).")] = False,
@@ -56,7 +68,10 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, seed_option("Seed of the agents' random choices.")] = 0,
         insecure: Annotated[bool, typer.Option(help="Allow listening beyond loopback without auth.")] = False,
         auth: Annotated[
-            Path | None, typer.Option(help="Users file (user:password:role lines, role operator|viewer).")
+            Path | None,
+            typer.Option(
+                help="Users file (user:password:role lines, role operator|viewer).", callback=checked(parse.whole_file)
+            ),
         ] = None,
         tls_cert: Annotated[str | None, typer.Option(help="Router certificate (PEM) of a tls/ --listen.")] = None,
         tls_key: Annotated[str | None, typer.Option(help="Its private key (PEM).")] = None,

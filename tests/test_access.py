@@ -266,7 +266,7 @@ def test_up_tls_passes_absolute_paths(launched, tmp_path, monkeypatch):
         (["--listen", "tcp/192.0.2.1:7447"], "beyond loopback without --auth or --insecure"),
         (["--listen", "tls/192.0.2.1:7447"], "beyond loopback without --auth or --insecure"),
         (["--auth", "USERS", "--connect", "tcp/127.0.0.1:7447"], "cannot be used with --connect"),
-        (["--auth", "MISSING"], "cannot read users file"),
+        (["--auth", "MISSING"], "no such file"),
         (["--auth", "BAD"], "line 2: unknown role 'admin'"),
         (["--listen", "tls/127.0.0.1:7447"], "needs --tls-cert, --tls-key and --tls-ca"),
         (["--tls-cert", "c.pem", "--tls-key", "k.pem"], "are for the embedded router's tls/ --listen"),
