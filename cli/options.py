@@ -30,7 +30,7 @@ def checked(check: Callable[[Any, str], Any]) -> Callable[[typer.CallbackParam, 
 
 
 def pem_file(path: str | None, option: str) -> str | None:
-    """An existing readable file, as an absolute path (the swarm's processes may run elsewhere)."""
+    """A PEM file (``parse.whole_file``), as an absolute path (the swarm's processes may run elsewhere)."""
     return None if path is None else str(parse.whole_file(Path(path), option).resolve())
 
 
@@ -59,7 +59,7 @@ def write_output(path: Path, text: str) -> None:
 
 
 def pem_option(help: str) -> Any:
-    """An option naming a certificate or key file (PEM): it must exist and be readable."""
+    """An option naming a certificate or key file (PEM): ``pem_file``."""
     return typer.Option(help=help, callback=checked(pem_file))
 
 

@@ -411,7 +411,7 @@ def test_seed_is_an_int64(command, seed, stand_ins):
     result = invoke([*command, "--seed", seed])
     one_error_line(result)
     assert result.exit_code == 2 and "--seed must be an integer in [0, 2**63 - 1]" in result.stderr
-    assert not stand_ins or all(s.seed != int(seed) for s in stand_ins)
+    assert all(s.seed != int(seed) for s in stand_ins)
 
 
 SWARMED = [
@@ -423,7 +423,7 @@ SWARMED = [
 
 
 @pytest.mark.parametrize("command", SWARMED, ids=" ".join)
-@pytest.mark.parametrize("name", [LONG, "a" * 65, "", "a/b"])
+@pytest.mark.parametrize("name", [LONG, "a" * 65, "", "a/b"], ids=["300-chars", "65-chars", "empty", "slash"])
 def test_swarm_name_is_checked_up_front(command, name, tmp_path, monkeypatch, stand_ins):
     monkeypatch.chdir(tmp_path)
     result = invoke([*command, "--swarm", name])
@@ -547,3 +547,31 @@ def test_replay_skips_recorded_keys_that_are_not_arphs(tmp_path):
 def test_an_mcap_header_that_cannot_be_written_fails_at_once():
     with pytest.raises(OSError, match="No space left"):
         recording.McapLog("/dev/full")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads every file")
+@pytest.mark.parametrize(
+    "args",
+    [["bench", "coverage", "--goals", "FILE"], ["up", "--auth", "FILE"], ["router", "--config", "FILE"],
+     ["status", "--tls-ca", "FILE", "--connect", NOWHERE], ["replay", "FILE", "--connect", NOWHERE]],
+)  # fmt: skip
+def test_unreadable_files(args, tmp_path, stand_ins):
+    f = tmp_path / "secret"
+    f.write_text("x,y\n0.1,0.1\n")
+    f.chmod(0)
+    result = invoke([str(f) if a == "FILE" else a for a in args])
+    one_error_line(result)
+    assert "Permission denied" in result.stderr or "cannot read" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["up", "--auth", "/dev/zero"], ["router", "--config", "/dev/full"],
+     ["status", "--tls-ca", "/dev/zero", "--connect", NOWHERE], ["bench", "coverage", "--arm", "ZERO"]],
+)  # fmt: skip
+def test_files_read_whole_are_regular_files(args, tmp_path, stand_ins):
+    """A users file, a configuration, a PEM or a model is read whole: /dev/zero would be read until memory ran out."""
+    (tmp_path / "zero.toml").symlink_to("/dev/zero")
+    result = invoke([str(tmp_path / "zero.toml") if a == "ZERO" else a for a in args])
+    one_error_line(result)
+    assert "not a regular file" in result.stderr
