@@ -295,7 +295,9 @@ def start_recording(
                     session.close()
             log.close()
         except OSError as exc:  # the disk filled up: the swarm runs on, unrecorded
-            stderr.print(f"recording to {escape(one_line(str(path)))} stopped: {escape(exc.strerror or str(exc))}")
+            stderr.print(
+                one_line(f"warning: recording to {path} stopped: {exc.strerror or exc}"), markup=False, soft_wrap=True
+            )
         finally:
             with contextlib.suppress(OSError):
                 log.close()

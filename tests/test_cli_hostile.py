@@ -15,6 +15,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import typing
 import uuid
 from pathlib import Path
@@ -575,3 +576,17 @@ def test_files_read_whole_are_regular_files(args, tmp_path, stand_ins):
     result = invoke([str(tmp_path / "zero.toml") if a == "ZERO" else a for a in args])
     one_error_line(result)
     assert "not a regular file" in result.stderr
+
+
+def test_up_recording_that_fails_later_is_one_warning(tmp_path, monkeypatch, capsys):
+    """A disk that fills up while ``up --record`` runs: one line, the swarm runs on (no thread traceback)."""
+
+    def full_disk(self):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(recording.McapLog, "close", full_disk)
+    stop = threading.Event()
+    stop.set()
+    recording.start_recording(NOWHERE, "s", tmp_path / "r.mcap", stop).join(10)
+    err = capsys.readouterr().err
+    assert err == f"warning: recording to {tmp_path / 'r.mcap'} stopped: No space left on device\n"
