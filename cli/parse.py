@@ -1,4 +1,5 @@
-"""Parsing what people type (degrees, NAME=DEG pairs, goal files) into arm terms (radians, indices).
+"""Parsing what people type (degrees, NAME=DEG pairs, goal files) into arm terms (radians, indices),
+and checking what they name: numbers within their bounds, files that can be read or written.
 
 Every function raises ``ValueError`` with a one-line message naming what is wrong
 and, where there is a closed set, the valid choices.
