@@ -269,6 +269,32 @@ def decode(cls: type[M], data: bytes | bytearray | memoryview) -> M:
     return msg
 
 
+def as_plain(msg: Message) -> dict[str, Any]:
+    """A message's fields as plain Python values (a recording's JSON), without the version."""
+    obj = msgspec.to_builtins(msg)
+    obj.pop("v", None)
+    return obj
+
+
+def from_plain(cls: type[M], obj: Any) -> M:
+    """A message from its plain fields (a recording's JSON), checked as a payload off the bus is."""
+    if not isinstance(obj, dict):
+        raise MessageError(f"{cls.__name__}: not a JSON object")
+    try:
+        return msgspec.convert(obj, cls)
+    except msgspec.ValidationError as exc:
+        raise _reason(cls, exc) from None
+
+
+@functools.cache
+def json_schema(cls: type[Message]) -> dict[str, Any]:
+    """The JSON schema of a message's plain fields, from its definition (``msgspec.json.schema``)."""
+    body = dict(msgspec.json.schema(cls)["$defs"][cls.__name__])
+    body["properties"] = {k: v for k, v in body["properties"].items() if k != "v"}
+    body["required"] = [k for k in body.get("required", []) if k != "v"]
+    return body | {"title": f"arph.{cls.__name__}"}
+
+
 class DropCounter:
     """Thread-safe tally of dropped messages by reason (e.g. a key or a message type)."""
 

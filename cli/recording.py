@@ -23,7 +23,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Iterator
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -50,8 +50,11 @@ from arph.bus.messages import (
     Reply,
     State,
     Status,
+    as_plain,
     decode,
     encode,
+    from_plain,
+    json_schema,
 )
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session
@@ -91,42 +94,12 @@ def message_class(rel: str) -> type[Message] | None:
     return {"blackboard": Blackboard, "fault": Fault, "status": Status}.get(head)
 
 
-_JSON_TYPES = {
-    "float": {"type": "number"},
-    "int": {"type": "integer"},
-    "str": {"type": "string"},
-    "bool": {"type": "boolean"},
-    "float | None": {"type": ["number", "null"]},
-    "tuple[float, ...]": {"type": "array", "items": {"type": "number"}},
-    "dict[str, Any]": {"type": "object"},
-}
 RAW_SCHEMA = {
     "title": "arph.Raw",
     "type": "object",
     "properties": {"error": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"}},
 }
 ALIVE_SCHEMA = {"title": "arph.Alive", "type": "object", "properties": {"alive": {"type": "boolean"}}}
-
-
-def json_schema(cls: type[Message]) -> dict:
-    """A JSON schema of a message class, from its field annotations (so it cannot drift from the class)."""
-    props = {f.name: _JSON_TYPES[str(f.type)] for f in fields(cls)}  # type: ignore[arg-type]
-    required = [f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING]  # type: ignore[arg-type]
-    return {"title": f"arph.{cls.__name__}", "type": "object", "properties": props, "required": required}
-
-
-def as_json(msg: Message) -> dict:
-    return {f.name: getattr(msg, f.name) for f in fields(msg)}  # type: ignore[arg-type]
-
-
-def from_json(cls: type[Message], obj: Any) -> Message:
-    """Rebuild a message from its JSON (the class's checks run again: a file is as untrusted as the bus)."""
-    if not isinstance(obj, dict):
-        raise MessageError(f"{cls.__name__}: not a JSON object")
-    try:
-        return cls(**{f.name: obj[f.name] for f in fields(cls) if f.name in obj})  # type: ignore[arg-type]
-    except TypeError as exc:  # a required field is missing
-        raise MessageError(f"{cls.__name__}: {exc}") from None
 
 
 # --- writing ----------------------------------------------------------------------------------------------------
@@ -179,7 +152,7 @@ class McapLog:
             return
         t = getattr(msg, "t", None)
         publish_ns = int(t * 1e9) if t is not None and 0 <= t < 2**63 / 1e9 else log_ns
-        self._write(key, json_schema(cls), as_json(msg), log_ns, publish_ns)
+        self._write(key, json_schema(cls), as_plain(msg), log_ns, publish_ns)
 
     def alive(self, key: str, present: bool, log_ns: int) -> None:
         """A liveliness token appearing (True) or going away (False)."""
@@ -220,14 +193,17 @@ class Recorder:
         alive = session.liveliness().declare_subscriber(keys.alive(self.swarm), on_alive, history=True)
         self._declared.append(alive)
 
-    def drain(self, timeout: float) -> None:
-        """Write everything queued, waiting up to ``timeout`` for the first item. An item is the name of
-        the McapLog method to call (``sample``, ``alive``, ``metadata``) and its arguments."""
+    def drain(self, timeout: float, until: float = math.inf) -> None:
+        """Write what is queued, waiting up to ``timeout`` for the first item, until the queue is empty or
+        ``time.monotonic()`` passes ``until`` (a bus faster than the disk must not hold up the end). An item
+        is the name of the McapLog method to call (``sample``, ``alive``, ``metadata``) and its arguments."""
         try:
             item = self.queue.get(timeout=timeout) if timeout > 0 else self.queue.get_nowait()
             while True:
                 kind, *args = item
                 getattr(self.log, kind)(*args)
+                if time.monotonic() >= until:
+                    return
                 item = self.queue.get_nowait()
         except queue.Empty:
             return
@@ -235,7 +211,7 @@ class Recorder:
     def run(self, stop: threading.Event, until: float = math.inf) -> None:
         """Write until ``stop`` is set or ``time.monotonic()`` passes ``until``, then what had arrived."""
         while not stop.is_set() and time.monotonic() < until:
-            self.drain(min(0.1, max(0.0, until - time.monotonic())))
+            self.drain(min(0.1, max(0.0, until - time.monotonic())), until)
         self.drain(0)
 
 
@@ -398,7 +374,7 @@ def _entry(rel: str, encoding: str, data: bytes, log_ns: int) -> Entry | None:
         return Entry(log_ns, rel, None) if isinstance(obj, dict) and isinstance(obj.get("alive"), bool) else None
     cls = message_class(rel)
     try:
-        return Entry(log_ns, rel, from_json(cls, obj)) if cls is not None else None
+        return Entry(log_ns, rel, from_plain(cls, obj)) if cls is not None else None
     except MessageError:
         return None
 

@@ -43,16 +43,16 @@ JOINTS = ("joint1", "joint2")
 
 def _samples() -> list[tuple[str, object]]:
     """Two seconds of a two-joint swarm at 100 Hz: a goal, a lock, status heartbeats, commands."""
-    out: list[tuple[str, object]] = [("goal", Goal(p=[0.3, 0.2]))]
+    out: list[tuple[str, object]] = [("goal", Goal(p=(0.3, 0.2)))]
     for k in range(200):
         t = T0 + k / 100
         q = (0.5 * k / 200, -0.2 * k / 200)
-        out += [(f"blackboard/{j}", Blackboard(q=v, tick=k, t=t, g=1)) for j, v in zip(JOINTS, q, strict=True)]
-        out += [("pose/ee", EePose(p=[0.6 - k / 1000, k / 1000], tick=k, t=t, g=1))]
+        out += [(f"blackboard/{j}", Blackboard(q=v, tick=k, t=t, seq=1)) for j, v in zip(JOINTS, q, strict=True)]
+        out += [("pose/ee", EePose(p=(0.6 - k / 1000, k / 1000), tick=k, t=t, seq=1))]
         out += [(f"cmd/{j}", Command(dq=0.001, tick=k)) for j in JOINTS]
         if k % 10 == 0:
             out += [("status/sim", Status(name="sim", role="simulator", pid=10, tick=k, t=t, state="running",
-                                          info={"goal": [0.3, 0.2], "rate_hz": 100.0, "q": list(q)}))]  # fmt: skip
+                                          info={"goal": (0.3, 0.2), "rate_hz": 100.0, "q": q}))]  # fmt: skip
             out += [("status/joint1", Status(name="joint1", role="agent", pid=11, tick=k, t=t, state="running",
                                              info={"mode": "model", "dq": 0.001, "direction": 1}))]  # fmt: skip
         if k == 50:
@@ -90,8 +90,8 @@ def test_message_classes_by_key():
 def test_json_schemas_name_every_field():
     schema = json_schema(Fault)
     assert schema["title"] == "arph.Fault" and schema["type"] == "object"
-    assert schema["properties"]["q"] == {"type": ["number", "null"]}
-    assert schema["required"] == ["kind"]
+    assert [s["type"] for s in schema["properties"]["q"]["anyOf"]] == ["number", "null"]
+    assert schema["required"] == ["kind"] and set(schema["properties"]) == {"kind", "q", "amp"}
     assert json_schema(EePose)["properties"]["p"]["type"] == "array"
 
 
@@ -106,7 +106,7 @@ def test_written_as_foxglove_json(recording):
     ee_schema, ee_channel, ee_msg = first["arph/s1/pose/ee"]
     assert ee_channel.message_encoding == "json" and ee_schema.encoding == "jsonschema"
     assert json.loads(ee_schema.data)["title"] == "arph.EePose"
-    assert json.loads(ee_msg.data) == {"p": [0.6, 0.0], "tick": 0, "t": T0, "g": 1, "goal": []}
+    assert json.loads(ee_msg.data) == {"p": [0.6, 0.0], "tick": 0, "t": T0, "seq": 1, "goal": []}
     assert ee_msg.publish_time == int(T0 * 1e9)  # the sender's t ...
     assert ee_msg.log_time != ee_msg.publish_time  # ... the recorder's receipt time
     raw_schema, raw_channel, raw_msg = first["arph/s1/pose/ee" + RAW]
@@ -196,7 +196,8 @@ def test_bad_files_are_one_clear_error(recording, tmp_path, make, message, comma
         (["record", "x.mcap", "--connect", "tcp/127.0.0.1:1"], "no router at tcp/127.0.0.1:1"),
     ],
 )
-def test_bad_options(tmp_path, args, message):
+def test_bad_options(tmp_path, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)  # whatever a refused command may leave, it leaves here
     result = runner.invoke(app, args)
     assert result.exit_code != 0 and message in result.output and "Traceback" not in result.output
 

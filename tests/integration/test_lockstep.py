@@ -43,13 +43,13 @@ def test_lockstep_swarm_matches_batch_harness(swarm_factory, mode):
         reached_at = None
         while reached_at is None:
             pose = poses.get(timeout=60)
-            if pose.g and np.linalg.norm(np.array(pose.p) - goal) < 1e-3:
+            if pose.seq and np.linalg.norm(np.array(pose.p) - goal) < 1e-3:
                 reached_at = pose
         replies = [r.ok for r in session.get(keys.goal(swarm.name), timeout=2.0) if r.ok is not None]
         adopted = decode(Goal, replies[0].payload.to_bytes())
     finally:
         session.close()
-    assert adopted.seq == reached_at.g
+    assert adopted.seq == reached_at.seq
     swarm_ticks = reached_at.tick - adopted.since
     # The premise of lockstep: every agent answered every tick of the episode.
     missing = {k: sorted(set(ARM.joints) - answers.get(k, set())) for k in range(adopted.since, reached_at.tick)}

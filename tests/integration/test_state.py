@@ -48,8 +48,10 @@ def test_state_matches_blackboard_pose_and_goal_with_a_dead_encoder(swarm_factor
         )
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
-            with lock:
-                ticks = [k for k, m in seen["state"].items() if m.g and k in seen["ee"]]
+            with lock:  # from the first tick every subscription was matched for (the simulator publishes a key
+                # only once it knows someone listens: the first ticks after a subscription may lack it)
+                whole = [k for k in seen["state"] if all((k, j) in seen["board"] for j in ARM.joints)]
+                ticks = [k for k, m in seen["state"].items() if m.seq and k in seen["ee"] and whole and k >= whole[0]]
             if len(ticks) >= 50:
                 break
             time.sleep(0.05)
@@ -65,9 +67,9 @@ def test_state_matches_blackboard_pose_and_goal_with_a_dead_encoder(swarm_factor
             board = [seen["board"].get((k, j)) for j in ARM.joints]
             assert all(b is not None for b in board)
             assert state.q == tuple(b.q for b in board)
-            assert state.ee == ee.p and state.g == ee.g == board[0].g and state.t == ee.t
+            assert state.ee == ee.p and state.seq == ee.seq == board[0].seq and state.t == ee.t
             assert state.q[1] == pytest.approx(np.radians(40.0))  # the dead encoder's reading, not the joint
-            if state.g == goal.seq:
+            if state.seq == goal.seq:
                 assert state.goal == goal.p and state.since == goal.since
     true_q = swarm.status()["q"]
     assert true_q[1] != pytest.approx(np.radians(40.0))  # the joint itself moved on

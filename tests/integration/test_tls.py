@@ -124,12 +124,17 @@ def _folder(parent: Path, name: str) -> Path:
     return parent / name
 
 
-DEPLOY_USERS = "alice:a-secret:operator\nbob:b-secret:viewer\n"  # the users the example's rules name
+DEPLOY_USERS = "alice:a-secret:operator\nbob:b-secret:viewer\n"  # the users the example's rules name ...
+ROBOT = access.User("robot", "r-secret", access.SWARM_ROLE)  # ... and the login of the swarm's own processes
+
+
+def deploy_users() -> list[access.User]:
+    return [*access.parse_users(DEPLOY_USERS), ROBOT]
 
 
 def test_deploy_config_has_arphs_rules():
     conf = zenoh.Config.from_file(str(DEPLOY))
-    generated = config("router", access_control=access.access_control("default", access.parse_users(DEPLOY_USERS)))
+    generated = config("router", access_control=access.access_control("default", deploy_users()))
     assert json.loads(conf.get_json("access_control")) == json.loads(generated.get_json("access_control"))
     assert json.loads(conf.get_json("listen/endpoints"))[0].startswith("tls/")
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
@@ -141,7 +146,7 @@ def deploy_router(tmp_path):
     conf = zenoh.Config.from_file(str(DEPLOY))
     pki = make_pki(tmp_path)
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    with access.dictionary_file(access.parse_users(DEPLOY_USERS)) as dictionary:
+    with access.dictionary_file(deploy_users()) as dictionary:
         for key, value in {
             "listen/endpoints": [endpoint],
             "transport/link/tls/listen_certificate": pki["cert"],
@@ -177,7 +182,8 @@ def test_deploy_router_admits_users_over_tls_only(deploy_router):
 
 
 class JoiningSwarm(Swarm):
-    """`arph up --connect` to the deploy router as operator alice (credentials in the environment)."""
+    """`arph up --connect` to the deploy router as the swarm's own login (credentials in the environment);
+    its verbs asked as operator alice."""
 
     def __init__(self, endpoint: str, ca: str):
         self.router, self.ca = endpoint, ca
@@ -190,8 +196,8 @@ class JoiningSwarm(Swarm):
 
 def test_swarm_joins_the_deploy_router(deploy_router, monkeypatch):
     _, endpoint, ca = deploy_router
-    monkeypatch.setenv("ARPH_USER", "alice")
-    monkeypatch.setenv("ARPH_PASSWORD", "a-secret")
+    monkeypatch.setenv("ARPH_USER", ROBOT.name)
+    monkeypatch.setenv("ARPH_PASSWORD", ROBOT.password)
     swarm = JoiningSwarm(endpoint, ca)  # up only once the supervisor and every child authenticated over TLS
     try:
         swarm.call("goal", p=[0.3, 0.4])
