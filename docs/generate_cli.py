@@ -3,7 +3,7 @@
     .venv/bin/python docs/generate_cli.py [OUTPUT]      # default: docs/cli.md next to this file
 
 The same as ``typer --app app arph.cli.app utils docs --name arph --output docs/cli.md``, with a first
-line saying the file is generated.  ``--app app`` is needed because ``arph.cli.app`` builds its app on
+line saying the file is generated, and by which typer (another version may write other Markdown).  ``--app app`` is needed because ``arph.cli.app`` builds its app on
 first use (a module ``__getattr__``), which typer does not find by itself.  ``tests/test_docs.py``
 regenerates it and fails when docs/cli.md differs.
 """
@@ -14,12 +14,13 @@ import contextlib
 import io
 import sys
 import tempfile
+from importlib import metadata
 from pathlib import Path
 
 import typer.cli
 
 CLI_MD = Path(__file__).with_name("cli.md")
-HEADER = "<!-- Generated from the typer app by docs/generate_cli.py: do not edit by hand. -->\n\n"
+HEADER = "<!-- Generated from the typer app by docs/generate_cli.py (typer {version}): do not edit by hand. -->\n\n"
 
 
 def generate(output: Path) -> None:
@@ -32,7 +33,8 @@ def generate(output: Path) -> None:
                 prog_name="typer",
                 standalone_mode=False,
             )
-        output.write_text(HEADER + raw.read_text(encoding="utf-8"), encoding="utf-8")
+        header = HEADER.format(version=metadata.version("typer"))
+        output.write_text(header + raw.read_text(encoding="utf-8"), encoding="utf-8")
 
 
 if __name__ == "__main__":
