@@ -205,7 +205,15 @@ class HostileSwarm(RuleBasedStateMachine):
                 kind=st.sampled_from([*FAULT_KINDS, "LOCKED", ""]), q=st.none() | finite, amp=finite
             ),  # fmt: skip
             "state": lambda: _shaped(
-                tick=ticks, t=finite, q=vectors, ee=vectors, seq=ints, goal=vectors, since=ints, base=vectors, vw=vectors
+                tick=ticks,
+                t=finite,
+                q=vectors,
+                ee=vectors,
+                seq=ints,
+                goal=vectors,
+                since=ints,
+                base=vectors,
+                vw=vectors,
             ),  # fmt: skip
             "pose/ee": lambda: _shaped(p=vectors, tick=ticks, t=finite, seq=ints, goal=vectors),
             "pose/base": lambda: _shaped(p=vectors, tick=ticks, t=finite),
@@ -340,3 +348,28 @@ def _legitimate_and_disruptive(verb: str, selector: str, payload: bytes | None, 
     except ValueError:
         return False  # refused by the codec: hostile, send it
     return verb == "down" or str(args.get("agent", "")) in t.names
+
+
+def soak(target: Target, seconds: float, steps: int = 20, machine: type[HostileSwarm] | None = None) -> dict:
+    """Run the machine against ``target`` for ``seconds`` (examples of up to ``steps`` rounds each, fresh
+    random ones every time); stop at the first failure, which the report holds as first seen."""
+    from hypothesis import HealthCheck, Phase, settings
+    from hypothesis.stateful import run_state_machine_as_test
+
+    machine = machine or HostileSwarm.against(target)
+    config = settings(max_examples=2, stateful_step_count=steps, deadline=None, database=None,
+                      suppress_health_check=list(HealthCheck), phases=(Phase.generate,))  # fmt: skip
+    started, batches = time.monotonic(), 0
+    while time.monotonic() - started < seconds and not machine.failures:
+        batches += 1
+        try:
+            run_state_machine_as_test(machine, settings=config)
+        except Exception as exc:  # the failure, as hypothesis reports it (its replay may differ: see failures)
+            if not machine.failures:
+                machine.failures.append(f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}")
+    status = target.status()
+    return {
+        "seconds": round(time.monotonic() - started, 1), "rounds": machine.rounds, "examples": 2 * batches,
+        "failures": list(machine.failures), "restarts": {a["name"]: a["restarts"] for a in status["agents"]},
+        "same_processes": identity(status) == target.baseline,
+    }  # fmt: skip

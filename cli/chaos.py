@@ -261,22 +261,29 @@ def chaos(
     period: Annotated[float, typer.Option(help="Seconds between injections.")] = 1.0,
     goal_timeout: Annotated[float, typer.Option(help="Seconds a reachable goal may take.")] = 20.0,
     json_out: Annotated[Path | None, output_option("--json", help="Write the report here.")] = None,
+    hostile: Annotated[
+        bool, typer.Option(help="Hostile input instead of faults: any payload on any key, forged heartbeats, floods.")
+    ] = False,
     connect: Connect = DEFAULT_ENDPOINT,
     swarm: Swarm = "default",
 ) -> None:
-    """Inject random faults and goals into a running swarm and report what survived."""
+    """Inject random faults and goals into a running swarm (or, --hostile, what any client may send) and report
+    what survived."""
     try:
         seconds = parse_duration(duration)
         parse.between(period, "--period", 0.05, 60, " s")
         parse.between(goal_timeout, "--goal-timeout", 0.1, MAX_GOAL_TIMEOUT_S, " s")
     except ValueError as exc:
         raise fail(str(exc)) from None
-    try:
-        run = Chaos(connect, swarm, seed, goal_timeout)
-    except (ValueError, SwarmError) as exc:
-        raise fail(str(exc), code=1) from None
-    report = run.run(seconds, period).summary()
-    table = Table(title=f"chaos on swarm {swarm!r}, seed {seed}, {report['seconds']} s")
+    if hostile:
+        report = _hostile(connect, swarm, seconds)
+    else:
+        try:
+            run = Chaos(connect, swarm, seed, goal_timeout)
+        except (ValueError, SwarmError) as exc:
+            raise fail(str(exc), code=1) from None
+        report = run.run(seconds, period).summary()
+    table = Table(title=f"chaos{' --hostile' * hostile} on swarm {swarm!r}, seed {seed}, {report['seconds']} s")
     table.add_column("figure")
     table.add_column("value")
     for key, value in report.items():
@@ -284,3 +291,21 @@ def chaos(
     console.print(table)
     if json_out is not None:
         write_output(json_out, json.dumps(report))
+    if hostile and (report["failures"] or not report["same_processes"]):
+        raise typer.Exit(1)
+
+
+def _hostile(connect: str, swarm: str, seconds: float) -> dict:
+    """The hostile state machine (``arph.bench.hostile``) against a running swarm for ``seconds``."""
+    try:
+        from arph.bench.hostile import Target, soak
+    except ImportError:
+        raise fail("--hostile needs hypothesis: pip install 'arph[hostile]'", code=1) from None
+    try:
+        target = Target(connect, swarm)
+    except (ValueError, SwarmError) as exc:
+        raise fail(str(exc), code=1) from None
+    try:
+        return soak(target, seconds)
+    finally:
+        target.close()
