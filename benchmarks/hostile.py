@@ -29,7 +29,7 @@ from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
 from arph.bus import keys
 from arph.bus.messages import FAULT_KINDS, VERSION, Reply, Request, Status, decode
-from arph.cli.client import Client, SwarmError
+from arph.bus.client import Client, SwarmError
 from arph.sim.mobile import load_robot
 
 STATUS_S = 2.0  # status must answer within this, whatever came before

@@ -18,7 +18,7 @@ from arph.agents import host
 from arph.agents.msma import AGENTS
 from arph.bus import access, realtime
 from arph.bus.session import DEFAULT_ENDPOINT
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, arm_option, seed_option
 from arph.sim.arm import ArmError

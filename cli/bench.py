@@ -21,7 +21,7 @@ from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import arm_option, output_option, seed_option, write_output
 from arph.sim.arm import ArmError, load_arm
-from arph.sim.harness import DT, BatchResult, run_batch
+from arph.bench.harness import DT, BatchResult, run_batch
 from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reachable_grid
 
 app = typer.Typer(help="Benchmarks and experiments; each prints its figures.", no_args_is_help=True)

@@ -27,7 +27,7 @@ from rich.table import Table
 
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
-from arph.cli.client import Client, SwarmError
+from arph.bus.client import Client, SwarmError
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Swarm, output_option, seed_option, write_output
 from arph.sim.arm import load_arm

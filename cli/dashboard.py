@@ -36,7 +36,7 @@ from rich.text import Text
 from arph.bus import keys
 from arph.bus.messages import BasePose, Blackboard, DropCounter, EePose, Fault, Goal, Message, Status, decode_or_drop
 from arph.bus.session import DEFAULT_ENDPOINT, config, open_session
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.topview import TopView
 from arph.sim.arm import Arm, ArmError, load_arm

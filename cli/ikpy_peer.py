@@ -42,7 +42,7 @@ def ikpy_chain(model: Arm, locked: dict[int, float]):
 
 def solve(model: Arm, locked: dict[int, float], goals: np.ndarray) -> tuple[np.ndarray, float, float]:
     """IKPy from the start pose for every goal: joint values (B, n), chain set-up seconds, solve seconds."""
-    from arph.sim.harness import start_pose
+    from arph.bench.harness import start_pose
 
     started = time.perf_counter()
     chain = ikpy_chain(model, locked)

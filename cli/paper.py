@@ -32,10 +32,10 @@ from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import checked
 from arph.sim.arm import Arm, load_arm
-from arph.sim.harness import DT, run_batch
+from arph.bench.harness import DT, run_batch
 from arph.sim.joints import advance
 from arph.sim.mobile import MobileArm, load_mobile
-from arph.sim.track import STEPS, TrackResult, run_track
+from arph.bench.track import STEPS, TrackResult, run_track
 from arph.sim.workspace import PAPER_GRID_POINTS, reachable_grid
 
 if TYPE_CHECKING:

@@ -47,12 +47,12 @@ from arph.bus.messages import Goal, encode
 from arph.bus.node import stop_on_signals
 from arph.bus.session import config, free_port, open_session
 from arph.cli import ikpy_peer, parse
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.ikpy_peer import TOLERANCE_M, has_ikpy
 from arph.cli.options import RtPriority, arm_option, output_option, seed_option, write_output
 from arph.sim.arm import Arm, ArmError, load_arm
-from arph.sim.harness import DT, run_batch
+from arph.bench.harness import DT, run_batch
 from arph.sim.mobile import load_robot
 from arph.sim.workspace import random_reachable_goals
 

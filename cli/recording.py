@@ -59,7 +59,7 @@ from arph.bus.messages import (
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session
 from arph.cli import parse
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 from arph.cli.errors import fail, one_line, reason, stderr
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User, checked
 

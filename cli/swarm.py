@@ -1,4 +1,4 @@
-"""Swarm commands: ``arph up`` runs one; the others talk to a running one through ``cli/client.py``."""
+"""Swarm commands: ``arph up`` runs one; the others talk to a running one through ``arph.bus.client``."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from arph.agents.supervisor import Supervisor, SwarmSpec
 from arph.bus import access, limits, realtime
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback
 from arph.cli import parse
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 from arph.cli.errors import fail, reason
 from arph.cli.options import (
     Connect,

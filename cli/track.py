@@ -19,7 +19,7 @@ from arph.cli.options import output_option, seed_option, write_output
 from arph.cli.track_swarm import run_track_swarm
 from arph.sim.arm import ArmError
 from arph.sim.mobile import MobileArm, load_mobile
-from arph.sim.track import SCENARIOS, SHIFT, STEPS, run_track, start
+from arph.bench.track import SCENARIOS, SHIFT, STEPS, run_track, start
 
 console = Console(emoji=False)
 METHODS = ("msma", "mim")

@@ -4,7 +4,7 @@
 free loopback port; broken joints are locked through the ``break`` verb and driven to their
 angles first; then, tick by tick from the ``state`` samples, the target of step k is put as
 a ``follow`` goal for the next tick, and the gripper, base and encoders of the tick after it
-are the sample, as in the batch harness (``sim/track.py``).
+are the sample, as in the batch harness (``arph.bench.track``).
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ import numpy as np
 from arph.bus import keys
 from arph.bus.messages import DropCounter, Goal, State, decode_or_drop, encode
 from arph.bus.session import fast_publisher, free_port
-from arph.cli.client import Client, SwarmError
+from arph.bus.client import Client, SwarmError
 from arph.sim.mobile import MobileArm
-from arph.sim.track import DT, STEPS, TrackResult
+from arph.bench.track import DT, STEPS, TrackResult
 
 START_S = 60.0  # every process up
 SETTLE_S = 30.0  # broken joints driven to their angles

@@ -34,8 +34,8 @@ from arph.cli import bench, paper, perf, recording, router, track
 from arph.cli import swarm as swarm_cli
 from arph.cli.app import full
 from arph.cli.errors import fail, reason
-from arph.sim.harness import run_batch
-from arph.sim.track import run_track
+from arph.bench.harness import run_batch
+from arph.bench.track import run_track
 from arph.sim.workspace import reachable_grid
 
 runner = CliRunner()

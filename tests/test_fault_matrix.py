@@ -14,7 +14,7 @@ import pytest
 
 from arph.agents.msma import msma_team
 from arph.sim.arm import load_arm
-from arph.sim.harness import DT, run_batch
+from arph.bench.harness import DT, run_batch
 from arph.sim.workspace import random_reachable_goals
 
 ARM = load_arm("planar5")

@@ -17,7 +17,7 @@ from arph.agents.msma import (
 )
 from arph.agents.policy import Observation, Team
 from arph.sim.arm import load_arm
-from arph.sim.harness import DT, run_batch, start_pose
+from arph.bench.harness import DT, run_batch, start_pose
 from arph.sim.joints import advance
 from arph.sim.workspace import random_reachable_goals
 

@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from arph.cli.app import app
 from arph.sim.mobile import load_mobile
-from arph.sim.track import SHIFT, STEPS, run_goal, run_track, start
+from arph.bench.track import SHIFT, STEPS, run_goal, run_track, start
 
 BODY = load_mobile("mobile-manus")
 

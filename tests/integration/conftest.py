@@ -15,7 +15,7 @@ import psutil
 import pytest
 
 from arph.bus.session import free_port
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 
 
 class Swarm:

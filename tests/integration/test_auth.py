@@ -25,7 +25,7 @@ from arph.bus import keys
 from arph.bus.messages import Blackboard, Command, EePose, Goal, State, Status, encode
 from arph.bus.session import config, open_session
 from arph.cli.app import app
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 
 from .conftest import Swarm
 

@@ -125,7 +125,7 @@ def test_no_swarm_clear_message_nonzero_fast():
 
 def test_wrong_swarm_name_and_bad_names(swarm_factory):
     swarm = swarm_factory("--mode", "model")
-    from arph.cli.client import SwarmError, call
+    from arph.bus.client import SwarmError, call
 
     with pytest.raises(SwarmError, match="no swarm 'other' answering"):
         call("status", {}, swarm.endpoint, "other")

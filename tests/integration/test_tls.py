@@ -26,7 +26,7 @@ from arph.bus import access, keys
 from arph.bus.messages import Goal, encode
 from arph.bus.session import config, free_port, open_session
 from arph.cli.app import app
-from arph.cli.client import SwarmError, call
+from arph.bus.client import SwarmError, call
 
 from .conftest import Swarm
 

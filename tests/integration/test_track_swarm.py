@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from arph.cli.app import app
 from arph.sim.mobile import load_mobile
-from arph.sim.track import run_track
+from arph.bench.track import run_track
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 runner = CliRunner()
