@@ -40,7 +40,8 @@ from arph.bus import access, keys, realtime
 from arph.bus.messages import BaseCommand, Command, EePose, Goal, State, decode_or_drop
 from arph.bus.node import Node
 from arph.sim.arm import Arm, ArmError
-from arph.sim.mobile import MobileArm, load_robot
+from arph.sim.mobile import MobileArm
+from arph.sim.robots import load_robot
 
 GOAL_QUERY_S = 0.5
 

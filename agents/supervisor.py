@@ -42,7 +42,7 @@ from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal
 from arph.bus.messages import MAX_STR, Fault, Goal, MessageError, Reply, Request, Status, decode, encode
 from arph.bus.node import ANNOUNCE_FD_ENV, Node, Withheld
 from arph.sim.arm import ArmError
-from arph.sim.mobile import load_robot
+from arph.sim.robots import load_robot
 from arph.sim.world import FAULTS, MAX_GOAL_SEQ, Resume
 
 STOP_GRACE_S = 2.0

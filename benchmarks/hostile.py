@@ -28,9 +28,9 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
 from arph.bus import keys
-from arph.bus.messages import FAULT_KINDS, VERSION, Reply, Request, Status, decode
 from arph.bus.client import Client, SwarmError
-from arph.sim.mobile import load_robot
+from arph.bus.messages import FAULT_KINDS, VERSION, Reply, Request, Status, decode
+from arph.sim.robots import load_robot
 
 STATUS_S = 2.0  # status must answer within this, whatever came before
 GOAL_S = 20.0  # a fresh goal near the arm is reached within this

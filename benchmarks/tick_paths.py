@@ -11,11 +11,11 @@ import json
 import time
 from collections.abc import Callable
 
+from arph.bench import loop
 from arph.bus import keys, messages
 from arph.bus.messages import Command, DropCounter, State, decode_or_drop, encode
 from arph.bus.node import Node
 from arph.bus.session import config, free_port, open_session
-from arph.cli import perf
 
 CALLS = 20000
 
@@ -45,8 +45,8 @@ def main() -> None:
         "sim: encode(State(...))": best_us(
             lambda: encode(State(tick=1234, t=1.5, q=q, ee=ee, goal=(0.5, 0.3), since=1000, **seq))
         ),
-        "observer: read a state sample": best_us(lambda: perf._read_arph_tick(state)),
-        "observer: read a cmd sample": best_us(lambda: perf._read_arph_reply(command)),
+        "observer: read a state sample": best_us(lambda: loop._read_arph_tick(state)),
+        "observer: read a cmd sample": best_us(lambda: loop._read_arph_reply(command)),
     }
     if hasattr(messages, "payload"):  # what this checkout's processes do a tick, where it has them
         out |= {

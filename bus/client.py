@@ -13,8 +13,7 @@ import socket
 
 from arph.bus import access, keys
 from arph.bus.messages import MessageError, Reply, Request, decode, encode
-from arph.bus.session import config, open_session
-from arph.cli.errors import reason
+from arph.bus.session import config, open_session, reason
 
 TIMEOUT_S = 1.5
 PROBE_S = 0.3  # how long to try a plain TCP connection when the zenoh session was refused

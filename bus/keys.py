@@ -101,3 +101,9 @@ def control(swarm: str, verb: str | None = None) -> str:
 def last(key: object) -> str:
     """Last chunk of a key: ``last("arph/x/cmd/joint3") == "joint3"``. Accepts str or a KeyExpr."""
     return str(key).rstrip("/").rsplit("/", 1)[-1]
+
+
+def split_key(key: str) -> tuple[str, str] | None:
+    """``arph/<swarm>/<rel>`` -> (swarm, rel); None for a key outside arph's space."""
+    parts = key.split("/", 2)
+    return (parts[1], parts[2]) if len(parts) == 3 and parts[0] == PREFIX and parts[1] and parts[2] else None

@@ -211,6 +211,18 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
 M = TypeVar("M", bound=Message)
 
 
+def message_class(rel: str) -> type[Message] | None:
+    """The message class a key below ``arph/<swarm>/`` carries (docs/keys.md), or None."""
+    if rel in ("pose/ee", "pose/base", "goal", "state"):
+        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal, "state": State}[rel]
+    head, _, name = rel.partition("/")
+    if not name or "/" in name:
+        return None
+    if head == "cmd":
+        return BaseCommand if name == "base" else Command
+    return {"blackboard": Blackboard, "fault": Fault, "status": Status}.get(head)
+
+
 # --- codec ----------------------------------------------------------------------------------------------------------
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import re
 import socket
 import threading
 from collections.abc import Sequence
@@ -169,3 +170,17 @@ def fast_publisher(session: zenoh.Session, key: str, priority: zenoh.Priority | 
     return session.declare_publisher(
         key, congestion_control=zenoh.CongestionControl.DROP, express=False, priority=priority
     )
+
+
+_JSON5_MESSAGE = re.compile(r'Json5Err\(Message \{ msg: "(.*?)", location')
+_RUST_SOURCE = re.compile(r"\s*\bat \S+\.rs:\d+\.?")  # zenoh's build paths: "... at /home/.../src/lib.rs:62."
+
+
+def reason(exc: BaseException) -> str:
+    """What a zenoh error says, for people: its first line, without the Rust source locations it carries
+    (a configuration error's own message, not the parser's record around it)."""
+    lines = str(exc).strip().splitlines()
+    text = _RUST_SOURCE.sub("", lines[0] if lines else "")
+    if inner := _JSON5_MESSAGE.search(text):
+        text = inner.group(1)
+    return text.strip().rstrip("!").strip() or type(exc).__name__

@@ -17,12 +17,12 @@ import typer
 from arph.agents import host
 from arph.agents.msma import AGENTS
 from arph.bus import access, realtime
-from arph.bus.session import DEFAULT_ENDPOINT
 from arph.bus.client import SwarmError, call
+from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, arm_option, seed_option
 from arph.sim.arm import ArmError
-from arph.sim.mobile import load_robot
+from arph.sim.robots import load_robot
 
 
 def agent(

@@ -17,11 +17,12 @@ from rich.table import Table
 from arph.agents.methods import METHODS, MethodError, controller
 from arph.agents.msma import MsmaParams
 from arph.agents.policy import MODES
+from arph.bench.harness import DT, BatchResult, run_batch
 from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import arm_option, output_option, seed_option, write_output
-from arph.sim.arm import ArmError, load_arm
-from arph.bench.harness import DT, BatchResult, run_batch
+from arph.sim.arm import ArmError
+from arph.sim.robots import load_arm
 from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reachable_grid
 
 app = typer.Typer(help="Benchmarks and experiments; each prints its figures.", no_args_is_help=True)
@@ -49,7 +50,7 @@ def coverage(
     """Run a controller over thousands of goals from the start pose and report how many it reaches."""
     try:
         model = load_arm(arm)
-        locked = parse.broken(model, broken or [])
+        locked = model.locks(broken or [])
         ctl = controller(method, model, mode, DT, MsmaParams(seed=seed))
         if not 0 < tolerance <= 0.001:
             raise ValueError(f"--tolerance must be in (0, 0.001] m, not {tolerance}")

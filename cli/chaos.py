@@ -25,13 +25,12 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from arph.bus.client import Client, SwarmError
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
-from arph.bus.client import Client, SwarmError
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Swarm, output_option, seed_option, write_output
-from arph.sim.arm import load_arm
-from arph.sim.mobile import is_mobile
+from arph.sim.robots import is_mobile, load_arm
 from arph.sim.workspace import random_configurations
 
 console = Console(emoji=False)

@@ -34,12 +34,13 @@ from rich.table import Table
 from rich.text import Text
 
 from arph.bus import keys
+from arph.bus.client import SwarmError, call
 from arph.bus.messages import BasePose, Blackboard, DropCounter, EePose, Fault, Goal, Message, Status, decode_or_drop
 from arph.bus.session import DEFAULT_ENDPOINT, config, open_session
-from arph.bus.client import SwarmError, call
 from arph.cli.errors import fail
 from arph.cli.topview import TopView
-from arph.sim.arm import Arm, ArmError, load_arm
+from arph.sim.arm import Arm, ArmError
+from arph.sim.robots import load_arm
 
 STATUS_PERIOD_S = 0.5  # how often the store asks the supervisor for pids, states, restarts, faults
 HISTORY = 120  # distance samples kept for the sparkline ...
@@ -400,7 +401,7 @@ def _model(name: str) -> tuple[Arm | None, Any]:
     except (OSError, KeyError, ValueError):
         return None, None
     try:
-        from arph.sim.mobile import load_mobile
+        from arph.sim.robots import load_mobile
 
         mobile = load_mobile(name)
         return mobile.arm, mobile

@@ -13,8 +13,6 @@ stderr = Console(stderr=True, highlight=False, emoji=False)
 
 MAX_MESSAGE = 600  # characters of one error line: a long argument is cut short, not echoed whole
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
-_JSON5_MESSAGE = re.compile(r'Json5Err\(Message \{ msg: "(.*?)", location')
-_RUST_SOURCE = re.compile(r"\s*\bat \S+\.rs:\d+\.?")  # zenoh's build paths: "... at /home/.../src/lib.rs:62."
 
 
 def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
@@ -29,13 +27,3 @@ def fail(message: str, code: int = 2) -> typer.Exit:
     square brackets (a TOML table, a list of values) is not taken for rich markup, ``:name:`` for an emoji."""
     stderr.print(f"[bold red]error:[/] {escape(one_line(message))}", soft_wrap=True)
     return typer.Exit(code)
-
-
-def reason(exc: BaseException) -> str:
-    """What a zenoh error says, for people: its first line, without the Rust source locations it carries
-    (a configuration error's own message, not the parser's record around it)."""
-    lines = str(exc).strip().splitlines()
-    text = _RUST_SOURCE.sub("", lines[0] if lines else "")
-    if inner := _JSON5_MESSAGE.search(text):
-        text = inner.group(1)
-    return text.strip().rstrip("!").strip() or type(exc).__name__

@@ -22,11 +22,11 @@ from rich.console import Console
 from rich.markup import escape
 
 from arph.bus import keys
+from arph.bus.client import Client, SwarmError
 from arph.bus.messages import Blackboard, DropCounter, EePose, decode_or_drop
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
-from arph.bus.client import Client, SwarmError
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User, output_option, write_output
 

@@ -28,14 +28,15 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from arph.agents.methods import controller
 from arph.agents.policy import Observation
+from arph.bench.harness import DT, run_batch
+from arph.bench.track import STEPS, TrackResult, run_track
 from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import checked
-from arph.sim.arm import Arm, load_arm
-from arph.bench.harness import DT, run_batch
+from arph.sim.arm import Arm
 from arph.sim.joints import advance
-from arph.sim.mobile import MobileArm, load_mobile
-from arph.bench.track import STEPS, TrackResult, run_track
+from arph.sim.mobile import MobileArm
+from arph.sim.robots import load_arm, load_mobile
 from arph.sim.workspace import PAPER_GRID_POINTS, reachable_grid
 
 if TYPE_CHECKING:

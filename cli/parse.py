@@ -113,36 +113,6 @@ def output_dir(path: Path, what: str) -> Path:
     return path
 
 
-def joint_angle(arm: Arm, joint: str, degrees: float) -> tuple[int, float]:
-    """A joint index and an angle in radians, checked against the joint's limits."""
-    j = arm.index(joint)
-    finite(degrees, f"the angle of {joint}")
-    lo, hi = np.degrees(arm.lower[j]), np.degrees(arm.upper[j])
-    if not lo - 1e-9 <= degrees <= hi + 1e-9:
-        raise ValueError(f"{joint} at {degrees:g} deg is outside its limits [{lo:g}, {hi:g}] deg")
-    return j, math.radians(degrees)
-
-
-def broken(arm: Arm, items: list[str]) -> dict[int, float]:
-    """``["joint2=30", ...]`` -> ``{1: 0.5236, ...}``."""
-    out: dict[int, float] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--broken takes NAME=DEG (e.g. joint2=30), not {item!r:.80}")
-        try:
-            degrees = float(value)
-        except ValueError:
-            raise ValueError(f"--broken {item!r:.80}: {value!r:.40} is not a number of degrees") from None
-        j, angle = joint_angle(arm, name.strip(), degrees)
-        if j in out:
-            raise ValueError(f"--broken names {name} twice")
-        out[j] = angle
-    if len(out) >= arm.n:
-        raise ValueError(f"every joint of {arm.name} is broken: nothing can move")
-    return out
-
-
 def goal(arm: Arm, values: list[float]) -> np.ndarray:
     """A goal position of the arm's dimension, finite."""
     if len(values) != arm.dim:

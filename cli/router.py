@@ -17,9 +17,9 @@ import zenoh
 
 from arph.bus import memory
 from arph.bus.node import stop_on_signals
-from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, open_session, router_config
+from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, open_session, reason, router_config
 from arph.cli import parse
-from arph.cli.errors import fail, reason
+from arph.cli.errors import fail
 from arph.cli.options import checked
 
 

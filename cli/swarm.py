@@ -18,10 +18,11 @@ from rich.markup import escape
 from arph.agents.msma import AGENTS
 from arph.agents.supervisor import Supervisor, SwarmSpec
 from arph.bus import access, limits, realtime
-from arph.bus.session import DEFAULT_ENDPOINT, is_loopback
-from arph.cli import parse
 from arph.bus.client import SwarmError, call
-from arph.cli.errors import fail, reason
+from arph.bus.recording import start_recording
+from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, reason
+from arph.cli import parse
+from arph.cli.errors import fail
 from arph.cli.options import (
     Connect,
     Password,
@@ -35,9 +36,8 @@ from arph.cli.options import (
     pem_file,
     seed_option,
 )
-from arph.cli.recording import start_recording
 from arph.sim.arm import ArmError
-from arph.sim.mobile import load_robot
+from arph.sim.robots import load_robot
 
 console = Console(highlight=False, emoji=False)
 NUMBERS = {"ignore_unknown_options": True}  # so `arph goal -0.4 0.2` reads -0.4 as a number

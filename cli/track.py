@@ -12,14 +12,14 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from arph.bench.track import SCENARIOS, SHIFT, STEPS, run_track, start
 from arph.bus import limits
-from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import output_option, seed_option, write_output
 from arph.cli.track_swarm import run_track_swarm
 from arph.sim.arm import ArmError
-from arph.sim.mobile import MobileArm, load_mobile
-from arph.bench.track import SCENARIOS, SHIFT, STEPS, run_track, start
+from arph.sim.mobile import MobileArm
+from arph.sim.robots import load_mobile
 
 console = Console(emoji=False)
 METHODS = ("msma", "mim")
@@ -55,7 +55,7 @@ def track(
         if swarm and method != "msma":
             raise ValueError("--swarm runs the MSMA agents; MIM is a central controller (batch only)")
         body = load_mobile("mobile-manus")
-        locked = parse.broken(body.arm, broken or [])
+        locked = body.arm.locks(broken or [])
         step = SHIFT if shift is None else _shift(body, locked, shift)
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None

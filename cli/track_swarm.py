@@ -19,12 +19,12 @@ import uuid
 
 import numpy as np
 
+from arph.bench.track import DT, STEPS, TrackResult
 from arph.bus import keys
+from arph.bus.client import Client, SwarmError
 from arph.bus.messages import DropCounter, Goal, State, decode_or_drop, encode
 from arph.bus.session import fast_publisher, free_port
-from arph.bus.client import Client, SwarmError
 from arph.sim.mobile import MobileArm
-from arph.bench.track import DT, STEPS, TrackResult
 
 START_S = 60.0  # every process up
 SETTLE_S = 30.0  # broken joints driven to their angles

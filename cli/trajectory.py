@@ -19,11 +19,11 @@ import typer
 from rich.console import Console
 
 from arph.bus import keys, limits
+from arph.bus.client import Client, SwarmError
 from arph.bus.messages import DropCounter, EePose, Goal, decode_or_drop, encode
 from arph.bus.node import stop_on_signals
 from arph.bus.session import DEFAULT_ENDPOINT, fast_publisher
 from arph.cli import parse
-from arph.bus.client import Client, SwarmError
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User
 

@@ -38,7 +38,7 @@ from arph.bus import access, keys, realtime
 from arph.bus.limits import GOAL_BOUND_M, MAX_TICK_SKEW, check_goal
 from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, State, encode
 from arph.bus.node import Node
-from arph.sim.mobile import load_robot
+from arph.sim.robots import load_robot
 from arph.sim.world import Resume, World
 
 PENDING_GOALS = 64  # goals put within one tick that are kept (the newest); a flood of them costs no memory

@@ -10,10 +10,10 @@ step angles, one independent joint each.
 
 Defaults: a continuous joint gets ±180° (every orientation); a joint without a
 ``velocity`` (or with ``velocity="0"``, as CAD exporters write when unknown) gets
-``DEFAULT_SPEED`` rad/s (``sim/arm.py``).  Every joint places the end effector (``position_joints``
+``DEFAULT_SPEED`` rad/s (``sim/model_files.py``).  Every joint places the end effector (``position_joints``
 empty).  Meshes are never loaded, so a URDF whose mesh files are missing still loads.
 
-The result keeps the bounds of ``sim/arm.py`` (``check_arm``), with one difference: a
+The result keeps the bounds of ``sim/model_files.py`` (``check_arm``), with one difference: a
 revolute joint's limits beyond one turn either way are clamped to ±2π, not refused.
 Exporters write huge limits (±1e16, ±3.4e38) for a joint that turns freely and ±2π
 rounded outwards (6.28318530718) for two full turns; both mean "as far as it goes".
@@ -36,17 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from arph.sim.arm import (
-    MAX_TURN_RAD,
-    Arm,
-    ArmError,
-    check_arm,
-    check_transform,
-    one_line,
-    speed_or_default,
-    unit_axis,
-)
+from arph.sim.arm import Arm, ArmError
 from arph.sim.kinematics import SpatialChain
+from arph.sim.model_files import MAX_TURN_RAD, check_arm, check_transform, one_line, speed_or_default, unit_axis
 
 TURNING = ("revolute", "continuous")
 REFUSED = ("prismatic", "planar", "floating")

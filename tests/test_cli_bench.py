@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from arph.cli.app import app
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 
 runner = CliRunner()
 ARM = load_arm("planar5")

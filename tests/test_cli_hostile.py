@@ -28,14 +28,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
+from arph.bench.harness import run_batch
+from arph.bench.track import run_track
 from arph.bus.messages import Blackboard, EePose, encode
-from arph.bus.session import config, free_port, open_session
+from arph.bus.session import config, free_port, open_session, reason
 from arph.cli import bench, paper, perf, recording, router, track
 from arph.cli import swarm as swarm_cli
 from arph.cli.app import full
-from arph.cli.errors import fail, reason
-from arph.bench.harness import run_batch
-from arph.bench.track import run_track
+from arph.cli.errors import fail
 from arph.sim.workspace import reachable_grid
 
 runner = CliRunner()

@@ -17,7 +17,7 @@ from arph.bus.messages import Blackboard, EePose, Fault, Goal, Status, encode
 from arph.cli import dashboard
 from arph.cli.dashboard import SPARKS, AgentRow, DashStore, Snapshot, family, joint_bar, render, sparkline
 from arph.cli.topview import BrailleCanvas, TopView
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 
 EP, SWARM = "tcp/127.0.0.1:7447", "default"
 ARM = load_arm("planar5")

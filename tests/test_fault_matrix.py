@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from arph.agents.msma import msma_team
-from arph.sim.arm import load_arm
 from arph.bench.harness import DT, run_batch
+from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals
 
 ARM = load_arm("planar5")

@@ -40,7 +40,7 @@ from arph.bus.messages import (
     decode_or_drop,
     encode,
 )
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 from arph.sim.simulator import STALE_TICKS, Inbox
 from arph.sim.world import FAULTS, World
 

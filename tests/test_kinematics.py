@@ -8,9 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from arph.sim.arm import ArmError, builtin_arms, load_arm
+from arph.sim.arm import ArmError
 from arph.sim.jacobian import jacobian
 from arph.sim.joints import advance
+from arph.sim.robots import builtin_arms, load_arm
 
 ARM = load_arm("planar5")
 angles = arrays(np.float64, (5,), elements=st.floats(-3.0, 3.0))
@@ -129,7 +130,7 @@ def test_locked_joint_is_driven_to_its_angle_then_held():
 
 def test_spatial_chain_matches_planar_when_flat():
     """A spatial chain of z-axis joints with x offsets is the planar arm."""
-    from arph.sim.arm import arm_from_toml
+    from arph.sim.model_files import arm_from_toml
 
     text = (
         "name='flat'\nkind='spatial'\n"
@@ -158,8 +159,8 @@ def test_unknown_arm_and_joint_list_the_valid_names():
 def _chains():
     """planar5, a planar chain off the origin with 12 joints, manus, and a spatial chain of 7 joints with
     tilted frames and axes drawn at random."""
-    from arph.sim.arm import _transform
     from arph.sim.kinematics import PlanarChain, SpatialChain
+    from arph.sim.model_files import _transform
 
     rng = np.random.default_rng(7)
     offsets = np.stack([_transform(rng.uniform(-0.3, 0.3, 3), rng.uniform(-180, 180, 3)) for _ in range(7)])

@@ -22,8 +22,10 @@ from hypothesis import strategies as st
 from arph.bus.keys import check_name
 from arph.bus.limits import MAX_JOINTS, MAX_NAME
 from arph.bus.session import free_port
-from arph.sim.arm import MAX_OFFSET_M, MAX_TURN_RAD, Arm, ArmError, arm_from_toml, load_arm
-from arph.sim.mobile import MobileArm, mobile_from_toml
+from arph.sim.arm import Arm, ArmError
+from arph.sim.mobile import MobileArm
+from arph.sim.model_files import MAX_OFFSET_M, MAX_TURN_RAD, arm_from_toml
+from arph.sim.robots import load_arm, mobile_from_toml
 
 yourdfpy = pytest.importorskip("yourdfpy")
 
@@ -452,7 +454,7 @@ def test_bad_toml_names_the_file_the_joint_and_the_problem(tmp_path, text, messa
 
 
 def test_a_zero_toml_speed_is_the_default_and_an_absent_one_too(tmp_path):
-    from arph.sim.arm import DEFAULT_SPEED
+    from arph.sim.model_files import DEFAULT_SPEED
 
     for text in (planar(max_speed_deg_s=0), planar(max_speed_deg_s=MISSING)):
         assert arm_from_toml(text, "x").max_speed.tolist() == [DEFAULT_SPEED]

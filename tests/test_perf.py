@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from arph.cli import perf
+from arph.bench import compare
+from arph.bench.ikpy_peer import has_ikpy
+from arph.bench.loop import LoopSubject, loop_figures
 from arph.cli.app import app
-from arph.cli.perf import loop_figures
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 
 runner = CliRunner()
 ARM = load_arm("planar5")
@@ -25,21 +26,20 @@ def test_compare_prints_every_method_and_writes_json(tmp_path):
     data = json.loads(out.read_text())
     assert data["arm"] == "planar5" and data["goals"] == 20 and data["tolerance_m"] == 0.001
     assert data["broken"] == {"joint2": 30.0, "joint4": -40.0}  # the default locked joints
-    has_ikpy = perf.has_ikpy()
-    assert set(data["methods"]) == set(METHODS) | ({"ikpy"} if has_ikpy else set())
+    assert set(data["methods"]) == set(METHODS) | ({"ikpy"} if has_ikpy() else set())
     for name, m in data["methods"].items():
         assert {"reached", "fraction", "per_goal_ms", "batch_s", "median_ticks"} <= set(m), name
         assert 0 <= m["reached"] <= 20 and m["fraction"] == pytest.approx(m["reached"] / 20, abs=1e-4)
         assert m["per_goal_ms"] > 0
     assert data["methods"]["msma-model"]["fraction"] > 0.5
-    if has_ikpy:
+    if has_ikpy():
         assert "ikpy" in result.output and data["ikpy_over_msma_model"] > 0
     else:
         assert "IKPy is not installed" in result.output and data["ikpy_over_msma_model"] is None
 
 
 def test_compare_without_ikpy_says_so(tmp_path, monkeypatch):
-    monkeypatch.setattr(perf, "has_ikpy", lambda: False)
+    monkeypatch.setattr(compare, "has_ikpy", lambda: False)
     out = tmp_path / "compare.json"
     result = runner.invoke(app, ["bench", "compare", "--goals", "5", "--max-ticks", "300", "--json", str(out)])
     assert result.exit_code == 0, result.output
@@ -73,7 +73,7 @@ def test_compare_process_times_every_method_and_ikpy_as_its_own_process(tmp_path
     assert result.exit_code == 0, result.output
     data = json.loads(out.read_text())
     assert all(data["methods"][name]["process_s"] > 0 for name in METHODS)
-    if perf.has_ikpy():
+    if has_ikpy():
         assert data["methods"]["ikpy"]["process_s"] > 0
         assert data["ikpy_over_msma_model_process"] > 0 and data["ikpy_process_over_msma_model_process"] > 0
         assert "whole process" in result.output
@@ -89,7 +89,7 @@ def test_compare_rejects_a_bad_joint():
 
 def test_ikpy_chain_has_our_forward_kinematics():
     pytest.importorskip("ikpy")
-    from arph.cli.ikpy_peer import ikpy_chain
+    from arph.bench.ikpy_peer import ikpy_chain
 
     locked = {1: np.radians(30)}
     chain = ikpy_chain(ARM, locked)
@@ -138,11 +138,11 @@ def test_loop_figures_incomplete_ticks_and_no_period():
 def test_loop_subject_counts_every_agent_that_answers_a_tick():
     """The loop of a mobile arm waits for its base agent too, and the raw baseline gets as many processes;
     its goals are points in the world within the arm's reach from home (planar5's stay in its plane)."""
-    from arph.sim.mobile import load_mobile
+    from arph.sim.robots import load_mobile
 
-    fixed = perf.LoopSubject.of("planar5")
+    fixed = LoopSubject.of("planar5")
     assert fixed.agents == ARM.joints and all(len(g) == 2 for g in fixed.goals)
-    mobile = perf.LoopSubject.of("mobile-manus")
+    mobile = LoopSubject.of("mobile-manus")
     body = load_mobile("mobile-manus")
     assert mobile.agents == (*body.joints, "base")
     q, base = body.home()

@@ -16,9 +16,9 @@ from arph.agents.msma import (
     msma_team,
 )
 from arph.agents.policy import Observation, Team
-from arph.sim.arm import load_arm
 from arph.bench.harness import DT, run_batch, start_pose
 from arph.sim.joints import advance
+from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals
 
 ARM = load_arm("planar5")

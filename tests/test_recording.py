@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 from typer.testing import CliRunner
 
+from arph.bench.plots import plot
 from arph.bus.messages import (
     BaseCommand,
     BasePose,
@@ -23,18 +24,12 @@ from arph.bus.messages import (
     Reply,
     Status,
     encode,
-)
-from arph.cli.app import app
-from arph.cli.recording import (
-    RAW,
-    McapLog,
-    RecordingError,
-    ReplayStatus,
     json_schema,
-    load,
     message_class,
-    plot,
 )
+from arph.bus.recording import RAW, McapLog
+from arph.bus.replay import RecordingError, ReplayStatus, load
+from arph.cli.app import app
 
 runner = CliRunner()
 T0 = 1_700_000_000.0

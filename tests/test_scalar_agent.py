@@ -14,8 +14,8 @@ import pytest
 from arph.agents.msma import ModelJointAgent, MsmaParams, agent_for
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
-from arph.sim.arm import load_arm
 from arph.sim.joints import advance
+from arph.sim.robots import load_arm
 
 DT = 0.01
 BRANCHY = MsmaParams(patience=5, crawl=2, max_explorations=3, seed=5)  # explores and spends its budget quickly

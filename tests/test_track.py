@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from arph.cli.app import app
-from arph.sim.mobile import load_mobile
 from arph.bench.track import SHIFT, STEPS, run_goal, run_track, start
+from arph.cli.app import app
+from arph.sim.robots import load_mobile
 
 BODY = load_mobile("mobile-manus")
 

@@ -13,7 +13,9 @@ import pytest
 from typer.testing import CliRunner
 
 from arph.cli.app import app
-from arph.sim.arm import DEFAULT_SPEED, ArmError, load_arm
+from arph.sim.arm import ArmError
+from arph.sim.model_files import DEFAULT_SPEED
+from arph.sim.robots import load_arm
 from arph.sim.urdf import cache_dir
 
 yourdfpy = pytest.importorskip("yourdfpy")
@@ -267,7 +269,7 @@ def test_arph_runs_without_yourdfpy(tmp_path):
     f = three_joint(tmp_path)
     out = _without_yourdfpy(
         "from arph.cli.app import app\n"
-        "from arph.sim.arm import ArmError, load_arm\n"
+        "from arph.sim.arm import ArmError\nfrom arph.sim.robots import load_arm\n"
         "assert load_arm('manus').n == 6\n"
         f"try:\n    load_arm({str(f)!r})\nexcept ArmError as e:\n    print(e)\n"
     )
@@ -285,7 +287,7 @@ def test_a_parsed_urdf_is_cached_exactly_and_read_without_yourdfpy(tmp_path):
         assert np.array_equal(a, b)
     assert (again.name, again.joints) == (first.name, first.joints)
     q = [0.3, -0.4, 2.0]
-    out = _without_yourdfpy(f"from arph.sim.arm import load_arm\nprint(load_arm({str(f)!r}).fk({q}).tolist())\n")
+    out = _without_yourdfpy(f"from arph.sim.robots import load_arm\nprint(load_arm({str(f)!r}).fk({q}).tolist())\n")
     assert json.loads(out) == first.fk(np.array(q)).tolist()
     f.write_text(f.read_text().replace('name="j3"', 'name="roll"'))  # new content: parsed again
     assert load_arm(str(f)).joints == ("j1", "j2", "roll")

@@ -14,8 +14,8 @@ import numpy as np
 import psutil
 import pytest
 
-from arph.bus.session import free_port
 from arph.bus.client import SwarmError, call
+from arph.bus.session import free_port
 
 
 class Swarm:

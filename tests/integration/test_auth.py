@@ -22,10 +22,10 @@ import pytest
 from typer.testing import CliRunner
 
 from arph.bus import keys
+from arph.bus.client import SwarmError, call
 from arph.bus.messages import Blackboard, Command, EePose, Goal, State, Status, encode
 from arph.bus.session import config, open_session
 from arph.cli.app import app
-from arph.bus.client import SwarmError, call
 
 from .conftest import Swarm
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from arph.agents.msma import MsmaParams, msma_team
+from arph.bench.harness import run_batch
 from arph.bus import keys
 from arph.bus.messages import Blackboard, Command, EePose, Goal, decode
 from arph.bus.session import config, open_session
-from arph.sim.arm import load_arm
-from arph.bench.harness import run_batch
+from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

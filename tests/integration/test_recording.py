@@ -13,9 +13,10 @@ from collections import Counter
 import pytest
 
 from arph.bus import keys
+from arph.bus.recording import start_recording
+from arph.bus.replay import load
 from arph.bus.session import config, open_session
 from arph.cli.dashboard import DashStore
-from arph.cli.recording import load, start_recording
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]
 ARPH = [sys.executable, "-m", "arph.cli.app"]

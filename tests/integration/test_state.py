@@ -15,7 +15,7 @@ import pytest
 from arph.bus import keys
 from arph.bus.messages import Blackboard, EePose, Goal, State, decode
 from arph.bus.session import config, open_session
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 
 pytestmark = [pytest.mark.integration]
 ARM = load_arm("planar5")

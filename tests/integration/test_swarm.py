@@ -13,7 +13,7 @@ import psutil
 import pytest
 
 from arph.bus import realtime
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals
 
 pytestmark = pytest.mark.integration

@@ -23,10 +23,10 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from typer.testing import CliRunner
 
 from arph.bus import access, keys
+from arph.bus.client import SwarmError, call
 from arph.bus.messages import Goal, encode
 from arph.bus.session import config, free_port, open_session
 from arph.cli.app import app
-from arph.bus.client import SwarmError, call
 
 from .conftest import Swarm
 

@@ -8,9 +8,9 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from arph.cli.app import app
-from arph.sim.mobile import load_mobile
 from arph.bench.track import run_track
+from arph.cli.app import app
+from arph.sim.robots import load_mobile
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 runner = CliRunner()

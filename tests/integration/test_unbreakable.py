@@ -16,10 +16,10 @@ import pytest
 
 from arph.bench.hostile import identity
 from arph.bus import keys
+from arph.bus.client import SwarmError
 from arph.bus.messages import VERSION, Command, Goal, Reply, Request, Status, decode, encode
 from arph.bus.session import config, free_port, open_session
-from arph.bus.client import SwarmError
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 
 from .conftest import Swarm
 

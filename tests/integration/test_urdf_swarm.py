@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from arph.sim.arm import load_arm
+from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals
 
 pytestmark = pytest.mark.integration

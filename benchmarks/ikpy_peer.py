@@ -66,11 +66,10 @@ def reached(model: Arm, q: np.ndarray, goals: np.ndarray, tolerance: float = TOL
 
 
 def _main(argv: list[str] | None = None) -> None:
-    from arph.cli import parse
-    from arph.sim.arm import load_arm
+    from arph.sim.robots import load_arm
     from arph.sim.workspace import random_reachable_goals
 
-    p = argparse.ArgumentParser(prog="python -m arph.cli.ikpy_peer", description="IKPy on random reachable goals")
+    p = argparse.ArgumentParser(prog="python -m arph.bench.ikpy_peer", description="IKPy on random reachable goals")
     p.add_argument("--arm", default="planar5")
     p.add_argument("--broken", action="append", default=[])
     p.add_argument("--goals", type=int, default=500)
@@ -78,7 +77,7 @@ def _main(argv: list[str] | None = None) -> None:
     p.add_argument("--tolerance", type=float, default=TOLERANCE_M)
     args = p.parse_args(argv)
     model = load_arm(args.arm)
-    locked = parse.broken(model, args.broken)
+    locked = model.locks(args.broken)
     goals = random_reachable_goals(model, locked, args.goals, args.seed)
     q, _, _ = solve(model, locked, goals)
     print(json.dumps({"goals": len(goals), "reached": int(reached(model, q, goals, args.tolerance).sum())}))

@@ -1,0 +1,393 @@
+"""How fast the real swarm runs: a swarm (``arph up`` as its own process) watched by its own zenoh session,
+ticks/s, sense->act latency, period jitter, CPU% and RSS per process; and the same of the raw baseline
+(``arph.bus.raw``) in the same run, so that a figure on a shared, noisy machine means something as a ratio.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import msgspec
+import numpy as np
+import psutil
+
+from arph.bench.compare import ratio_of
+from arph.bus import keys, realtime
+from arph.bus.client import SwarmError, call
+from arph.bus.messages import Goal, encode
+from arph.bus.raw import REPLY, TICK, raw_config
+from arph.bus.session import config, free_port, open_session
+from arph.sim.robots import load_robot
+
+DEFAULT_RATES = (500.0, 100.0)
+
+
+GOAL_PERIOD_S = 0.5  # loop: switch between the two goals this often, so the agents always have work
+
+
+GOALS = ((0.5, 0.3), (-0.3, 0.5))  # planar5: both reachable, far apart (the first two coordinates of spatial arms)
+
+
+MOBILE_GOALS = ((0.05, 0.0, 0.0), (-0.05, 0.05, 0.0))  # a mobile arm: from its gripper at home, within the arm's reach
+
+
+WARMUP_S = 0.5
+
+
+START_TIMEOUT_S = 60.0
+
+
+@dataclass(frozen=True)
+class LoopSubject:
+    """What ``bench loop`` runs: the swarm's arm, the agents that answer every tick (a mobile arm's base
+    too: the raw baseline gets as many processes), and the two goals it alternates to keep them busy."""
+
+    name: str
+    agents: tuple[str, ...]
+    goals: tuple[tuple[float, ...], ...]
+
+    @classmethod
+    def of(cls, arm: str) -> LoopSubject:
+        model, body = load_robot(arm)
+        if body is None:
+            return cls(model.name, model.joints, tuple((*g, *[0.0] * (model.dim - 2)) for g in GOALS))
+        ee = body.fk(*body.home())
+        return cls(body.name, (*model.joints, keys.BASE), tuple(tuple((ee + d).tolist()) for d in MOBILE_GOALS))
+
+
+class Recorder:
+    """Receipt times of every tick and of every answer to it, appended from zenoh callbacks.
+
+    ``list.append`` is atomic under the GIL, so the callbacks take no lock and stay short: the
+    observer must disturb the loop it measures as little as it can.
+    """
+
+    def __init__(
+        self,
+        session: Any,
+        tick_key: str,
+        reply_key: str,
+        read_tick: Callable[[bytes], tuple[int, float]],
+        read_reply: Callable[[bytes], int],
+    ):
+        self.ticks: list[tuple[int, float, float]] = []  # (tick, published at, received at), unix s
+        self.replies: list[tuple[int, str, float]] = []  # (tick, who, received at)
+
+        def on_tick(sample: Any) -> None:
+            now = time.time()
+            self.ticks.append((*read_tick(sample.payload.to_bytes()), now))
+
+        def on_reply(sample: Any) -> None:
+            now = time.time()
+            self.replies.append((read_reply(sample.payload.to_bytes()), str(sample.key_expr), now))
+
+        self.subs = [session.declare_subscriber(tick_key, on_tick), session.declare_subscriber(reply_key, on_reply)]
+
+    def clear(self) -> None:
+        self.ticks.clear()
+        self.replies.clear()
+
+    def snapshot(self) -> tuple[list, list]:
+        return list(self.ticks), list(self.replies)
+
+    def close(self) -> None:
+        for s in self.subs:
+            with contextlib.suppress(Exception):
+                s.undeclare()
+
+
+class _Stamp(msgspec.Struct, gc=False):
+    """What the observer reads of a ``state`` or ``cmd`` sample; the other fields are skipped unread, as the raw
+    observer reads a 16-byte struct: unpacking every field of every sample was the observer's cost on arph's side."""
+
+    tick: int
+    t: float = 0.0
+
+
+_read_stamp = msgspec.msgpack.Decoder(_Stamp).decode
+
+
+def _read_arph_tick(data: bytes) -> tuple[int, float]:
+    m = _read_stamp(data)
+    return m.tick, m.t
+
+
+def _read_arph_reply(data: bytes) -> int:
+    return _read_stamp(data).tick
+
+
+def _read_raw_tick(data: bytes) -> tuple[int, float]:
+    return TICK.unpack(data)
+
+
+def _read_raw_reply(data: bytes) -> int:
+    return REPLY.unpack(data)[0]
+
+
+def _us(x: np.ndarray, q: float) -> float | None:
+    return round(float(np.percentile(x, q)) * 1e6, 1) if len(x) else None
+
+
+def loop_figures(ticks: list, replies: list, agents: int, period: float | None = None) -> dict:
+    """Ticks/s, sense->act latency and period jitter from what a ``Recorder`` saw.
+
+    Latency of tick k: from the tick's publish time to the receipt of the last of the ``agents``
+    answers to k (only ticks every agent answered count; ``complete`` says what fraction did).
+    Jitter: receipt intervals of consecutive ticks minus the nominal ``period``; the simulator's own
+    jitter (``sim_jitter_*``): the same of the publish times the ticks carry (consecutive tick numbers only),
+    which leaves out the bus and the observer.
+    """
+    out = {"ticks": len(ticks), "ticks_per_s": 0.0, "complete": 0.0, "latency_median_us": None,
+           "latency_p99_us": None, "jitter_median_us": None, "jitter_p99_us": None, "sim_jitter_median_us": None,
+           "sim_jitter_p99_us": None}  # fmt: skip
+    if len(ticks) < 2:
+        return out
+    ticks = sorted(ticks, key=lambda x: x[2])
+    k = np.array([x[0] for x in ticks])
+    received = np.array([x[2] for x in ticks])
+    out["ticks_per_s"] = round(float((k[-1] - k[0]) / (received[-1] - received[0])), 1)
+    published = {x[0]: x[1] for x in ticks}
+    answers: dict[int, dict[str, float]] = {}
+    for tick, who, at in replies:
+        answers.setdefault(tick, {}).setdefault(who, at)  # the first answer of each agent counts
+    latency = np.array(
+        [max(a.values()) - published[t] for t, a in answers.items() if len(a) >= agents and t in published]
+    )
+    out["complete"] = round(len(latency) / len(published), 4)
+    out["latency_median_us"], out["latency_p99_us"] = _us(latency, 50), _us(latency, 99)
+    if period:
+        jitter = np.abs(np.diff(received) - period)
+        out["jitter_median_us"], out["jitter_p99_us"] = _us(jitter, 50), _us(jitter, 99)
+        k_pub, t_pub = np.array(sorted(published.items())).T.reshape(2, -1)
+        sim = np.abs(np.diff(t_pub)[np.diff(k_pub) == 1] - period)
+        out["sim_jitter_median_us"], out["sim_jitter_p99_us"] = _us(sim, 50), _us(sim, 99)
+    return out
+
+
+class Usage:
+    """CPU% (over a window) and RSS of a set of processes, by name."""
+
+    def __init__(self, procs: dict[str, psutil.Process]):
+        self.procs = procs
+        for p in procs.values():
+            with contextlib.suppress(psutil.Error):
+                p.cpu_percent(None)  # the first call only starts the window
+
+    def read(self) -> dict[str, dict]:
+        out = {}
+        for name, p in self.procs.items():
+            try:
+                out[name] = {
+                    "cpu_percent": round(p.cpu_percent(None), 1),
+                    "rss_mb": round(p.memory_info().rss / 2**20, 1),
+                    "fifo": realtime.is_fifo(p.pid),  # did --rt-priority take?
+                }
+            except psutil.Error:
+                out[name] = {"cpu_percent": None, "rss_mb": None, "fifo": False}
+        return out
+
+
+def _swarm_processes(root: psutil.Process) -> dict[str, psutil.Process]:
+    """The swarm's processes by role: ``arph up`` (supervisor + router), the simulator, one per agent."""
+    out = {"supervisor": root}
+    for child in root.children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            argv = child.cmdline()
+            if "arph.sim.simulator" in argv:
+                out["simulator"] = child
+            elif "arph.agents.host" in argv:
+                out[argv[argv.index("arph.agents.host") + 1]] = child
+    return out
+
+
+def _stop(proc: subprocess.Popen, descendants: list[psutil.Process]) -> None:
+    """SIGINT, wait, then kill; then kill whatever it started and left behind (only those)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    for p in descendants:
+        with contextlib.suppress(psutil.Error):
+            p.kill()  # psutil checks it is still the same process, not a reused pid
+
+
+@contextlib.contextmanager
+def _swarm(arm: str, clock: list[str]) -> Iterator[tuple[str, str, subprocess.Popen]]:
+    """``arph up`` on a free loopback port under a unique swarm name, until every agent runs; always stopped."""
+    endpoint, name = f"tcp/127.0.0.1:{free_port()}", f"perf{uuid.uuid4().hex[:8]}"
+    argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", "--listen", endpoint, "--swarm", name,
+            "--arm", arm, "--mode", "model", *clock]  # fmt: skip
+    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    descendants: list[psutil.Process] = []
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"arph up exited with code {proc.returncode} before the swarm ran")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the swarm did not run within {START_TIMEOUT_S:g} s")
+            with contextlib.suppress(SwarmError):
+                status = call("status", {}, endpoint, name)
+                if status["agents"] and all(a["state"] == "running" for a in status["agents"]):
+                    break
+            time.sleep(0.05)
+        descendants = _children(proc)
+        yield endpoint, name, proc
+    finally:  # those seen at start (in case it died and they were orphaned) and those now (restarted agents)
+        _stop(proc, list({p.pid: p for p in [*descendants, *_children(proc)]}.values()))
+
+
+def _children(proc: subprocess.Popen) -> list[psutil.Process]:
+    try:
+        return psutil.Process(proc.pid).children(recursive=True)
+    except psutil.Error:
+        return []
+
+
+def _window(rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every: Callable[[], None] | None) -> tuple:
+    """Warm up, then record ``seconds``, calling ``every`` each GOAL_PERIOD_S; what was seen and the usage."""
+    time.sleep(WARMUP_S)
+    rec.clear()
+    usage = usage_of()
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        if every is not None:
+            every()
+        time.sleep(min(GOAL_PERIOD_S, left))
+    ticks, replies = rec.snapshot()
+    return ticks, replies, usage.read()
+
+
+def measure_swarm(
+    arm: str, subject: LoopSubject, clock: list[str], seconds: float, period: float | None, rt_priority: int = 0
+) -> dict:
+    """One swarm of ``arm`` (name or file, ``subject`` loaded) under one clock: loop figures, CPU% and RSS
+    (with ``rt_priority``: ``arph up --rt-priority``)."""
+    with _swarm(arm, [*clock, *realtime.argv(rt_priority)]) as (endpoint, name, proc):
+        session = open_session(config("client", connect=[endpoint]))
+        # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
+        # pose/ee instead would make the simulator build and publish a sample that only the observer wants
+        rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
+        goals = [Goal(p=list(g)) for g in subject.goals]
+        turn = [0]
+
+        def next_goal() -> None:  # put straight on the goal key, as any client may: no session per goal
+            session.put(keys.goal(name), encode(goals[turn[0] % 2]))
+            turn[0] += 1
+
+        try:
+            next_goal()
+            procs = _swarm_processes(psutil.Process(proc.pid))
+            ticks, replies, usage = _window(rec, lambda: Usage(procs), seconds, next_goal)
+        finally:
+            rec.close()
+            session.close()
+    figures = loop_figures(ticks, replies, len(subject.agents), period)
+    figures["processes"] = usage
+    figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
+    return figures
+
+
+def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = None, rt_priority: int = 0) -> dict:
+    """1 "simulator" + one process per name in lockstep ping-pong through a router in this process
+    (with ``rate``: ticks at that fixed rate, every agent answering each, for the jitter floor; with
+    ``rt_priority``: every one of them under SCHED_FIFO, as ``arph up --rt-priority`` runs its own)."""
+    endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
+    router = open_session(raw_config("router", endpoint))
+    observer = open_session(raw_config("client", endpoint))  # watches through the router, as it watches arph
+    rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
+    base = [sys.executable, "-m", "arph.bus.raw"]
+    where = ["--connect", endpoint, "--prefix", prefix, *realtime.argv(rt_priority)]
+    argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
+                           *(["--rate", str(rate)] if rate else [])]}  # fmt: skip
+    argvs |= {name: [*base, "pingpong-agent", *where, "--index", str(i)] for i, name in enumerate(names)}
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        for who, argv in argvs.items():
+            procs[who] = subprocess.Popen(
+                argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not any(k > 0 for k, _, _ in rec.ticks):  # tick 1 means every agent answered tick 0
+            if time.monotonic() > deadline or procs["simulator"].poll() is not None:
+                raise RuntimeError("the raw ping-pong did not start")
+            time.sleep(0.02)
+        pids = {who: psutil.Process(p.pid) for who, p in procs.items()}
+        ticks, replies, usage = _window(rec, lambda: Usage(pids), seconds, None)
+    finally:
+        rec.close()
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in procs.values():
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        observer.close()
+        router.close()
+    figures = loop_figures(ticks, replies, len(names), 1.0 / rate if rate else None)
+    figures["processes"] = usage
+    figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
+    return figures
+
+
+def realtime_bus_threads(priority: int) -> None:
+    """Start this process's zenoh runtime threads under SCHED_FIFO: they are shared by all its sessions and
+    started at the first open, so a throwaway session is opened and closed with this thread real-time for the
+    moment.  Then the raw baseline's router (in this process) is real-time as arph's is under ``arph up
+    --rt-priority`` (``Node(runtime_priority=...)``), and both observers' zenoh threads are.  Their Python
+    callback threads are not: under SCHED_FIFO two of them contending for the GIL on a busy machine starve
+    one another (the reply thread fell 0.04-0.4 s behind in lockstep, the latency with it)."""
+    with realtime.during(priority, "bench"):
+        open_session(config("peer")).close()
+
+
+def measure_loop(
+    arm: str,
+    subject: LoopSubject,
+    seconds: float,
+    rates: list[float],
+    rt_priority: int = 0,
+    say: Callable[[str], None] = print,
+) -> dict:
+    """The swarm in lockstep and at each fixed rate, each right next to the raw baseline of the same shape
+    (so the ratio's two sides see the same load): every figure, and arph/raw."""
+    if rt_priority:
+        realtime_bus_threads(rt_priority)
+    n = len(subject.agents)
+    say(f"lockstep swarm of {subject.name} ({n} agents, model mode): {seconds:g} s ...")
+    clocks = {"lockstep": measure_swarm(arm, subject, ["--lockstep"], seconds, None, rt_priority)}
+    say(f"raw zenoh ping-pong (1 + {n} processes): {seconds:g} s ...")
+    raw = measure_raw(subject.agents, seconds, None, rt_priority)
+    raw_rates: dict[str, dict] = {}
+    for r in rates:
+        say(f"{r:g} Hz swarm: {seconds:g} s ...")
+        clocks[f"rate_{r:g}"] = measure_swarm(arm, subject, ["--rate", str(r)], seconds, 1.0 / r, rt_priority)
+        say(f"raw zenoh at {r:g} Hz (1 + {n} processes): {seconds:g} s ...")
+        raw_rates[f"rate_{r:g}"] = measure_raw(
+            subject.agents, seconds, r, rt_priority
+        )  # the jitter this machine allows
+    lock = clocks["lockstep"]
+    ratio = {
+        "ticks_per_s": ratio_of(lock["ticks_per_s"], raw["ticks_per_s"]),
+        "latency_median": ratio_of(lock["latency_median_us"], raw["latency_median_us"]),
+        "latency_p99": ratio_of(lock["latency_p99_us"], raw["latency_p99_us"]),
+    }
+    for name, f in raw_rates.items():
+        ratio[f"jitter_p99_{name}"] = ratio_of(clocks[name]["jitter_p99_us"], f["jitter_p99_us"])
+        ratio[f"sim_jitter_p99_{name}"] = ratio_of(clocks[name]["sim_jitter_p99_us"], f["sim_jitter_p99_us"])
+    return {"arm": subject.name, "agents": n, "seconds": seconds, "rt_priority": rt_priority, "clocks": clocks,
+            "raw": raw, "raw_rates": raw_rates, "ratio_arph_over_raw": ratio}  # fmt: skip
