@@ -34,13 +34,13 @@ from typing import Any
 
 import numpy as np
 import psutil
-import zenoh
 
 from arph.agents.lifecycle import RestartPolicy, State, Watch
-from arph.bus import access, keys, memory, realtime
+from arph.bus import access, keys, memory
 from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal
 from arph.bus.messages import MAX_STR, Fault, Goal, MessageError, Reply, Request, Status, decode, encode
 from arph.bus.node import ANNOUNCE_FD_ENV, Node, Withheld
+from arph.bus.process import AgentSpec, Clock, SimulatorSpec
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_robot
 from arph.sim.world import FAULTS, MAX_GOAL_SEQ, Resume
@@ -75,12 +75,9 @@ class SwarmSpec:
     rt_priority: int = 0  # SCHED_FIFO priority of the simulator, the agents and the router's threads (0: off)
     goal_bound: float = GOAL_BOUND_M  # goals farther from the origin are refused (m)
 
-    def clock_args(self) -> list[str]:
-        clock = ["--lockstep", "--deadline", str(self.deadline)] if self.lockstep else ["--rate", str(self.rate)]
-        return clock + realtime.argv(self.rt_priority)
-
-    def simulator_args(self) -> list[str]:
-        return ["--seed", str(self.seed), "--goal-bound", repr(self.goal_bound)]
+    @property
+    def clock(self) -> Clock:
+        return Clock(rate=self.rate, lockstep=self.lockstep, deadline=self.deadline)
 
 
 class SwarmTaken(RuntimeError):
@@ -241,13 +238,10 @@ class Supervisor:
         self.run_user = access.run_user(spec.users, joining=bool(spec.connect))
         self.child_env = access.child_env(self.run_user)
         base = [sys.executable, "-m"]
-        common = ["--swarm", spec.swarm, "--arm", spec.arm, *spec.clock_args()]
-        if spec.tls_ca:
-            common += ["--tls-ca", spec.tls_ca]
-        for ep in self._child_connect():
-            common += ["--connect", ep]
-        self._add(Child("simulator", "simulator", [*base, "arph.sim.simulator", *common, *spec.simulator_args()],
-                        self.policy))  # fmt: skip
+        common = dict(swarm=spec.swarm, connect=tuple(self._child_connect()), arm=spec.arm, clock=spec.clock,
+                      seed=spec.seed, rt_priority=spec.rt_priority, tls_ca=spec.tls_ca)  # fmt: skip
+        simulator = SimulatorSpec(**common, goal_bound=spec.goal_bound)
+        self._add(Child("simulator", "simulator", [*base, "arph.sim.simulator", *simulator.argv()], self.policy))
         agents = self.arm.joints + ((keys.BASE,) if self.body is not None else ())
         unknown = sorted(set(spec.exclude) - set(agents))
         if unknown:
@@ -256,8 +250,8 @@ class Supervisor:
             if joint in spec.exclude:  # to be run elsewhere (`arph agent`): watched, not started
                 self._add(Child(joint, "agent", [], self.policy, managed=False))
                 continue
-            argv = [*base, "arph.agents.host", joint, *common, "--mode", spec.mode, "--seed", str(spec.seed)]
-            self._add(Child(joint, "agent", argv, self.policy))
+            agent = AgentSpec(**common, name=joint, mode=spec.mode)
+            self._add(Child(joint, "agent", [*base, "arph.agents.host", *agent.argv()], self.policy))
 
     def _add(self, child: Child) -> None:
         child.env = self.child_env
@@ -290,10 +284,9 @@ class Supervisor:
                 threading.Thread(target=lambda: (stop.wait(), node.stop.set()), daemon=True).start()
             node.subscribe(keys.status(s), Status, self._on_status)
             node.subscribe(keys.goal(s), Goal, self._on_goal)
-            liveliness = node.session.liveliness()
-            node.declare(liveliness.declare_subscriber(keys.alive(s), self._on_alive, history=True))
+            node.on_liveliness(keys.alive(s), self._on_alive, history=True)
             for verb in keys.VERBS:
-                node.declare(node.session.declare_queryable(keys.control(s, verb), self._serve(verb)))
+                node.serve(keys.control(s, verb), self._serve(verb))
             now = time.monotonic()
             for child in self._managed():
                 child.start(now)
@@ -317,10 +310,7 @@ class Supervisor:
 
     def _refuse_a_second_swarm(self) -> None:
         """One swarm of a name per router: a second supervisor would fight the first over every key."""
-        request = encode(Request(args={}))
-        replies = self.node.session.get(keys.control(self.spec.swarm, "status"), payload=request,
-                                        timeout=OTHER_SWARM_S)  # fmt: skip
-        if any(reply.ok is not None for reply in replies):
+        if self.node.ask(keys.control(self.spec.swarm, "status"), encode(Request(args={})), OTHER_SWARM_S):
             raise SwarmTaken(f"swarm {self.spec.swarm!r} already runs on {','.join(self.spec.connect)} "
                              f"(its supervisor answered): choose another --swarm")  # fmt: skip
 
@@ -409,7 +399,7 @@ class Supervisor:
             if child.managed or child.token or child.watch.state is not State.EXTERNAL:
                 continue
             key = keys.alive(self.spec.swarm, child.name)
-            if any(r.ok is not None for r in self.node.session.liveliness().get(key, timeout=0.2)):
+            if self.node.alive(key):
                 child.token = True
                 continue
             child.zid = None
@@ -486,16 +476,16 @@ class Supervisor:
         with self.lock:
             self.goal, self.goal_follow, self.goal_sent_at = p, g.follow, time.monotonic()
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        child = self.children.get(keys.last(sample.key_expr))
+    def _on_alive(self, name: str, alive: bool) -> None:
+        child = self.children.get(name)
         if child is None:
             return
         if child.managed:
-            if sample.kind == zenoh.SampleKind.DELETE:
+            if not alive:
                 self._supervise(time.monotonic())  # a killed process: notice now, not at the next poll
             return
         with self.lock:
-            child.token = sample.kind == zenoh.SampleKind.PUT
+            child.token = alive
             if child.token and child.watch.state is not State.EXTERNAL:
                 self._joined(child, child.external_pid)
 
@@ -506,24 +496,24 @@ class Supervisor:
 
     # --- control verbs -------------------------------------------------------------------------------------------
 
-    def _serve(self, verb: str) -> Callable[[zenoh.Query], None]:
+    def _serve(self, verb: str) -> Callable[[str, bytes | None], bytes | None]:
         key = keys.control(self.spec.swarm, verb)
         run = self.verbs[verb]
 
-        def handle(query: zenoh.Query) -> None:
-            if str(query.key_expr) != key:  # a wildcard selector (arph/**, control/*) runs nothing
-                self.node.drops.count(key, f"query on {query.key_expr}: a verb answers only its own key")
-                return
-            query.reply(key, self._answer(verb, run, query.payload))
+        def answer(selector: str, payload: bytes | None) -> bytes | None:
+            if selector != key:  # a wildcard selector (arph/**, control/*) runs nothing
+                self.node.drops.count(key, f"query on {selector}: a verb answers only its own key")
+                return None
+            return self._answer(verb, run, payload)
 
-        return handle
+        return answer
 
-    def _answer(self, verb: str, run: Callable[[dict], dict], payload: Any) -> bytes:
+    def _answer(self, verb: str, run: Callable[[dict], dict], payload: bytes | None) -> bytes:
         """The encoded reply to one query: always one, an error reply when the verb or its reply fails."""
         try:
             if payload is None:
                 raise ValueError(f"{verb}: a query without its request is refused")
-            reply = Reply(ok=True, data=run(decode(Request, payload.to_bytes()).args) or {})
+            reply = Reply(ok=True, data=run(decode(Request, payload).args) or {})
         except (ValueError, ArmError, KeyError, TypeError) as exc:  # MessageError is a ValueError
             reply = Reply(ok=False, reason=_line(exc))
         except Exception as exc:  # a bug in a verb: seen on stderr and counted, and the query still answered

@@ -252,21 +252,6 @@ def child_env(user: User | None, base: Mapping[str, str] | None = None) -> dict[
     return env
 
 
-def add_bus_flags(parser: argparse.ArgumentParser) -> None:
-    """Credential/TLS flags of a swarm process; the password only ever comes from the environment."""
-    where = f"bus user (default ${USER_ENV}); its password is read from ${PASSWORD_ENV}"
-    parser.add_argument("--user", default=os.environ.get(USER_ENV), help=where)
-    parser.add_argument("--tls-ca", default=None, help="CA certificate that signs the router's TLS certificate")
-
-
-def bus_security(args: argparse.Namespace) -> dict[str, Any]:
-    """``Node``/``session.config`` arguments from the flags of ``add_bus_flags``."""
-    out = credentials(args.user, os.environ.get(PASSWORD_ENV)) if args.user else {}
-    if args.tls_ca:
-        out["tls_ca"] = args.tls_ca
-    return out
-
-
 def main(argv: list[str] | None = None) -> None:
     """Print the ``access_control`` section for a standalone router (see deploy/README.md)."""
     p = argparse.ArgumentParser(prog="python -m arph.bus.access", description=main.__doc__)

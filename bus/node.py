@@ -256,6 +256,35 @@ class Node:
             data = encode(Status(**fields, info={"withheld": self.withheld.total}))
         self._status.put(data)
 
+    def on_liveliness(self, key: str, handler: Callable[[str, bool], None], history: bool = False) -> None:
+        """``handler(name, alive)`` for every liveliness token under ``key`` that comes (True) or goes (False);
+        ``history``: also for those already there."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            handler(keys.last(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        self.declare(self.session.liveliness().declare_subscriber(key, on_sample, history=history))
+
+    def serve(self, key: str, answer: Callable[[str, bytes | None], bytes | None]) -> None:
+        """A queryable on ``key``: ``answer(selector, payload)`` is the reply's payload (None: no reply); the
+        selector is the query's key expression as asked (a wildcard query matches more than its own key)."""
+
+        def on_query(query: zenoh.Query) -> None:
+            data = answer(str(query.key_expr), None if query.payload is None else query.payload.to_bytes())
+            if data is not None:
+                query.reply(key, data)
+
+        self.declare(self.session.declare_queryable(key, on_query))
+
+    def ask(self, key: str, payload: bytes | None = None, timeout: float = 1.0) -> list[bytes]:
+        """The payloads of the good replies to one query on ``key``."""
+        replies = self.session.get(key, payload=payload, timeout=timeout)
+        return [r.ok.payload.to_bytes() for r in replies if r.ok is not None]
+
+    def alive(self, key: str, timeout: float = 0.2) -> bool:
+        """Whether a liveliness token under ``key`` is on the bus now."""
+        return any(r.ok is not None for r in self.session.liveliness().get(key, timeout=timeout))
+
     def declare(self, thing: Any) -> Any:
         """Keep a declaration (queryable, liveliness subscriber...) to undeclare at exit."""
         self._declared.append(thing)

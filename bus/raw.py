@@ -128,8 +128,9 @@ def _main(argv: list[str] | None = None) -> None:
     sim.add_argument("--rate", type=float, default=None, help="fixed rate (Hz) instead of lockstep")
     agent.add_argument("--index", type=int, required=True)
     for q in (sim, agent):
-        realtime.add_flag(q)
+        q.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0: normal scheduling)")
     args = p.parse_args(argv)
+    realtime.check_priority(args.rt_priority)
     rt = realtime.request(args.rt_priority, f"raw {args.role}")  # as arph's processes: before the session opens
     stop = threading.Event()  # SIGTERM/SIGINT: leave the loop and close the session (exiting with it open can hang)
     stop_on_signals(stop)

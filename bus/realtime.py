@@ -14,7 +14,6 @@ each tick (a tick that did not block sleeps ``MIN_PAUSE_S``), and the kernel's R
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import sys
@@ -77,19 +76,3 @@ def is_fifo(pid: int) -> bool:
 def argv(priority: int) -> list[str]:
     """``--rt-priority N`` for a child process's command line (nothing when off)."""
     return ["--rt-priority", str(priority)] if priority else []
-
-
-def add_flag(parser: argparse.ArgumentParser) -> None:
-    """``--rt-priority N`` on a process's own command line (``arph up`` passes its value on)."""
-
-    def priority(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an int: {text!r}") from None
-        try:
-            return check_priority(value)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    parser.add_argument("--rt-priority", type=priority, default=0, help="SCHED_FIFO priority (0: normal scheduling)")

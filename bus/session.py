@@ -105,8 +105,16 @@ def config(
         settings["transport/link/tls/listen_private_key"] = tls_key
     conf = zenoh.Config()
     for key, value in settings.items():
-        conf.insert_json5(key, json.dumps(value))
+        _insert(conf, key, value)
     return conf
+
+
+def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
+    """One setting; a value zenoh refuses (an endpoint it cannot parse) is a ValueError saying why."""
+    try:
+        conf.insert_json5(key, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise ValueError(f"{key}: {reason(exc)}") from None
 
 
 def router_config(listen: Sequence[str], connect: Sequence[str], file: str | None = None) -> zenoh.Config:
@@ -121,7 +129,7 @@ def router_config(listen: Sequence[str], connect: Sequence[str], file: str | Non
         raise ValueError(f"{file}: not a zenoh configuration: {' '.join(line for line in lines if line)}") from None
     for key, endpoints in (("listen/endpoints", listen), ("connect/endpoints", connect)):
         if endpoints:
-            conf.insert_json5(key, json.dumps(_endpoints(key.split("/")[0], endpoints)))
+            _insert(conf, key, _endpoints(key.split("/")[0], endpoints))
     return conf
 
 

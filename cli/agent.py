@@ -8,7 +8,6 @@ mode, clock and seed are the swarm's own unless given, so the agent matches the 
 
 from __future__ import annotations
 
-import argparse
 import os
 from typing import Annotated
 
@@ -18,6 +17,7 @@ from arph.agents import host
 from arph.agents.msma import AGENTS
 from arph.bus import access, realtime
 from arph.bus.client import SwarmError, call
+from arph.bus.process import AgentSpec, Clock
 from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.errors import fail
 from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, arm_option, seed_option
@@ -67,12 +67,11 @@ def agent(
         raise fail(str(exc)) from None
     if password is not None:
         os.environ[access.PASSWORD_ENV] = password  # the host reads it from the environment, never argv
-    args = argparse.Namespace(
-        joint=name, swarm=swarm, connect=[connect], arm=arm, mode=mode, rate=float(status.get("rate", 100.0)),
-        lockstep=bool(status.get("lockstep", False)), deadline=float(status.get("deadline", 0.05)),
-        seed=status.get("seed", 0) if seed is None else seed,
-        standalone=True, user=user, tls_ca=tls_ca, rt_priority=rt_priority,
-    )  # fmt: skip
+    clock = Clock(rate=float(status.get("rate", 100.0)), lockstep=bool(status.get("lockstep", False)),
+                  deadline=float(status.get("deadline", 0.05)))  # fmt: skip
+    spec = AgentSpec(swarm=swarm, connect=(connect,), arm=arm, clock=clock, rt_priority=rt_priority, user=user,
+                     tls_ca=tls_ca, seed=status.get("seed", 0) if seed is None else seed, name=name, mode=mode,
+                     standalone=True)  # fmt: skip
     typer.echo(f"{name}: joining swarm {swarm!r} at {connect} ({arm}, {mode}); Ctrl-C to stop")
-    host.run(args)
+    host.run(spec)
     typer.echo(f"{name}: stopped")

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-import zenoh
 
 from arph.bus import memory
 from arph.bus.node import stop_on_signals
@@ -49,10 +48,8 @@ def router(
                     "(or a --config with authentication, see deploy/)"
                 )
         conf = router_config(listen, connect, None if config is None else str(config))
-    except ValueError as exc:
+    except ValueError as exc:  # a form refused here, or an endpoint zenoh's configuration refuses
         raise fail(str(exc)) from None
-    except zenoh.ZError as exc:  # an endpoint zenoh's configuration refuses (``router_config`` checks only the form)
-        raise fail(f"cannot start the router: {reason(exc)}") from None
     stop = threading.Event()
     stop_on_signals(stop)
     try:

@@ -7,7 +7,6 @@ telemetry, operators move the arm, agents run a joint and viewers only read.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import stat
@@ -18,6 +17,7 @@ import zenoh
 from typer.testing import CliRunner
 
 from arph.bus import access, keys
+from arph.bus.process import ProcessSpec
 from arph.bus.session import config
 from arph.cli import swarm as swarm_cli
 from arph.cli.app import app
@@ -285,9 +285,7 @@ def test_run_user_and_child_env():
 
 
 def _flags(*argv: str) -> dict:
-    p = argparse.ArgumentParser()
-    access.add_bus_flags(p)
-    return access.bus_security(p.parse_args(argv))
+    return ProcessSpec.parse(list(argv)).security()
 
 
 def test_process_flags_take_the_password_from_the_environment(monkeypatch):

@@ -28,11 +28,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
+from arph.bench import compare, loop
 from arph.bench.harness import run_batch
 from arph.bench.track import run_track
+from arph.bus import recording as bus_recording
 from arph.bus.messages import Blackboard, EePose, encode
 from arph.bus.session import config, free_port, open_session, reason
-from arph.cli import bench, paper, perf, recording, router, track
+from arph.cli import bench, paper, recording, router, track
 from arph.cli import swarm as swarm_cli
 from arph.cli.app import full
 from arph.cli.errors import fail
@@ -131,7 +133,7 @@ def stand_ins(tmp_path_factory):
         raise RuntimeError("no swarm in this test")
 
     def figures(*args, **kwargs):
-        return perf.loop_figures([], [], 1) | {"processes": {}, "cpu_percent_total": 0.0}
+        return loop.loop_figures([], [], 1) | {"processes": {}, "cpu_percent_total": 0.0}
 
     def stopped(stop, *args, **kwargs):
         stop.set()
@@ -145,11 +147,11 @@ def stand_ins(tmp_path_factory):
         mp.delenv("ARPH_PASSWORD", raising=False)
         mp.setattr(swarm_cli, "Supervisor", Supervisor)
         mp.setattr(router, "stop_on_signals", stopped)
-        mp.setattr(perf, "measure_swarm", figures)
-        mp.setattr(perf, "measure_raw", figures)
-        mp.setattr(perf, "realtime_bus_threads", lambda priority: None)
-        mp.setattr(perf, "_wall", lambda *args, **kwargs: 0.0)
-        mp.setattr(perf, "run_batch", small_batch)
+        mp.setattr(loop, "measure_swarm", figures)
+        mp.setattr(loop, "measure_raw", figures)
+        mp.setattr(loop, "realtime_bus_threads", lambda priority: None)
+        mp.setattr(compare, "_wall", lambda *args, **kwargs: 0.0)
+        mp.setattr(compare, "run_batch", small_batch)
         mp.setattr(bench, "run_batch", small_batch)
         mp.setattr(bench, "reachable_grid", lambda m, locked, target, seed: reachable_grid(
             m, locked, target=min(target, 40), seed=seed, samples=2000))  # fmt: skip
@@ -260,7 +262,7 @@ def test_unwritable_json_is_refused_before_the_work(command, where, tmp_path, mo
     def no_work(*args, **kwargs):
         raise AssertionError("the work started")
 
-    for module, name in [(bench, "run_batch"), (perf, "run_batch"), (perf, "measure_swarm"), (track, "run_track")]:
+    for module, name in [(bench, "run_batch"), (compare, "run_batch"), (loop, "measure_swarm"), (track, "run_track")]:
         monkeypatch.setattr(module, name, no_work)
     out = tmp_path / "none" / "x.json" if where == "missing-dir" else tmp_path
     result = invoke([*command, "--json", str(out)])
@@ -502,7 +504,7 @@ def test_up_with_a_negative_seed_exits_at_once_in_a_real_process():
         (["replay", "x.mcap", "--speed", "inf", "--connect", NOWHERE], "--speed must be between 0.01 and 1000"),
         (["router", "--config", "."], "a directory, not a file"),
         (["router", "--config", "/nonexistent.json5"], "no such file"),
-        (["router", "--connect", "/dev/full"], "cannot start the router: Endpoints must be of the form"),
+        (["router", "--connect", "/dev/full"], "connect/endpoints: Endpoints must be of the form"),
         (["status", "--tls-ca", "/nonexistent.pem", "--connect", NOWHERE], "--tls-ca /nonexistent.pem: no such file"),
         (
             ["up", "--listen", "tls/127.0.0.1:7447", "--tls-cert", ".", "--tls-key", __file__, "--tls-ca", __file__],
@@ -584,9 +586,9 @@ def test_up_recording_that_fails_later_is_one_warning(tmp_path, monkeypatch, cap
     def full_disk(self):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(recording.McapLog, "close", full_disk)
+    monkeypatch.setattr(bus_recording.McapLog, "close", full_disk)
     stop = threading.Event()
     stop.set()
-    recording.start_recording(NOWHERE, "s", tmp_path / "r.mcap", stop).join(10)
+    bus_recording.start_recording(NOWHERE, "s", tmp_path / "r.mcap", stop).join(10)
     err = capsys.readouterr().err
     assert err == f"warning: recording to {tmp_path / 'r.mcap'} stopped: No space left on device\n"

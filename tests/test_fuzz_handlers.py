@@ -40,8 +40,9 @@ from arph.bus.messages import (
     decode_or_drop,
     encode,
 )
+from arph.sim.clocks import STALE_TICKS
+from arph.sim.inbox import Inbox
 from arph.sim.robots import load_arm
-from arph.sim.simulator import STALE_TICKS, Inbox
 from arph.sim.world import FAULTS, World
 
 ARM = load_arm("planar5")
@@ -280,16 +281,6 @@ class FakeNode:
         self.sent.append((key, msg))
 
 
-class FakeQuery:
-    def __init__(self, key: str, payload: bytes | None):
-        self.key_expr = key
-        self.payload = None if payload is None else type("P", (), {"to_bytes": lambda _s: payload})()
-        self.replies: list[bytes] = []
-
-    def reply(self, key, data: bytes) -> None:
-        self.replies.append(data)
-
-
 @pytest.fixture(scope="module")
 def supervisor():
     sup = Supervisor(SwarmSpec(swarm="fuzz"), log=lambda _line: None)  # children are built, never started
@@ -308,10 +299,8 @@ arg_maps = st.dictionaries(st.sampled_from(["p", "joint", "kind", "deg", "amp_de
 def test_supervisor_verbs_always_answer(supervisor, verb, args, raw):
     """Any control query gets exactly one well-formed reply: a result or a one-line refusal."""
     for payload in (_pack({"v": VERSION, "args": args}), raw):
-        query = FakeQuery(keys.control("fuzz", verb), payload)
-        supervisor._serve(verb)(query)
-        assert len(query.replies) == 1
-        reply = decode(Reply, query.replies[0])
+        answer = supervisor._serve(verb)(keys.control("fuzz", verb), payload)
+        reply = decode(Reply, answer)
         assert reply.ok or reply.reason
 
 
@@ -320,16 +309,15 @@ def test_a_wildcard_query_runs_no_verb(supervisor, selector):
     """A selector that merely overlaps a verb's key (``arph/**`` overlaps ``control/down``) runs nothing."""
     supervisor.node.sent.clear()
     for verb in keys.VERBS:
-        query = FakeQuery(selector, _pack({"v": VERSION, "args": {"joint": "joint1", "p": [0.1, 0.2]}}))
-        supervisor._serve(verb)(query)
-        assert query.replies == []
+        assert (
+            supervisor._serve(verb)(selector, _pack({"v": VERSION, "args": {"joint": "joint1", "p": [0.1, 0.2]}}))
+            is None
+        )
     assert supervisor.node.sent == [] and not supervisor.node.stop.is_set()
 
 
 @pytest.mark.parametrize("verb", keys.VERBS)
 def test_a_query_without_its_request_is_refused(supervisor, verb):
-    query = FakeQuery(keys.control("fuzz", verb), None)
-    supervisor._serve(verb)(query)
-    reply = decode(Reply, query.replies[0])
+    reply = decode(Reply, supervisor._serve(verb)(keys.control("fuzz", verb), None))
     assert not reply.ok and "without its request" in reply.reason
     assert not supervisor.node.stop.is_set()

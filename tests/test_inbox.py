@@ -6,7 +6,8 @@ import threading
 import time
 
 from arph.bus.messages import Command
-from arph.sim.simulator import STALE_TICKS, Inbox
+from arph.sim.clocks import STALE_TICKS
+from arph.sim.inbox import Inbox
 
 
 def test_the_last_awaited_answer_hands_its_caller_the_next_tick():

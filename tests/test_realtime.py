@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 
 import pytest
 
 from arph.bus import realtime
+from arph.bus.process import ProcessSpec
 
 
 @pytest.mark.parametrize("bad", [-1, 100, True, 1.5, "10"])
@@ -61,13 +61,11 @@ def test_granted_applies_to_the_calling_thread_only():
 
 
 def test_the_process_flag_parses_and_refuses():
-    p = argparse.ArgumentParser()
-    realtime.add_flag(p)
-    assert p.parse_args([]).rt_priority == 0
-    assert p.parse_args(["--rt-priority", "20"]).rt_priority == 20
+    assert ProcessSpec.parse([]).rt_priority == 0
+    assert ProcessSpec.parse(["--rt-priority", "20"]).rt_priority == 20
     for bad in ("100", "x"):
         with pytest.raises(SystemExit):
-            p.parse_args(["--rt-priority", bad])
+            ProcessSpec.parse(["--rt-priority", bad])
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling calls")
