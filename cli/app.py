@@ -43,7 +43,8 @@ def lean() -> typer.Typer:
 @functools.cache
 def full() -> typer.Typer:
     """Every command."""
-    from arph.cli import agent, bench, chaos, dashboard, lag, paper, perf, recording, router, swarm, track, trajectory
+    from arph.cli import agent, bench, chaos, lag, paper, perf, recording, router, swarm, track, trajectory
+    from arph.cli.dashboard import live
 
     app = _typer()
     bench.app.command("loop")(perf.loop)
@@ -54,7 +55,7 @@ def full() -> typer.Typer:
     app.add_typer(bench.app, name="bench")
     app.add_typer(trajectory.app, name="track")
     swarm.register(app)
-    dashboard.register(app)
+    live.register(app)
     recording.register(app)
     app.command()(chaos.chaos)
     app.command()(agent.agent)

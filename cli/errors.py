@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 
 import typer
@@ -27,3 +28,9 @@ def fail(message: str, code: int = 2) -> typer.Exit:
     square brackets (a TOML table, a list of values) is not taken for rich markup, ``:name:`` for an emoji."""
     stderr.print(f"[bold red]error:[/] {escape(one_line(message))}", soft_wrap=True)
     return typer.Exit(code)
+
+
+def needs_matplotlib(command: str) -> None:
+    """A command that draws figures: matplotlib is an optional dependency (``arph[plots]``)."""
+    if importlib.util.find_spec("matplotlib") is None:
+        raise fail(f"{command} draws with matplotlib, which is not installed: pip install 'arph[plots]'", code=1)

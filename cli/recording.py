@@ -21,7 +21,7 @@ from arph.bus.recording import RAW, McapLog, record_swarm
 from arph.bus.replay import Recording, RecordingError, ReplayStatus, load, replay, serve_status
 from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session, reason
 from arph.cli import parse
-from arph.cli.errors import fail, one_line
+from arph.cli.errors import fail, needs_matplotlib, one_line
 from arph.cli.options import Connect, Password, Swarm, TlsCa, User, checked
 
 console = Console(highlight=False, emoji=False)
@@ -149,11 +149,10 @@ def register(app: typer.Typer) -> None:
         ] = Path("."),
     ) -> None:
         """Draw a recording: end-effector path with goals, distance to the goal, joint angles (faults shaded)."""
+        needs_matplotlib("arph plot")
         rec = _load(path)
-        try:
-            from arph.bench.plots import plot
-        except ImportError:
-            raise fail("arph plot draws with matplotlib: pip install 'arph[plots]'", code=1) from None
+        from arph.bench.plots import plot  # matplotlib: only when something is drawn
+
         try:
             files = plot(rec, out)
         except RecordingError as exc:

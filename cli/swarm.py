@@ -274,7 +274,7 @@ def _dashboard(
     """The dashboard of ``arph up``: quitting it (q) takes the swarm down too.  It can never stop the swarm
     otherwise: a failure is logged and the dashboard drawn again; after DASHBOARD_RETRIES failures the
     swarm goes on with plain log lines (``drawing`` cleared)."""
-    from arph.cli.dashboard import run_dashboard
+    from arph.cli.dashboard.live import run_dashboard
 
     for failure in range(1, DASHBOARD_RETRIES + 1):
         try:

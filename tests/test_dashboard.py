@@ -14,9 +14,10 @@ from hypothesis import strategies as st
 from rich.console import Console
 
 from arph.bus.messages import Blackboard, EePose, Fault, Goal, Status, encode
-from arph.cli import dashboard
-from arph.cli.dashboard import SPARKS, AgentRow, DashStore, Snapshot, family, joint_bar, render, sparkline
-from arph.cli.topview import BrailleCanvas, TopView
+from arph.cli.dashboard import store as dashboard
+from arph.cli.dashboard.render import SPARKS, joint_bar, render, sparkline
+from arph.cli.dashboard.store import AgentRow, DashStore, Snapshot, family
+from arph.cli.dashboard.topview import BrailleCanvas, TopView
 from arph.sim.robots import load_arm
 
 EP, SWARM = "tcp/127.0.0.1:7447", "default"

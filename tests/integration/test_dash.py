@@ -17,7 +17,7 @@ import time
 import pytest
 
 from arph.bus.session import free_port
-from arph.cli.dashboard import run_dashboard
+from arph.cli.dashboard.live import run_dashboard
 
 pytestmark = pytest.mark.integration
 DASH = [sys.executable, "-m", "arph.cli.app", "dash"]
@@ -131,7 +131,7 @@ def test_a_closed_store_leaves_none_of_its_threads_running():
     (SIGABRT at a dashboard's q). Closing the store must leave none behind, even with samples pouring in."""
     from arph.bus import keys
     from arph.bus.session import config, open_session
-    from arph.cli.dashboard import DashStore
+    from arph.cli.dashboard.store import DashStore
 
     endpoint, swarm = f"tcp/127.0.0.1:{free_port()}", "tclose"
     router = open_session(config("router", listen=[endpoint]))

@@ -16,7 +16,8 @@ from hypothesis.stateful import invariant, run_state_machine_as_test
 from rich.console import Console
 
 from arph.bench.hostile import HostileSwarm, Target
-from arph.cli.dashboard import DashStore, render
+from arph.cli.dashboard.render import render
+from arph.cli.dashboard.store import DashStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

@@ -16,7 +16,7 @@ from arph.bus import keys
 from arph.bus.recording import start_recording
 from arph.bus.replay import load
 from arph.bus.session import config, open_session
-from arph.cli.dashboard import DashStore
+from arph.cli.dashboard.store import DashStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]
 ARPH = [sys.executable, "-m", "arph.cli.app"]

@@ -1,0 +1,55 @@
+"""What every figure of arph is drawn with: matplotlib on the Agg canvas, imported where a figure is made
+(an optional dependency, ``arph[plots]``), so that no other command pays for it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from arph.bench.paper import Section
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+
+def new_figure(ncols: int, nrows: int = 1, width: float = 5.0, height: float = 4.5) -> tuple[Figure, np.ndarray]:
+    """A figure on the Agg canvas and its axes as a 2-D array.  matplotlib is imported here, not
+    at module level, so that every other ``arph`` command starts without paying for it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width * ncols, height * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, squeeze=False)
+
+
+def save(fig: Figure, out: Path, name: str, section: Section) -> None:
+    fig.savefig(out / name, dpi=110)
+    section.pngs.append(name)
+
+
+def draw_arm(
+    ax: Axes, points: np.ndarray, colour: str, alpha: float = 1.0, broken: tuple[int, ...] = (), label: str = ""
+) -> None:
+    """A planar arm as links and joints; a broken joint is a square and the link it drives is
+    dashed, as in the paper's figure 6."""
+    for j in range(len(points) - 1):
+        seg = points[j : j + 2]
+        ls = "--" if j in broken else "-"
+        ax.plot(seg[:, 0], seg[:, 1], ls, color=colour, alpha=alpha, lw=2, label=label if j == 0 else None)
+    ax.plot(points[:-1, 0], points[:-1, 1], "o", color=colour, alpha=alpha, ms=4)
+    for j in broken:
+        ax.plot(*points[j], "s", color="black", ms=8, mfc="none", mew=1.5)
+
+
+def finish(ax: Axes, title: str, xlabel: str, ylabel: str, legend: str = "best", equal: bool = False) -> None:
+    """Title, labels, grid and a legend at a fixed place (matplotlib's 'best' is slow on long runs)."""
+    ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
+    if equal:
+        ax.set_aspect("equal", adjustable="box")
+    ax.grid(alpha=0.3)
+    ax.legend(loc=legend, fontsize=8)

@@ -1,0 +1,1 @@
+"""The live dashboard: ``store`` (bus and status, under a lock) -> ``render`` (pure) -> ``live`` (rich Live)."""

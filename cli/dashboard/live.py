@@ -1,0 +1,126 @@
+"""``arph dash``: a live terminal view of any running swarm, attached from outside it: store -> pure render
+-> rich ``Live`` redrawn at a fixed rate; a one-shot print when not a terminal.  Any number of dashboards
+can watch one swarm: each is just another zenoh client that subscribes and asks ``control/status``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import select
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.live import Live
+
+from arph.bus import keys
+from arph.bus.session import DEFAULT_ENDPOINT
+from arph.cli.dashboard.render import natural_height, render
+from arph.cli.dashboard.store import DashStore
+from arph.cli.errors import fail
+
+ONCE_SETTLE_S = 0.5  # --once: bus traffic to gather after the first reply (rates, joints, heartbeats)
+
+
+@contextlib.contextmanager
+def _quit_key(stop: threading.Event) -> Iterator[None]:
+    """Set ``stop`` when q is pressed: stdin in cbreak mode (keys without Enter, no echo), restored on exit."""
+    if not sys.stdin.isatty():
+        yield
+        return
+    import termios
+    import tty
+
+    fd = sys.stdin.fileno()
+    saved = termios.tcgetattr(fd)
+    done = threading.Event()
+
+    def read() -> None:
+        while not done.is_set() and not stop.is_set():
+            if select.select([fd], [], [], 0.1)[0]:
+                data = os.read(fd, 64)
+                if not data or b"q" in data.lower():
+                    stop.set()
+
+    tty.setcbreak(fd)
+    reader = threading.Thread(target=read, name="dash-keys", daemon=True)
+    reader.start()
+    try:
+        yield
+    finally:
+        done.set()
+        reader.join(0.5)
+        termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+
+
+def run_dashboard(
+    endpoint: str, swarm: str, refresh: float = 5.0, stop: threading.Event | None = None, security: dict | None = None
+) -> None:
+    """Full-screen live dashboard until q, Ctrl-C or ``stop``; waits (and retries) while no swarm answers.
+
+    ``security`` (user, password, tls_ca) is for a swarm run with access control.
+    """
+    stop = stop if stop is not None else threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C quits even when started with SIGINT ignored (e.g. from a background job):
+        # Python keeps an inherited SIG_IGN, and a dashboard nobody can interrupt is a hang.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    console = Console(highlight=False)
+    period = 1.0 / refresh
+    with (
+        contextlib.suppress(KeyboardInterrupt),
+        DashStore(endpoint, swarm, security=security) as store,
+        _quit_key(stop),
+    ):
+        store.start()
+        store.answered.wait(0.5)  # a running swarm answers in milliseconds: no flash of "waiting"
+        first = render(store.snapshot(), console.width, console.height)
+        with Live(first, console=console, screen=True, auto_refresh=False, refresh_per_second=refresh) as live:
+            due = time.monotonic()
+            while not stop.is_set():
+                due = max(due + period, time.monotonic())
+                if stop.wait(due - time.monotonic()):
+                    break
+                live.update(render(store.snapshot(), console.width, console.height), refresh=True)
+
+
+def print_once(endpoint: str, swarm: str) -> None:
+    """One snapshot on stdout; exit 1 if no swarm answers (a status call waits at most ~1.5 s)."""
+    with DashStore(endpoint, swarm) as store:
+        store.connect()
+        if not store.poll():
+            raise fail(f"no swarm answering at {endpoint} (swarm {swarm})", code=1)
+        time.sleep(ONCE_SETTLE_S)
+        store.poll()
+        snap = store.snapshot()
+    console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+    height = natural_height(snap)
+    console.print(render(snap, console.width, height, hint=""), height=height)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def dash(
+        connect: Annotated[str, typer.Option(help="Router endpoint of the swarm.")] = DEFAULT_ENDPOINT,
+        swarm: Annotated[str, typer.Option(help="Swarm name.")] = "default",
+        once: Annotated[bool, typer.Option(help="Print one snapshot and exit (as when piped).")] = False,
+        refresh: Annotated[float, typer.Option(help="Redraws per second.")] = 5.0,
+    ) -> None:
+        """Watch a running swarm live: agents, joints, distance, bus rates and a top view of the arm (q quits)."""
+        try:
+            keys.check_name(swarm)
+            if not (math.isfinite(refresh) and 0.5 <= refresh <= 60):
+                raise ValueError(f"--refresh must be between 0.5 and 60 Hz, not {refresh}")
+        except ValueError as exc:
+            raise fail(str(exc)) from None
+        if once or not sys.stdout.isatty():
+            print_once(connect, swarm)
+        else:
+            run_dashboard(connect, swarm, refresh)
