@@ -1,6 +1,6 @@
 """IKPy, the optional peer of ``arph bench compare``: a planar arm as an IKPy chain and its solve.
 
-Run as ``python -m arph.cli.ikpy_peer --arm A --broken NAME=DEG ... --goals N --seed S`` it is the
+Run as ``python -m arph.bench.ikpy_peer --arm A --broken NAME=DEG ... --goals N --seed S`` it is the
 same solve as its own process (Python, numpy and IKPy's start-up included), on the same goals as
 ``arph bench coverage --random N --seed S``: ``compare --process`` times it beside the coverage
 process, so IKPy is seen both ways.  It imports only what that solve needs (no zenoh, no typer).

@@ -6,12 +6,11 @@ ticks/s, sense->act latency, period jitter, CPU% and RSS per process; and the sa
 from __future__ import annotations
 
 import contextlib
-import signal
 import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,8 +19,8 @@ import numpy as np
 import psutil
 
 from arph.bench.compare import ratio_of
+from arph.bench.launcher import LocalSwarm
 from arph.bus import keys, realtime
-from arph.bus.client import SwarmError, call
 from arph.bus.messages import Goal, encode
 from arph.bus.raw import REPLY, TICK, raw_config
 from arph.bus.session import config, free_port, open_session
@@ -195,66 +194,6 @@ class Usage:
         return out
 
 
-def _swarm_processes(root: psutil.Process) -> dict[str, psutil.Process]:
-    """The swarm's processes by role: ``arph up`` (supervisor + router), the simulator, one per agent."""
-    out = {"supervisor": root}
-    for child in root.children(recursive=True):
-        with contextlib.suppress(psutil.Error):
-            argv = child.cmdline()
-            if "arph.sim.simulator" in argv:
-                out["simulator"] = child
-            elif "arph.agents.host" in argv:
-                out[argv[argv.index("arph.agents.host") + 1]] = child
-    return out
-
-
-def _stop(proc: subprocess.Popen, descendants: list[psutil.Process]) -> None:
-    """SIGINT, wait, then kill; then kill whatever it started and left behind (only those)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    for p in descendants:
-        with contextlib.suppress(psutil.Error):
-            p.kill()  # psutil checks it is still the same process, not a reused pid
-
-
-@contextlib.contextmanager
-def _swarm(arm: str, clock: list[str]) -> Iterator[tuple[str, str, subprocess.Popen]]:
-    """``arph up`` on a free loopback port under a unique swarm name, until every agent runs; always stopped."""
-    endpoint, name = f"tcp/127.0.0.1:{free_port()}", f"perf{uuid.uuid4().hex[:8]}"
-    argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", "--listen", endpoint, "--swarm", name,
-            "--arm", arm, "--mode", "model", *clock]  # fmt: skip
-    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    descendants: list[psutil.Process] = []
-    try:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            if proc.poll() is not None:
-                raise RuntimeError(f"arph up exited with code {proc.returncode} before the swarm ran")
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the swarm did not run within {START_TIMEOUT_S:g} s")
-            with contextlib.suppress(SwarmError):
-                status = call("status", {}, endpoint, name)
-                if status["agents"] and all(a["state"] == "running" for a in status["agents"]):
-                    break
-            time.sleep(0.05)
-        descendants = _children(proc)
-        yield endpoint, name, proc
-    finally:  # those seen at start (in case it died and they were orphaned) and those now (restarted agents)
-        _stop(proc, list({p.pid: p for p in [*descendants, *_children(proc)]}.values()))
-
-
-def _children(proc: subprocess.Popen) -> list[psutil.Process]:
-    try:
-        return psutil.Process(proc.pid).children(recursive=True)
-    except psutil.Error:
-        return []
-
-
 def _window(rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every: Callable[[], None] | None) -> tuple:
     """Warm up, then record ``seconds``, calling ``every`` each GOAL_PERIOD_S; what was seen and the usage."""
     time.sleep(WARMUP_S)
@@ -274,7 +213,8 @@ def measure_swarm(
 ) -> dict:
     """One swarm of ``arm`` (name or file, ``subject`` loaded) under one clock: loop figures, CPU% and RSS
     (with ``rt_priority``: ``arph up --rt-priority``)."""
-    with _swarm(arm, [*clock, *realtime.argv(rt_priority)]) as (endpoint, name, proc):
+    with LocalSwarm("--arm", arm, "--mode", "model", *clock, *realtime.argv(rt_priority), timeout=START_TIMEOUT_S) as swarm:
+        endpoint, name = swarm.endpoint, swarm.name
         session = open_session(config("client", connect=[endpoint]))
         # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
         # pose/ee instead would make the simulator build and publish a sample that only the observer wants
@@ -288,7 +228,7 @@ def measure_swarm(
 
         try:
             next_goal()
-            procs = _swarm_processes(psutil.Process(proc.pid))
+            procs = swarm.processes()
             ticks, replies, usage = _window(rec, lambda: Usage(procs), seconds, next_goal)
         finally:
             rec.close()

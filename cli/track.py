@@ -13,10 +13,10 @@ from rich.markup import escape
 from rich.table import Table
 
 from arph.bench.track import SCENARIOS, SHIFT, STEPS, run_track, start
+from arph.bench.track_swarm import run_track_swarm
 from arph.bus import limits
 from arph.cli.errors import fail
 from arph.cli.options import output_option, seed_option, write_output
-from arph.cli.track_swarm import run_track_swarm
 from arph.sim.arm import ArmError
 from arph.sim.mobile import MobileArm
 from arph.sim.robots import load_mobile

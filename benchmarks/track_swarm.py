@@ -9,79 +9,29 @@ are the sample, as in the batch harness (``arph.bench.track``).
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
 import threading
-import time
-import uuid
 
 import numpy as np
 
+from arph.bench.launcher import START_S, LocalSwarm
 from arph.bench.track import DT, STEPS, TrackResult
 from arph.bus import keys
-from arph.bus.client import Client, SwarmError
+from arph.bus.client import Client
 from arph.bus.messages import DropCounter, Goal, State, decode_or_drop, encode
-from arph.bus.session import fast_publisher, free_port
+from arph.bus.session import fast_publisher
 from arph.sim.mobile import MobileArm
 
-START_S = 60.0  # every process up
 SETTLE_S = 30.0  # broken joints driven to their angles
-
-
-def _wait(up: subprocess.Popen, what: str, timeout: float, check):
-    """``check()`` until it gives something (not None), or a clear error; an unanswered query is a retry."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if up.poll() is not None:
-            raise RuntimeError(f"arph up exited (code {up.returncode}) before it had {what}")
-        try:
-            if (found := check()) is not None:
-                return found
-        except SwarmError:
-            pass
-        time.sleep(0.1)
-    raise RuntimeError(f"the swarm did not get {what} within {timeout:g} s")
-
-
-def _status_when(client: Client, predicate):
-    status = client.call("status")
-    return status if predicate(status) else None
 
 
 def run_track_swarm(body: MobileArm, locked: dict[int, float], shift: np.ndarray, seed: int = 0,
                     steps: int = STEPS) -> TrackResult:  # fmt: skip
-    endpoint, name = f"tcp/127.0.0.1:{free_port()}", f"track{uuid.uuid4().hex[:6]}"
-    argv = [sys.executable, "-m", "arph.cli.app", "up", "--headless", "--arm", body.name, "--rate", str(1 / DT),
-            "--listen", endpoint, "--swarm", name, "--seed", str(seed)]  # fmt: skip
-    up = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        client = _wait(up, "a router", START_S, lambda: Client(endpoint, name))
-        with client:
-            _wait(
-                up,
-                "every process running",
-                START_S,
-                lambda: _status_when(client, lambda s: all(a["state"] == "running" for a in s["agents"])),
-            )
-            for j, angle in locked.items():
-                client.call("break", {"joint": body.joints[j], "kind": "locked", "deg": float(np.degrees(angle))})
-            _wait(
-                up,
-                "its broken joints to their angles",
-                SETTLE_S,
-                lambda: _status_when(client, lambda s: all(abs(s["q"][j] - a) < 1e-6 for j, a in locked.items())),
-            )
-            return _follow(client, name, shift, steps)
-    finally:
-        if up.poll() is None:
-            up.send_signal(signal.SIGINT)
-        try:
-            up.wait(15)
-        except subprocess.TimeoutExpired:
-            os.kill(up.pid, signal.SIGKILL)
-            up.wait()
+    with LocalSwarm("--arm", body.name, "--rate", str(1 / DT), "--seed", str(seed), timeout=START_S) as swarm:
+        for j, angle in locked.items():
+            swarm.call("break", joint=body.joints[j], kind="locked", deg=float(np.degrees(angle)))
+        swarm.wait_until(lambda s: all(abs(s["q"][j] - a) < 1e-6 for j, a in locked.items()), SETTLE_S,
+                         "its broken joints at their angles")  # fmt: skip
+        return _follow(swarm.client(), swarm.name, shift, steps)
 
 
 def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int) -> TrackResult:
