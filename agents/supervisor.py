@@ -19,9 +19,9 @@ reply.  The goal in effect is kept and put again until the simulator's heartbeat
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -29,185 +29,36 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
 
-import numpy as np
-import psutil
-
-from arph.agents.lifecycle import RestartPolicy, State, Watch
+from arph.agents.children import Child, SimView
+from arph.agents.lifecycle import RestartPolicy, State
+from arph.agents.verbs import VERBS, alarm
 from arph.bus import access, keys, memory
-from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal
+from arph.bus.limits import check_goal
 from arph.bus.messages import MAX_STR, Fault, Goal, MessageError, Reply, Request, Status, decode, encode
-from arph.bus.node import ANNOUNCE_FD_ENV, Node, Withheld
-from arph.bus.process import AgentSpec, Clock, SimulatorSpec
+from arph.bus.node import Node, Withheld
+from arph.bus.process import AgentSpec, SimulatorSpec, SwarmSpec
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_robot
-from arph.sim.world import FAULTS, MAX_GOAL_SEQ, Resume
+from arph.sim.world import Resume
 
 STOP_GRACE_S = 2.0
-DEFAULT_NOISE_DEG = 0.5
+
+
 GOAL_CONFIRM_S = 0.3  # a simulator heartbeat this long after a goal was put must show it, else it is put again
+
+
 OTHER_SWARM_S = 1.0  # joining a router: how long to listen for another supervisor of the same swarm name
-# What a heartbeat's telemetry may bring into a status reply (numbers, short strings): nothing else is copied.
+
+
 TELEMETRY = ("mode", "dq", "direction", "step", "explored", "v", "w", "rate_hz", "alive", "children", "withheld")
+
+
 RESUME_LEVELS = ("full", "safe", "bare")  # what a restarted simulator takes up: all, all but the goal, nothing
-
-
-@dataclass
-class SwarmSpec:
-    """Everything ``arph up`` was asked for."""
-
-    arm: str = "planar5"
-    mode: str = "model"
-    rate: float = 100.0
-    lockstep: bool = False
-    swarm: str = "default"
-    listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
-    connect: list[str] = field(default_factory=list)
-    seed: int = 0
-    deadline: float = 0.05
-    exclude: list[str] = field(default_factory=list)
-    users: list[access.User] | None = None  # --auth: the embedded router admits only these (and the run's own user)
-    tls_ca: str | None = None  # CA of the router's TLS certificate (the children verify it)
-    tls_cert: str | None = None  # embedded router: certificate chain and key of a tls/ endpoint
-    tls_key: str | None = None
-    rt_priority: int = 0  # SCHED_FIFO priority of the simulator, the agents and the router's threads (0: off)
-    goal_bound: float = GOAL_BOUND_M  # goals farther from the origin are refused (m)
-
-    @property
-    def clock(self) -> Clock:
-        return Clock(rate=self.rate, lockstep=self.lockstep, deadline=self.deadline)
 
 
 class SwarmTaken(RuntimeError):
     """Another supervisor already runs a swarm of this name on the router."""
-
-
-@dataclass(frozen=True)
-class SimView:
-    """What the supervisor keeps of the simulator's heartbeat: checked, so a forged or broken one cannot
-    put into a status reply or a restart what the robot cannot be."""
-
-    at: float
-    tick: int
-    q: tuple[float, ...]
-    ee: tuple[float, ...]
-    goal: tuple[float, ...] | None
-    goal_seq: int
-    distance: float | None
-    rate_hz: float | None
-    base: tuple[float, ...] | None
-    beyond_reach_m: float
-
-    @staticmethod
-    def checked(sup: Supervisor, st: Status, now: float) -> SimView:
-        info, arm, body = st.info, sup.arm, sup.body
-        dim = arm.dim if body is None else body.dim
-
-        def vector(name: str, n: int) -> tuple[float, ...]:
-            value = info.get(name)
-            if not isinstance(value, tuple) or len(value) != n:
-                raise ValueError(f"simulator heartbeat: {name} is not {n} numbers")
-            return value
-
-        def number(name: str, default: float | None = None) -> float | None:
-            value = info.get(name, default)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
-                raise ValueError(f"simulator heartbeat: {name} is not a number")
-            return None if value is None else float(value)
-
-        goal = info.get("goal")
-        if goal is not None:
-            goal = tuple(check_goal(goal if isinstance(goal, tuple) else (goal,), dim, sup.spec.goal_bound))
-        seq = info.get("goal_seq", 0)
-        if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= MAX_GOAL_SEQ:
-            raise ValueError("simulator heartbeat: goal_seq is not a count")
-        if not 0 <= st.tick <= MAX_GOAL_SEQ:
-            raise ValueError("simulator heartbeat: tick out of range")
-        return SimView(
-            at=now, tick=st.tick, q=vector("q", arm.n), ee=vector("ee", dim), goal=goal, goal_seq=seq,
-            distance=number("distance"), rate_hz=number("rate_hz"),
-            base=vector("base", 3) if body is not None else None, beyond_reach_m=number("beyond_reach_m", 0.0),
-        )  # fmt: skip
-
-
-class Child:
-    """One supervised OS process, or (``managed=False``) an agent started elsewhere with
-    ``arph agent``: watched through its liveliness token and heartbeat, never signalled."""
-
-    def __init__(self, name: str, role: str, argv: list[str], policy: RestartPolicy, managed: bool = True):
-        self.name, self.role, self.argv, self.managed = name, role, argv, managed
-        self.watch = Watch(name, policy) if managed else Watch(name, policy, state=State.DEAD)
-        self.proc: subprocess.Popen | None = None
-        self.external_pid: int | None = None  # what an external agent's heartbeat says (on its own host)
-        self.zid: str | None = None  # the zenoh session whose heartbeats count (announced, or the token holder's)
-        self.token = False  # an external agent: its liveliness token is on the bus
-        self.resume = "full"  # the simulator: what its next start takes up (RESUME_LEVELS)
-        self.restart_asked = False  # ended by `arph restart`: not a failure
-        self.killed = False  # ended by a signal of this supervisor (`arph kill`, a hang): not of what it resumed
-        self.resumed = False  # started with a saved state
-        self.info: dict = {}
-        self.env: dict[str, str] | None = None  # the bus credentials travel here, never in argv
-
-    @property
-    def pid(self) -> int | None:
-        return self.external_pid if not self.managed else None if self.proc is None else self.proc.pid
-
-    def detail(self) -> str:
-        if self.managed or self.watch.state is State.EXTERNAL:
-            return self.watch.state.value
-        return "left" if self.watch.events else "absent"
-
-    def start(self, now: float, extra: list[str] | None = None) -> None:
-        """Spawn it with the write end of a pipe on which it announces its zenoh session id."""
-        read, write = os.pipe()
-        env = dict(self.env if self.env is not None else os.environ) | {ANNOUNCE_FD_ENV: str(write)}
-        self.zid, self.restart_asked, self.killed, self.resumed = None, False, False, bool(extra)
-        try:
-            self.proc = subprocess.Popen(
-                self.argv + (extra or []), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env,
-                pass_fds=(write,),
-            )  # fmt: skip
-        finally:
-            os.close(write)
-        threading.Thread(target=self._learn_zid, args=(read, self.proc), name=f"zid-{self.name}", daemon=True).start()
-        self.watch.started(now)
-
-    def _learn_zid(self, fd: int, proc: subprocess.Popen) -> None:
-        with os.fdopen(fd, "rb") as pipe:
-            line = pipe.readline(128)  # one line, or EOF when the process ends without announcing
-        zid = line.decode("ascii", "replace").strip()
-        if zid and self.proc is proc:
-            self.zid = zid
-
-    def running(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def signal(self, sig: int) -> None:
-        if self.running():
-            os.kill(self.proc.pid, sig)
-
-    def poll(self) -> int | None | bool:
-        """The exit code, None for killed by a signal, False while it runs."""
-        if self.proc is None:
-            return False
-        code = self.proc.poll()
-        if code is None:
-            return False
-        return code if code >= 0 else None
-
-    def stopped(self) -> bool:
-        try:
-            return self.proc is not None and psutil.Process(self.proc.pid).status() == psutil.STATUS_STOPPED
-        except psutil.Error:
-            return False
-
-    def rss(self) -> int | None:
-        try:
-            return psutil.Process(self.proc.pid).memory_info().rss if self.proc else None
-        except psutil.Error:
-            return None
 
 
 class Supervisor:
@@ -229,12 +80,7 @@ class Supervisor:
         self.sim: SimView | None = None  # the simulator's last checked heartbeat
         self.children: dict[str, Child] = {}
         self.bugs = Withheld()  # errors inside a verb: answered, counted and logged once
-        self.verbs: dict[str, Callable[[dict], dict]] = {
-            "break": self.verb_break, "repair": self.verb_repair, "freeze": self.verb_freeze,
-            "thaw": self.verb_thaw, "kill": self.verb_kill, "status": self.verb_status, "goal": self.verb_goal,
-            "down": self.verb_down, "hang": self.verb_hang, "restart": self.verb_restart,
-        }  # fmt: skip
-        assert set(self.verbs) == set(keys.VERBS)
+        assert set(VERBS) == set(keys.VERBS)
         self.run_user = access.run_user(spec.users, joining=bool(spec.connect))
         self.child_env = access.child_env(self.run_user)
         base = [sys.executable, "-m"]
@@ -337,7 +183,7 @@ class Supervisor:
                 if child.watch.state is not before:
                     self.log(f"{child.name}: {before.value} -> {child.watch.state.value}")
                     if child.watch.state is State.GAVE_UP:
-                        self.log(f"ALARM {self._alarm(child)}")
+                        self.log(f"ALARM {alarm(child)}")
             self._check_externals()
             self._keep_goal(now)
 
@@ -498,7 +344,7 @@ class Supervisor:
 
     def _serve(self, verb: str) -> Callable[[str, bytes | None], bytes | None]:
         key = keys.control(self.spec.swarm, verb)
-        run = self.verbs[verb]
+        run = functools.partial(VERBS[verb], self)
 
         def answer(selector: str, payload: bytes | None) -> bytes | None:
             if selector != key:  # a wildcard selector (arph/**, control/*) runs nothing
@@ -525,202 +371,6 @@ class Supervisor:
             return encode(reply)
         except MessageError as exc:
             return encode(Reply(ok=False, reason=_line(f"{verb}: the reply could not be sent ({exc})")))
-
-    def _agent(self, args: dict, verb: str) -> Child:
-        name = str(args.get("agent", ""))
-        if name not in self.children:
-            raise ValueError(f"unknown agent {name!r:.80}; valid: {', '.join(self.children)}")
-        child = self.children[name]
-        if not child.managed:
-            raise ValueError(f"{name} runs outside this supervisor (`arph agent`, pid {child.pid} on its host): "
-                             f"{verb} it where it runs")  # fmt: skip
-        return child
-
-    def _live(self, args: dict, verb: str, states: tuple[State, ...]) -> Child:
-        """The agent to signal, if its process runs in one of ``states``; else a reason, never a half-done verb."""
-        child = self._agent(args, verb)
-        state = child.watch.state
-        if state not in states or not child.running():
-            hint = f": `arph restart {child.name}`" if state in (State.GAVE_UP, State.DEAD) else ""
-            raise ValueError(f"cannot {verb} {child.name}: it is {state.value}{hint}")
-        return child
-
-    def _joint(self, args: dict) -> str:
-        name = str(args.get("joint", ""))
-        self.arm.index(name)
-        return name
-
-    def verb_break(self, args: dict) -> dict:
-        joint, kind = self._joint(args), str(args.get("kind", "locked"))
-        if kind not in FAULTS or kind == "none":
-            raise ValueError(f"unknown fault {kind!r:.40}; valid: {', '.join(f for f in FAULTS if f != 'none')}")
-        j = self.arm.index(joint)
-        deg = args.get("deg")
-        q = None
-        if deg is not None:
-            deg = _number(deg, "deg")
-            lo, hi = np.degrees(self.arm.lower[j]), np.degrees(self.arm.upper[j])
-            if not lo - 1e-9 <= deg <= hi + 1e-9:
-                raise ValueError(f"{joint} at {deg:g} deg is outside its limits [{lo:g}, {hi:g}] deg")
-            q = float(np.radians(deg))
-        if kind == "locked" and q is None:
-            q = self.q[j]  # hold it where it is
-        amp = 0.0
-        if kind == "noisy":
-            amp_deg = _number(args.get("amp_deg", DEFAULT_NOISE_DEG), "amp_deg")
-            if not 0 <= amp_deg <= MAX_NOISE_DEG:
-                raise ValueError(f"noise amplitude {amp_deg:g} deg is outside [0, {MAX_NOISE_DEG:g}] deg per tick")
-            amp = float(np.radians(amp_deg))
-        fault = Fault(kind=kind, q=q, amp=amp)
-        with self.lock:
-            self.faults[joint] = fault
-        self.node.put(keys.fault(self.spec.swarm, joint), fault)
-        self.log(f"fault {joint}: {kind}" + (f" at {np.degrees(q):.1f} deg" if q is not None else ""))
-        return {"joint": joint, "kind": kind, "q": q, "amp": amp}
-
-    def verb_repair(self, args: dict) -> dict:
-        joint = self._joint(args)
-        with self.lock:
-            self.faults.pop(joint, None)
-        self.node.put(keys.fault(self.spec.swarm, joint), Fault(kind="none"))
-        self.log(f"repaired {joint}")
-        return {"joint": joint}
-
-    def verb_freeze(self, args: dict) -> dict:
-        with self.lock:
-            child = self._live(args, "freeze", (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN))
-            child.signal(signal.SIGSTOP)
-            child.watch.frozen(time.monotonic())
-        self.log(f"froze {child.name} (SIGSTOP pid {child.pid})")
-        return {"agent": child.name, "pid": child.pid}
-
-    def verb_thaw(self, args: dict) -> dict:
-        with self.lock:
-            child = self._live(args, "thaw", (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN))
-            child.signal(signal.SIGCONT)
-            child.watch.thawed(time.monotonic())
-        self.log(f"thawed {child.name} (SIGCONT pid {child.pid})")
-        return {"agent": child.name, "pid": child.pid}
-
-    def verb_kill(self, args: dict) -> dict:
-        with self.lock:
-            child = self._live(args, "kill", (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN))
-            pid = child.pid
-            child.killed = True
-            child.signal(signal.SIGCONT)
-            child.signal(signal.SIGKILL)
-        self.log(f"killed {child.name} (SIGKILL pid {pid})")
-        return {"agent": child.name, "pid": pid}
-
-    def verb_restart(self, args: dict) -> dict:
-        """Start a process afresh: one that gave up (or ended for good) now, a running one by a kill."""
-        with self.lock:
-            child = self._agent(args, "restart")
-            if child.watch.state in (State.GAVE_UP, State.DEAD):
-                if child.role == "simulator" and child.watch.state is State.GAVE_UP:
-                    child.resume = "safe"  # what it resumed may be what it kept dying of
-                child.watch.revive(time.monotonic())
-                self.log(f"restart of {child.name} requested: it was {child.detail()}")
-                return {"agent": child.name, "pid": None}
-            if child.watch.state is State.RESTARTING:
-                return {"agent": child.name, "pid": None}
-            pid = child.pid
-            child.restart_asked = True
-            child.signal(signal.SIGCONT)
-            child.signal(signal.SIGKILL)
-        self.log(f"restarting {child.name} (SIGKILL pid {pid})")
-        return {"agent": child.name, "pid": pid}
-
-    def verb_hang(self, args: dict) -> dict:
-        """Fault injection: the agent's loop stops (SIGUSR1) while its process lives on."""
-        with self.lock:
-            child = self._live(args, "hang", (State.STARTING, State.RUNNING, State.HUNG))
-            if child.role != "agent":
-                raise ValueError(f"only an agent can be hung, not the {child.role}")
-            child.signal(signal.SIGUSR1)
-        self.log(f"hung {child.name} (SIGUSR1 pid {child.pid})")
-        return {"agent": child.name, "pid": child.pid}
-
-    def verb_goal(self, args: dict) -> dict:
-        p = check_goal(args.get("p", []) if isinstance(args.get("p"), list) else [], self.dim, self.spec.goal_bound)
-        if self.simulator.watch.state is State.GAVE_UP:
-            raise ValueError(f"the simulator {self._alarm(self.simulator)}; the goal was not set")
-        follow = bool(args.get("follow", False))  # a trajectory's next point: the same episode
-        sim = self.sim
-        if self.body is None:
-            beyond = max(0.0, float(np.linalg.norm(p)) - self.arm.reach())
-        else:  # from where the arm's foot is now: the base can close the gap
-            base = sim.base if sim is not None and sim.base is not None else self.base
-            beyond = self.body.beyond_reach(np.array(self.q), np.array(base), p)
-        with self.lock:
-            self.goal, self.goal_follow, self.goal_sent_at = p, follow, time.monotonic()
-        self.node.put(keys.goal(self.spec.swarm), Goal(p=p, follow=follow))
-        if not follow:
-            where = " (out of the arm's reach: the base drives toward it)" if self.body is not None else " out of reach"
-            self.log(f"goal {p}" + (f" ({beyond:.3f} m{where})" if beyond else ""))
-        return {"p": p, "beyond_m": beyond, "mobile": self.body is not None}
-
-    def verb_down(self, args: dict) -> dict:
-        self.log("down requested")
-        threading.Timer(0.05, self.node.stop.set).start()
-        return {}
-
-    def _alarm(self, child: Child) -> str:
-        cap = child.watch.policy
-        return (f"{child.name} gave up after {cap.max_restarts} restarts within {cap.window_s:g} s: "
-                f"`arph restart {child.name}` brings it back")  # fmt: skip
-
-    def verb_status(self, args: dict) -> dict:
-        with self.lock:
-            now = time.monotonic()
-            agents = []
-            for c in self.children.values():
-                hb = c.watch.last_heartbeat
-                agents.append({
-                    "name": c.name, "role": c.role, "pid": c.pid, "state": _public_state(c.watch.state),
-                    "detail": c.detail(), "managed": c.managed, "restarts": c.watch.restarts,
-                    "heartbeat_age_s": None if hb is None else round(now - hb, 3), "rss": c.rss(),
-                    "info": dict(c.info),
-                })  # fmt: skip
-            live = self.simulator.watch.state is State.RUNNING and self.sim is not None
-            sim = self.sim if live else None  # a dead simulator's last end effector is not where the arm is
-            goal = list(sim.goal) if sim is not None and sim.goal is not None else self.goal
-            ee = None if sim is None else list(sim.ee)
-            dist = None if goal is None or ee is None else float(np.linalg.norm(np.subtract(ee, goal)))
-            alarms = [self._alarm(c) for c in self._managed() if c.watch.state is State.GAVE_UP]
-            return {
-                "swarm": self.spec.swarm, "arm": self.robot, "mode": self.spec.mode,
-                "clock": "lockstep" if self.spec.lockstep else f"{self.spec.rate:g} Hz",
-                "lockstep": self.spec.lockstep, "deadline": self.spec.deadline, "rate": self.spec.rate, "seed": self.spec.seed,
-                "tick": self.tick, "rate_hz": None if sim is None else sim.rate_hz, "goal": goal, "ee": ee,
-                "distance": dist, "q": list(self.q), "joints": list(self.arm.joints), "agents": agents,
-                "supervisor": {"pid": os.getpid(), "rss": psutil.Process().memory_info().rss},
-                "faults": {j: {"kind": f.kind, "q": f.q, "amp": f.amp} for j, f in self.faults.items()},
-                "dropped": {c.name: c.info.get("dropped", 0) for c in self.children.values()}
-                | {"supervisor": self.node.drops.total}, "alarms": alarms,
-            } | self._base_status(sim)  # fmt: skip
-
-    def _base_status(self, sim: SimView | None) -> dict:
-        """A mobile manipulator's base pose, and how far the goal is beyond the arm's reach now."""
-        if self.body is None:
-            return {}
-        beyond = 0.0 if sim is None else sim.beyond_reach_m
-        base = list(sim.base) if sim is not None and sim.base is not None else self.base
-        return {"base": base, "beyond_reach_m": beyond, "out_of_reach": beyond > 0}
-
-
-def _public_state(state: State) -> str:
-    """The four states of the status contract: running | frozen | dead | restarting."""
-    return {
-        State.STARTING: "restarting", State.RUNNING: "running", State.FROZEN: "frozen", State.HUNG: "frozen",
-        State.DEAD: "dead", State.RESTARTING: "restarting", State.GAVE_UP: "dead", State.EXTERNAL: "running",
-    }[state]  # fmt: skip
-
-
-def _number(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"{what} must be a finite number, not {value!r:.40}")
-    return float(value)
 
 
 def _line(exc: object) -> str:

@@ -12,7 +12,7 @@ import os
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from arph.bus import realtime
+from arph.bus import access, realtime
 from arph.bus.access import PASSWORD_ENV, USER_ENV, credentials
 from arph.bus.limits import GOAL_BOUND_M
 
@@ -137,3 +137,29 @@ class AgentSpec(ProcessSpec):
         p.add_argument("name", help="joint1 ... jointN, or base")
         p.add_argument("--mode", default="model", help="model | blind")
         p.add_argument("--standalone", action="store_true", help="started by hand (arph agent): outlive the parent")
+
+
+@dataclass
+class SwarmSpec:
+    """Everything ``arph up`` was asked for."""
+
+    arm: str = "planar5"
+    mode: str = "model"
+    rate: float = 100.0
+    lockstep: bool = False
+    swarm: str = "default"
+    listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = field(default_factory=list)
+    seed: int = 0
+    deadline: float = 0.05
+    exclude: list[str] = field(default_factory=list)
+    users: list[access.User] | None = None  # --auth: the embedded router admits only these (and the run's own user)
+    tls_ca: str | None = None  # CA of the router's TLS certificate (the children verify it)
+    tls_cert: str | None = None  # embedded router: certificate chain and key of a tls/ endpoint
+    tls_key: str | None = None
+    rt_priority: int = 0  # SCHED_FIFO priority of the simulator, the agents and the router's threads (0: off)
+    goal_bound: float = GOAL_BOUND_M  # goals farther from the origin are refused (m)
+
+    @property
+    def clock(self) -> Clock:
+        return Clock(rate=self.rate, lockstep=self.lockstep, deadline=self.deadline)

@@ -16,9 +16,10 @@ from rich.console import Console
 from rich.markup import escape
 
 from arph.agents.msma import AGENTS
-from arph.agents.supervisor import Supervisor, SwarmSpec
+from arph.agents.supervisor import Supervisor
 from arph.bus import access, limits, realtime
 from arph.bus.client import SwarmError, call
+from arph.bus.process import SwarmSpec
 from arph.bus.recording import start_recording
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, reason
 from arph.cli import parse

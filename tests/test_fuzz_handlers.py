@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from arph.agents.host import Episode, goal_of, policy_for, telemetry
 from arph.agents.msma import MsmaParams
-from arph.agents.supervisor import Supervisor, SwarmSpec
+from arph.agents.supervisor import Supervisor
 from arph.bus import keys
 from arph.bus.messages import (
     MESSAGE_TYPES,
@@ -40,6 +40,7 @@ from arph.bus.messages import (
     decode_or_drop,
     encode,
 )
+from arph.bus.process import SwarmSpec
 from arph.sim.clocks import STALE_TICKS
 from arph.sim.inbox import Inbox
 from arph.sim.robots import load_arm

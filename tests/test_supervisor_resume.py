@@ -9,8 +9,9 @@ import json
 import pytest
 
 from arph.agents.lifecycle import RestartPolicy, State
-from arph.agents.supervisor import Supervisor, SwarmSpec
+from arph.agents.supervisor import Supervisor
 from arph.bus.messages import Fault
+from arph.bus.process import SwarmSpec
 from arph.sim.world import Resume
 
 
