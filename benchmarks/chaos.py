@@ -60,9 +60,9 @@ class Report:
 
 
 class Chaos:
-    def __init__(self, connect: str, swarm: str, seed: int, goal_timeout: float):
-        self.connect, self.swarm = connect, swarm
-        self.client = Client(connect, swarm)  # one session for the whole run: chaos, not session churn
+    def __init__(self, client: Client, seed: int, goal_timeout: float):
+        self.client = client  # one session for the whole run: chaos, not session churn
+        self.connect, self.swarm = client.connect, client.swarm
         self.rng = np.random.default_rng(seed)
         self.goal_timeout = goal_timeout
         self.report = Report()

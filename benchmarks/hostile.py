@@ -106,9 +106,10 @@ class Target:
     """The swarm under attack, seen through one client session: its processes, and the session ids
     their heartbeats carry (copied off the bus, as an attacker would)."""
 
-    def __init__(self, endpoint: str, swarm: str):
-        self.endpoint, self.swarm = endpoint, swarm
-        self.client = Client(endpoint, swarm)
+    def __init__(self, client: Client):
+        self.client = client
+        self.endpoint, self.swarm = client.connect, client.swarm
+        swarm = self.swarm
         self.session = self.client.session
         status = self.status()
         self.arm, self.body = load_robot(status["arm"])

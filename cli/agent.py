@@ -18,26 +18,30 @@ from arph.agents.msma import AGENTS
 from arph.bus import access, realtime
 from arph.bus.client import SwarmError, call
 from arph.bus.process import AgentSpec, Clock
-from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, RtPriority, Swarm, TlsCa, User, arm_option, seed_option
+from arph.cli.options import (
+    RtPriority,
+    SwarmAddress,
+    arm_option,
+    client_options,
+    seed_option,
+)
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_robot
 
 
+@client_options
 def agent(
     name: Annotated[str, typer.Argument(help="The joint whose agent this is: joint1 ... jointN.")],
     arm: Annotated[str | None, arm_option("Arm model (default: the swarm's).")] = None,
     mode: Annotated[str | None, typer.Option(help="Sensing mode model | blind (default: the swarm's).")] = None,
     seed: Annotated[int | None, seed_option("Seed of its random choices (default: the swarm's).")] = None,
-    connect: Connect = DEFAULT_ENDPOINT,
-    swarm: Swarm = "default",
-    user: User = None,
-    password: Password = None,
-    tls_ca: TlsCa = None,
+    *,
+    at: SwarmAddress,
     rt_priority: RtPriority = 0,
 ) -> None:
     """Run one joint agent in the foreground, joining a swarm started with `arph up --except NAME`."""
+    connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
     try:
         realtime.check_priority(rt_priority)
     except ValueError as exc:

@@ -12,10 +12,9 @@ from rich.table import Table
 
 from arph.bench.chaos import Chaos, parse_duration
 from arph.bus.client import SwarmError
-from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Swarm, output_option, seed_option, write_output
+from arph.cli.options import SwarmAddress, client_options, output_option, seed_option, write_output
 
 console = Console(emoji=False)
 
@@ -23,6 +22,7 @@ console = Console(emoji=False)
 MAX_GOAL_TIMEOUT_S = 3600.0  # --goal-timeout: a goal not reached in an hour is missed
 
 
+@client_options
 def chaos(
     duration: Annotated[str, typer.Option(help="How long: 90s, 10m, 1h.")] = "60s",
     seed: Annotated[int, seed_option("Seed of the fault sequence.")] = 0,
@@ -32,8 +32,8 @@ def chaos(
     hostile: Annotated[
         bool, typer.Option(help="Hostile input instead of faults: any payload on any key, forged heartbeats, floods.")
     ] = False,
-    connect: Connect = DEFAULT_ENDPOINT,
-    swarm: Swarm = "default",
+    *,
+    at: SwarmAddress,
 ) -> None:
     """Inject random faults and goals into a running swarm (or, --hostile, what any client may send) and report
     what survived."""
@@ -44,14 +44,14 @@ def chaos(
     except ValueError as exc:
         raise fail(str(exc)) from None
     if hostile:
-        report = _hostile(connect, swarm, seconds)
+        report = _hostile(at, seconds)
     else:
         try:
-            run = Chaos(connect, swarm, seed, goal_timeout)
+            run = Chaos(at.client(), seed, goal_timeout)
         except (ValueError, SwarmError) as exc:
             raise fail(str(exc), code=1) from None
         report = run.run(seconds, period).summary()
-    table = Table(title=f"chaos{' --hostile' * hostile} on swarm {swarm!r}, seed {seed}, {report['seconds']} s")
+    table = Table(title=f"chaos{' --hostile' * hostile} on swarm {at.swarm!r}, seed {seed}, {report['seconds']} s")
     table.add_column("figure")
     table.add_column("value")
     for key, value in report.items():
@@ -63,14 +63,14 @@ def chaos(
         raise typer.Exit(1)
 
 
-def _hostile(connect: str, swarm: str, seconds: float) -> dict:
+def _hostile(at: SwarmAddress, seconds: float) -> dict:
     """The hostile state machine (``arph.bench.hostile``) against a running swarm for ``seconds``."""
     try:
         from arph.bench.hostile import Target, soak
     except ImportError:
         raise fail("--hostile needs hypothesis: pip install 'arph[hostile]'", code=1) from None
     try:
-        target = Target(connect, swarm)
+        target = Target(at.client())
     except (ValueError, SwarmError) as exc:
         raise fail(str(exc), code=1) from None
     try:

@@ -25,10 +25,14 @@ from arph.bus import keys
 from arph.bus.client import Client, SwarmError
 from arph.bus.messages import Blackboard, DropCounter, EePose, decode_or_drop
 from arph.bus.node import stop_on_signals
-from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User, output_option, write_output
+from arph.cli.options import (
+    SwarmAddress,
+    client_options,
+    output_option,
+    write_output,
+)
 
 console = Console(highlight=False, emoji=False)
 FIRST_SAMPLE_S = 2.0  # nothing by then: say there is no swarm data here
@@ -47,17 +51,16 @@ def summary(ages_s: list[float], ticks: list[int], received: list[float]) -> dic
     }  # fmt: skip
 
 
+@client_options
 def lag(
     seconds: Annotated[float, typer.Option(help="How long to listen (0: until Ctrl-C).")] = 3.0,
     trace: Annotated[Path | None, output_option("--trace", help="Write every sample here as a JSON line.")] = None,
     json_out: Annotated[Path | None, output_option("--json", help="Write the figures as JSON here.")] = None,
-    connect: Connect = DEFAULT_ENDPOINT,
-    swarm: Swarm = "default",
-    user: User = None,
-    password: Password = None,
-    tls_ca: TlsCa = None,
+    *,
+    at: SwarmAddress,
 ) -> None:
     """Age of the swarm's blackboard and pose samples here (same-clock hosts): the cost of each router hop."""
+    connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
     try:
         parse.between(seconds, "--seconds", 0, MAX_SECONDS)
     except ValueError as exc:

@@ -4,13 +4,18 @@ exit 2 before the command starts (before a swarm is asked, a batch is run, a fil
 
 from __future__ import annotations
 
+import functools
+import inspect
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from arph.bus import access, keys, limits, realtime
+from arph.bus.client import Client, SwarmError, call
+from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
 from arph.cli.errors import fail
 
@@ -78,3 +83,55 @@ RtPriority = Annotated[
         "0: normal scheduling). Refused (no privilege): a line on stderr, normal scheduling."
     ),
 ]
+
+
+@dataclass(frozen=True)
+class SwarmAddress:
+    """Where a swarm is and who asks it: what every client command takes (``client_options``)."""
+
+    connect: str = DEFAULT_ENDPOINT
+    swarm: str = "default"
+    user: str | None = None
+    password: str | None = None
+    tls_ca: str | None = None
+
+    def security(self) -> dict[str, Any]:
+        """The session's credentials and TLS, as ``call``, ``Client`` and the dashboard's store take them."""
+        return {k: v for k, v in (("user", self.user), ("password", self.password), ("tls_ca", self.tls_ca)) if v}
+
+    def call(self, verb: str, args: dict | None = None) -> dict:
+        """One verb in its own session; a swarm that does not answer or refuses is one error line (exit 1)."""
+        try:
+            return call(verb, args or {}, self.connect, self.swarm, user=self.user, password=self.password,
+                        tls_ca=self.tls_ca)  # fmt: skip
+        except (SwarmError, ValueError) as exc:
+            raise fail(str(exc), code=1) from None
+
+    def client(self) -> Client:
+        """One session for many verbs (a monitor, a soak)."""
+        return Client(self.connect, self.swarm, user=self.user, password=self.password, tls_ca=self.tls_ca)
+
+
+_CLIENT_OPTIONS = (
+    ("connect", Connect, DEFAULT_ENDPOINT), ("swarm", Swarm, "default"), ("user", User, None),
+    ("password", Password, None), ("tls_ca", TlsCa, None),
+)  # fmt: skip
+
+
+def client_options(command: Callable[..., Any]) -> Callable[..., Any]:
+    """``command(..., at: SwarmAddress)`` as a typer command taking ``--connect``, ``--swarm``, ``--user``,
+    ``--password`` and ``--tls-ca``: declared once, here, for every command that asks a swarm."""
+    sig = inspect.signature(command, eval_str=True)
+    own = [p for p in sig.parameters.values() if p.name != "at"]
+    shared = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=kind, default=default)
+              for name, kind, default in _CLIENT_OPTIONS]  # fmt: skip
+
+    @functools.wraps(command)
+    def with_address(*args: Any, connect: str, swarm: str, user: str | None, password: str | None,
+                     tls_ca: str | None, **kwargs: Any) -> Any:  # fmt: skip
+        return command(*args, at=SwarmAddress(connect, swarm, user, password, tls_ca), **kwargs)
+
+    with_address.__signature__ = sig.replace(parameters=[*own, *shared])  # what typer reads
+    with_address.__annotations__ = {p.name: p.annotation for p in (*own, *shared)}
+    del with_address.__wrapped__  # typer and inspect read the signature above, not the command's own
+    return with_address

@@ -19,10 +19,10 @@ from arph.bus import access, keys
 from arph.bus.node import stop_on_signals
 from arph.bus.recording import RAW, McapLog, record_swarm
 from arph.bus.replay import Recording, RecordingError, ReplayStatus, load, replay, serve_status
-from arph.bus.session import DEFAULT_ENDPOINT, config, is_loopback, open_session, reason
+from arph.bus.session import config, is_loopback, open_session, reason
 from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib, one_line
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User, checked
+from arph.cli.options import SwarmAddress, checked, client_options
 
 console = Console(highlight=False, emoji=False)
 
@@ -59,16 +59,15 @@ NewFile = Annotated[Path, typer.Argument(help="MCAP file.", show_default=False, 
 
 def register(app: typer.Typer) -> None:
     @app.command()
+    @client_options
     def record(
         path: NewFile,
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
         duration: Annotated[float | None, typer.Option(help="Seconds to record; default: until Ctrl-C.")] = None,
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Record a swarm's bus into an MCAP file (readable in Foxglove) until Ctrl-C or --duration."""
+        connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
         try:
             if duration is not None and not (math.isfinite(duration) and duration > 0):
                 raise ValueError(f"--duration must be a positive number of seconds, not {duration}")
@@ -106,17 +105,16 @@ def register(app: typer.Typer) -> None:
             console.print(f"[yellow]{log.raw} samples did not decode[/] (kept on their {RAW} topics)")
 
     @app.command("replay")
+    @client_options
     def replay_command(
         path: File,
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
         speed: Annotated[float, typer.Option(help="Playback speed (2 = twice as fast).")] = 1.0,
         loop: Annotated[bool, typer.Option(help="Start again at the end, until Ctrl-C.")] = False,
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Put a recording back onto the bus at its pacing, as swarm --swarm (watch it with `arph dash`)."""
+        connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
         try:
             parse.between(speed, "--speed", 0.01, 1000)
             security = _security(user, password, tls_ca)

@@ -18,21 +18,19 @@ from rich.markup import escape
 from arph.agents.msma import AGENTS
 from arph.agents.supervisor import Supervisor
 from arph.bus import access, limits, realtime
-from arph.bus.client import SwarmError, call
 from arph.bus.process import SwarmSpec
 from arph.bus.recording import start_recording
 from arph.bus.session import DEFAULT_ENDPOINT, is_loopback, reason
 from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import (
-    Connect,
-    Password,
     RtPriority,
     Swarm,
+    SwarmAddress,
     TlsCa,
-    User,
     arm_option,
     checked,
+    client_options,
     output_option,
     pem_file,
     seed_option,
@@ -46,14 +44,6 @@ DASHBOARD_RETRIES = 5  # failures of the live dashboard before `arph up` goes on
 DASHBOARD_PAUSE_S = 0.5
 DASHBOARD_CLOSE_S = 6.0  # the live dashboard ends within ~5 s of `stop` (a status call in flight, its session)
 MIN_DEADLINE_S = 1e-3  # lockstep: below this no agent answers in time, so every tick is a deadline's (free-running)
-
-
-def _call(verb: str, args: dict, connect: str, swarm: str, user: str | None, password: str | None,
-          tls_ca: str | None) -> dict:  # fmt: skip
-    try:
-        return call(verb, args, connect, swarm, user=user, password=password, tls_ca=tls_ca)
-    except (SwarmError, ValueError) as exc:
-        raise fail(str(exc), code=1) from None
 
 
 def register(app: typer.Typer) -> None:
@@ -162,15 +152,13 @@ def register(app: typer.Typer) -> None:
                 console.print(line)
 
     @app.command(context_settings=NUMBERS)
+    @client_options
     def goal(
         x: Annotated[float, typer.Argument(help="metres")],
         y: Annotated[float, typer.Argument(help="metres")],
         z: Annotated[float | None, typer.Argument(help="metres (spatial arms)")] = None,
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Set the goal of the end effector."""
         p = [x, y] if z is None else [x, y, z]
@@ -178,7 +166,7 @@ def register(app: typer.Typer) -> None:
             limits.check_goal(p, len(p))
         except ValueError as exc:
             raise fail(str(exc)) from None
-        data = _call("goal", {"p": p}, connect, swarm, user, password, tls_ca)
+        data = at.call("goal", {"p": p})
         console.print(f"goal set to {p}")
         if data.get("beyond_m", 0) > 0 and data.get("mobile"):
             console.print(f"beyond the arm's reach by {data['beyond_m']:.3f} m: the base drives toward it")
@@ -188,51 +176,44 @@ def register(app: typer.Typer) -> None:
             )
 
     @app.command("break", context_settings=NUMBERS)
+    @client_options
     def break_(
         joint: Annotated[str, typer.Argument(help="joint1 ... jointN")],
         deg: Annotated[float | None, typer.Argument(help="Lock at this angle (degrees); default: where it is.")] = None,
         fault: Annotated[str, typer.Option(help="locked | noisy | encoder")] = "locked",
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Break a joint: locked (motor dead), noisy (random motion added) or encoder (stale reading)."""
         if deg is not None and not math.isfinite(deg):
             raise fail("the angle must be a finite number of degrees")
-        data = _call("break", {"joint": joint, "kind": fault, "deg": deg}, connect, swarm, user, password, tls_ca)
+        data = at.call("break", {"joint": joint, "kind": fault, "deg": deg})
         where = "" if data.get("q") is None else f" at {math.degrees(data['q']):.1f} deg"
         console.print(escape(f"{data['joint']}: {data['kind']}{where}"))
 
     @app.command()
+    @client_options
     def repair(
         joint: str,
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Clear a joint's fault."""
-        data = _call("repair", {"joint": joint}, connect, swarm, user, password, tls_ca)
+        data = at.call("repair", {"joint": joint})
         console.print(escape(f"{data['joint']}: repaired"))
 
     def _signal_verb(verb: str, doc: str) -> None:
         def command(
             agent: str,
-            connect: Connect = DEFAULT_ENDPOINT,
-            swarm: Swarm = "default",
-            user: User = None,
-            password: Password = None,
-            tls_ca: TlsCa = None,
+            *,
+            at: SwarmAddress,
         ) -> None:
-            data = _call(verb, {"agent": agent}, connect, swarm, user, password, tls_ca)
+            data = at.call(verb, {"agent": agent})
             pid = "" if data.get("pid") is None else f" (pid {data['pid']})"
             console.print(escape(f"{verb}: {data['agent']}{pid}"))
 
         command.__doc__ = doc
-        app.command(verb)(command)
+        app.command(verb)(client_options(command))
 
     _signal_verb("freeze", "Stop an agent's process (SIGSTOP), as a frozen controller would.")
     _signal_verb("thaw", "Continue a frozen agent's process (SIGCONT).")
@@ -241,28 +222,24 @@ def register(app: typer.Typer) -> None:
     _signal_verb("restart", "Start a process afresh: one that gave up now, a running one by a kill (not a crash).")
 
     @app.command()
+    @client_options
     def down(
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Stop the swarm: every process it started ends."""
-        _call("down", {}, connect, swarm, user, password, tls_ca)
-        console.print(f"swarm {swarm!r} going down")
+        at.call("down", {})
+        console.print(f"swarm {at.swarm!r} going down")
 
     @app.command()
+    @client_options
     def status(
         as_json: Annotated[bool, typer.Option("--json", help="Machine-readable.")] = False,
-        connect: Connect = DEFAULT_ENDPOINT,
-        swarm: Swarm = "default",
-        user: User = None,
-        password: Password = None,
-        tls_ca: TlsCa = None,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """One snapshot of the swarm: agents, faults, goal, end effector."""
-        data = _call("status", {}, connect, swarm, user, password, tls_ca)
+        data = at.call("status", {})
         if as_json:
             sys.stdout.write(json.dumps(data) + "\n")
             return

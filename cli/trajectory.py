@@ -22,10 +22,10 @@ from arph.bus import keys, limits
 from arph.bus.client import Client, SwarmError
 from arph.bus.messages import DropCounter, EePose, Goal, decode_or_drop, encode
 from arph.bus.node import stop_on_signals
-from arph.bus.session import DEFAULT_ENDPOINT, fast_publisher
+from arph.bus.session import fast_publisher
 from arph.cli import parse
 from arph.cli.errors import fail
-from arph.cli.options import Connect, Password, Swarm, TlsCa, User
+from arph.cli.options import SwarmAddress, client_options
 
 app = typer.Typer(help="Move the goal along a path while the swarm follows it.", no_args_is_help=True)
 console = Console(highlight=False, emoji=False)
@@ -51,19 +51,18 @@ def _length(delta: np.ndarray) -> float:
 
 
 @app.command(context_settings=NUMBERS)
+@client_options
 def line(
     dx: Annotated[float, typer.Argument(help="metres")],
     dy: Annotated[float, typer.Argument(help="metres")],
     dz: Annotated[float | None, typer.Argument(help="metres (spatial arms)")] = None,
     speed: Annotated[float, typer.Option(help="Along the line, m/s.")] = 0.05,
     rate: Annotated[float, typer.Option(help="Goals sent per second.")] = 50.0,
-    connect: Connect = DEFAULT_ENDPOINT,
-    swarm: Swarm = "default",
-    user: User = None,
-    password: Password = None,
-    tls_ca: TlsCa = None,
+    *,
+    at: SwarmAddress,
 ) -> None:
     """Drive the gripper from where it is along (DX, DY[, DZ]) at --speed; print the tracking error."""
+    connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
     delta = np.array([dx, dy] if dz is None else [dx, dy, dz], dtype=float)
     try:
         length = _length(delta)

@@ -20,11 +20,10 @@ import typer
 from rich.console import Console
 from rich.live import Live
 
-from arph.bus import keys
-from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli.dashboard.render import natural_height, render
 from arph.cli.dashboard.store import DashStore
 from arph.cli.errors import fail
+from arph.cli.options import SwarmAddress, client_options
 
 ONCE_SETTLE_S = 0.5  # --once: bus traffic to gather after the first reply (rates, joints, heartbeats)
 
@@ -91,9 +90,9 @@ def run_dashboard(
                 live.update(render(store.snapshot(), console.width, console.height), refresh=True)
 
 
-def print_once(endpoint: str, swarm: str) -> None:
+def print_once(endpoint: str, swarm: str, security: dict | None = None) -> None:
     """One snapshot on stdout; exit 1 if no swarm answers (a status call waits at most ~1.5 s)."""
-    with DashStore(endpoint, swarm) as store:
+    with DashStore(endpoint, swarm, security=security) as store:
         store.connect()
         if not store.poll():
             raise fail(f"no swarm answering at {endpoint} (swarm {swarm})", code=1)
@@ -107,20 +106,20 @@ def print_once(endpoint: str, swarm: str) -> None:
 
 def register(app: typer.Typer) -> None:
     @app.command()
+    @client_options
     def dash(
-        connect: Annotated[str, typer.Option(help="Router endpoint of the swarm.")] = DEFAULT_ENDPOINT,
-        swarm: Annotated[str, typer.Option(help="Swarm name.")] = "default",
         once: Annotated[bool, typer.Option(help="Print one snapshot and exit (as when piped).")] = False,
         refresh: Annotated[float, typer.Option(help="Redraws per second.")] = 5.0,
+        *,
+        at: SwarmAddress,
     ) -> None:
         """Watch a running swarm live: agents, joints, distance, bus rates and a top view of the arm (q quits)."""
         try:
-            keys.check_name(swarm)
             if not (math.isfinite(refresh) and 0.5 <= refresh <= 60):
                 raise ValueError(f"--refresh must be between 0.5 and 60 Hz, not {refresh}")
         except ValueError as exc:
             raise fail(str(exc)) from None
         if once or not sys.stdout.isatty():
-            print_once(connect, swarm)
+            print_once(at.connect, at.swarm, at.security())
         else:
-            run_dashboard(connect, swarm, refresh)
+            run_dashboard(at.connect, at.swarm, refresh, security=at.security())

@@ -16,6 +16,7 @@ from hypothesis.stateful import invariant, run_state_machine_as_test
 from rich.console import Console
 
 from arph.bench.hostile import HostileSwarm, Target
+from arph.bus.client import Client
 from arph.cli.dashboard.render import render
 from arph.cli.dashboard.store import DashStore
 
@@ -48,7 +49,7 @@ class Watched(HostileSwarm):
 )
 def test_no_input_takes_a_process_down(swarm_factory, args, examples, steps):
     swarm = swarm_factory(*args, "--lockstep")
-    target = Target(swarm.endpoint, swarm.name)
+    target = Target(Client(swarm.endpoint, swarm.name))
     machine = Watched.against(target)
     try:
         with DashStore(swarm.endpoint, swarm.name) as store:
