@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 
 from arph.bus.limits import MAX_NAME
+from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, Message, State, Status
 
 PREFIX = "arph"
 BASE = "base"
@@ -107,3 +108,15 @@ def split_key(key: str) -> tuple[str, str] | None:
     """``arph/<swarm>/<rel>`` -> (swarm, rel); None for a key outside arph's space."""
     parts = key.split("/", 2)
     return (parts[1], parts[2]) if len(parts) == 3 and parts[0] == PREFIX and parts[1] and parts[2] else None
+
+
+def message_class(rel: str) -> type[Message] | None:
+    """The message class a key below ``arph/<swarm>/`` carries (docs/keys.md), or None."""
+    if rel in ("pose/ee", "pose/base", "goal", "state"):
+        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal, "state": State}[rel]
+    head, _, name = rel.partition("/")
+    if not name or "/" in name:
+        return None
+    if head == "cmd":
+        return BaseCommand if name == BASE else Command
+    return {"blackboard": Blackboard, "fault": Fault, "status": Status}.get(head)

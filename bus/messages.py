@@ -7,8 +7,7 @@ whose first key ``v`` is the schema version, then the fields in order.  Anything
 is untrusted: ``decode`` turns any bad input into a ``MessageError`` with a one-line reason naming the
 field, so a garbled or hostile sample is counted and dropped instead of crashing an agent or poisoning
 the loop with NaN.  ``encode`` sends only what a receiver would accept, exactly as it would read it.
-The JSON schema of each message (for recordings) is ``msgspec.json.schema``.  Units: radians,
-metres, seconds.
+Units: radians, metres, seconds.
 """
 
 from __future__ import annotations
@@ -204,23 +203,9 @@ def _tree(value: Any, where: str, depth: int) -> None:
         raise MessageError(f"{where}: expected a JSON-like value, got {type(value).__name__}")
 
 
-MESSAGE_TYPES: tuple[type[Message], ...] = (
-    Blackboard, EePose, State, BasePose, Goal, Command, BaseCommand, Fault, Status, Request, Reply,
-)  # fmt: skip
+MESSAGE_TYPES = (Blackboard, EePose, State, BasePose, Goal, Command, BaseCommand, Fault, Status, Request, Reply)
 
 M = TypeVar("M", bound=Message)
-
-
-def message_class(rel: str) -> type[Message] | None:
-    """The message class a key below ``arph/<swarm>/`` carries (docs/keys.md), or None."""
-    if rel in ("pose/ee", "pose/base", "goal", "state"):
-        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal, "state": State}[rel]
-    head, _, name = rel.partition("/")
-    if not name or "/" in name:
-        return None
-    if head == "cmd":
-        return BaseCommand if name == "base" else Command
-    return {"blackboard": Blackboard, "fault": Fault, "status": Status}.get(head)
 
 
 # --- codec ----------------------------------------------------------------------------------------------------------
@@ -243,7 +228,8 @@ def _decoder(cls: type[M]) -> msgspec.msgpack.Decoder:
     return msgspec.msgpack.Decoder(cls | _Unsent)
 
 
-def _reason(cls: type, exc: Exception) -> MessageError:
+def refusal(cls: type, exc: Exception) -> MessageError:
+    """``exc`` of msgspec as the one-line MessageError of a ``cls``."""
     text = _FINITE_BOUND.sub("a finite number", " ".join(str(exc).split()))
     return MessageError((text if text.startswith(cls.__name__) else f"{cls.__name__}: {text}")[: 2 * MAX_STR])
 
@@ -256,7 +242,7 @@ def encode(msg: Message) -> bytes:
     try:
         checked = _decoder(cls).decode(_ENCODER.encode(msg))
     except (msgspec.ValidationError, TypeError, OverflowError, ValueError) as exc:
-        raise _reason(cls, exc) from None
+        raise refusal(cls, exc) from None
     data = _ENCODER.encode(checked)  # as it is read: ints of float fields as floats, lists as tuples
     if len(data) > MAX_PAYLOAD:
         raise MessageError(f"{cls.__name__}: encoded size {len(data)} exceeds {MAX_PAYLOAD} bytes")
@@ -273,38 +259,12 @@ def decode(cls: type[M], data: bytes | bytearray | memoryview) -> M:
     try:
         msg = _decoder(cls).decode(data)
     except msgspec.ValidationError as exc:
-        raise _reason(cls, exc) from None
+        raise refusal(cls, exc) from None
     except Exception as exc:  # malformed msgpack, nesting too deep for the stack...
         raise MessageError(f"{name}: not valid msgpack ({type(exc).__name__})") from None
     if type(msg) is not cls:
         raise MessageError(f"{name}: unknown schema version")
     return msg
-
-
-def as_plain(msg: Message) -> dict[str, Any]:
-    """A message's fields as plain Python values (a recording's JSON), without the version."""
-    obj = msgspec.to_builtins(msg)
-    obj.pop("v", None)
-    return obj
-
-
-def from_plain(cls: type[M], obj: Any) -> M:
-    """A message from its plain fields (a recording's JSON), checked as a payload off the bus is."""
-    if not isinstance(obj, dict):
-        raise MessageError(f"{cls.__name__}: not a JSON object")
-    try:
-        return msgspec.convert(obj, cls)
-    except msgspec.ValidationError as exc:
-        raise _reason(cls, exc) from None
-
-
-@functools.cache
-def json_schema(cls: type[Message]) -> dict[str, Any]:
-    """The JSON schema of a message's plain fields, from its definition (``msgspec.json.schema``)."""
-    body = dict(msgspec.json.schema(cls)["$defs"][cls.__name__])
-    body["properties"] = {k: v for k, v in body["properties"].items() if k != "v"}
-    body["required"] = [k for k in body.get("required", []) if k != "v"]
-    return body | {"title": f"arph.{cls.__name__}"}
 
 
 class DropCounter:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import functools
 import json
 import math
 import queue
@@ -22,17 +23,44 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import zenoh
 from mcap.writer import Writer
 
 from arph.bus import keys
 from arph.bus.client import SwarmError, call
-from arph.bus.keys import split_key
-from arph.bus.messages import MessageError, as_plain, decode, json_schema, message_class
+from arph.bus.keys import message_class, split_key
+from arph.bus.messages import M, Message, MessageError, decode, refusal
 from arph.bus.session import config, open_session
 
 RAW = "#raw"  # topic suffix of the samples that did not decode
 ALIVE = "alive"
+
+def as_plain(msg: Message) -> dict[str, Any]:
+    """A message's fields as plain Python values (a recording's JSON), without the version."""
+    obj = msgspec.to_builtins(msg)
+    obj.pop("v", None)
+    return obj
+
+
+def from_plain(cls: type[M], obj: Any) -> M:
+    """A message from its plain fields (a recording's JSON), checked as a payload off the bus is."""
+    if not isinstance(obj, dict):
+        raise MessageError(f"{cls.__name__}: not a JSON object")
+    try:
+        return msgspec.convert(obj, cls)
+    except msgspec.ValidationError as exc:
+        raise refusal(cls, exc) from None
+
+
+@functools.cache
+def json_schema(cls: type[Message]) -> dict[str, Any]:
+    """The JSON schema of a message's plain fields, from its definition (``msgspec.json.schema``)."""
+    body = dict(msgspec.json.schema(cls)["$defs"][cls.__name__])
+    body["properties"] = {k: v for k, v in body["properties"].items() if k != "v"}
+    body["required"] = [k for k in body.get("required", []) if k != "v"]
+    return body | {"title": f"arph.{cls.__name__}"}
+
 
 RAW_SCHEMA = {
     "title": "arph.Raw",

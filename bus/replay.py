@@ -20,21 +20,9 @@ from mcap.exceptions import InvalidMagic
 from mcap.reader import make_reader
 
 from arph.bus import keys
-from arph.bus.keys import split_key
-from arph.bus.messages import (
-    Blackboard,
-    EePose,
-    Fault,
-    Goal,
-    Message,
-    MessageError,
-    Reply,
-    Status,
-    encode,
-    from_plain,
-    message_class,
-)
-from arph.bus.recording import ALIVE, RAW
+from arph.bus.keys import message_class, split_key
+from arph.bus.messages import Blackboard, EePose, Fault, Goal, Message, MessageError, Reply, Status, encode
+from arph.bus.recording import ALIVE, RAW, from_plain
 
 
 class RecordingError(ValueError):

@@ -13,21 +13,9 @@ from mcap.writer import Writer
 from typer.testing import CliRunner
 
 from arph.bench.plots import plot
-from arph.bus.messages import (
-    BaseCommand,
-    BasePose,
-    Blackboard,
-    Command,
-    EePose,
-    Fault,
-    Goal,
-    Reply,
-    Status,
-    encode,
-    json_schema,
-    message_class,
-)
-from arph.bus.recording import RAW, McapLog
+from arph.bus.keys import message_class
+from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, Reply, Status, encode
+from arph.bus.recording import RAW, McapLog, json_schema
 from arph.bus.replay import RecordingError, ReplayStatus, load
 from arph.cli.app import app
 
