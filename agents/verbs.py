@@ -18,7 +18,7 @@ import numpy as np
 import psutil
 
 from arph.agents.children import Child, SimView, _public_state
-from arph.agents.lifecycle import State
+from arph.agents.lifecycle import State, Watch
 from arph.bus import keys
 from arph.bus.limits import MAX_NOISE_DEG, check_goal
 from arph.bus.messages import Fault, Goal
@@ -101,27 +101,30 @@ def repair(sup: Supervisor, args: dict) -> dict:
     return {"joint": joint}
 
 
-def freeze(sup: Supervisor, args: dict) -> dict:
+ALIVE = (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN)  # a process a signal can reach
+
+
+def _signal(sup: Supervisor, args: dict, verb: str, sig: signal.Signals, note: Callable, done: str) -> dict:
+    """Send ``sig`` to a live agent's process and ``note`` it in its watch."""
     with sup.lock:
-        child = _live(sup, args, "freeze", (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN))
-        child.signal(signal.SIGSTOP)
-        child.watch.frozen(time.monotonic())
-    sup.log(f"froze {child.name} (SIGSTOP pid {child.pid})")
+        child = _live(sup, args, verb, ALIVE)
+        child.signal(sig)
+        note(child.watch, time.monotonic())
+    sup.log(f"{done} {child.name} ({sig.name} pid {child.pid})")
     return {"agent": child.name, "pid": child.pid}
+
+
+def freeze(sup: Supervisor, args: dict) -> dict:
+    return _signal(sup, args, "freeze", signal.SIGSTOP, Watch.frozen, "froze")
 
 
 def thaw(sup: Supervisor, args: dict) -> dict:
-    with sup.lock:
-        child = _live(sup, args, "thaw", (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN))
-        child.signal(signal.SIGCONT)
-        child.watch.thawed(time.monotonic())
-    sup.log(f"thawed {child.name} (SIGCONT pid {child.pid})")
-    return {"agent": child.name, "pid": child.pid}
+    return _signal(sup, args, "thaw", signal.SIGCONT, Watch.thawed, "thawed")
 
 
 def kill(sup: Supervisor, args: dict) -> dict:
     with sup.lock:
-        child = _live(sup, args, "kill", (State.STARTING, State.RUNNING, State.HUNG, State.FROZEN))
+        child = _live(sup, args, "kill", ALIVE)
         pid = child.pid
         child.killed = True
         child.signal(signal.SIGCONT)
