@@ -127,7 +127,7 @@ class Episode:
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
         out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown, again=again)
-        finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # np: ~1 µs more
+        finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # plain floats: numpy costs more per call
         return out if finite else None
 
 

@@ -113,6 +113,6 @@ class StateArrays:
     _fields: tuple[str, ...] = ()
 
     def keep(self, mask: np.ndarray) -> None:
-        rows = np.flatnonzero(mask)  # take by index: 2-4x faster than a boolean mask applied to each array
+        rows = np.flatnonzero(mask)  # take by index: cheaper than a boolean mask applied to each array
         for name in self._fields:
             setattr(self, name, getattr(self, name).take(rows, axis=0))

@@ -2,7 +2,7 @@
 
 Run it with each checkout's interpreter in turn (``<main's venv>/bin/python benchmarks/tick_paths.py``,
 then a branch's), alternating, to compare the code, not the machine: it imports ``arph`` from the venv that runs it.
-A path costs 3-10x more inside a running swarm (cold caches on two shared cores) than here.
+A path costs more inside a running swarm (cold caches on two shared cores) than here.
 """
 
 from __future__ import annotations

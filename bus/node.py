@@ -50,7 +50,7 @@ def stop_on_signals(stop: threading.Event, signals: tuple[int, ...] = STOP_SIGNA
     The handler must not call ``stop.set()`` itself: Python runs it on the main thread between two
     bytecodes, possibly inside that thread's own ``stop.wait()`` while the wait holds the event's
     lock (not reentrant), and ``set()`` then waits for that lock forever: the process hangs on
-    SIGTERM (seen: ``arph replay --loop``, whose loop waits on ``stop`` between puts).  The handler
+    SIGTERM (``arph replay --loop``, whose loop waits on ``stop`` between puts, did).  The handler
     only releases a lock, which never blocks; a helper thread waiting on that lock sets ``stop``."""
     wake, signalled = threading.Lock(), [False]
     wake.acquire()

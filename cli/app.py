@@ -72,7 +72,7 @@ def __getattr__(name: str):
 def main() -> None:
     if tuple(sys.argv[1:3]) == LEAN:
         # The batch is elementwise numpy on one thread: OpenBLAS's thread pool would only cost its
-        # start-up (~50 ms here, more on a busy 2-core machine, where its threads spin beside ours).
+        # start-up (more on a busy 2-core machine, where its threads spin beside ours).
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is first imported (bench)
         lean()()
     else:

@@ -16,7 +16,7 @@ from arph.sim.kinematics import PlanarChain, SpatialChain
 
 
 def clip(x, lo, hi) -> np.ndarray:
-    """``np.clip`` without its Python layers: ~1 µs a call instead of ~3, which counts at a small batch
+    """``np.clip`` without its Python layers, which cost more than the clip at a small batch
     (tens of calls a tick).  Equal values; only a zero on a zero bound may come out with the other sign."""
     return np.minimum(np.maximum(x, lo), hi)
 

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 # From about this many rows (the size over the last axis) on, ``scan``'s loop over the columns beats
-# one numpy call along them (planar5, measured): for every running sum, and for the total alone.
+# one numpy call along them (planar5, as benchmarked): for every running sum, and for the total alone.
 SCAN_LOOP_ROWS, TOTAL_LOOP_ROWS = 384, 128
 
 
@@ -33,7 +33,7 @@ def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
     """Running sums along the last axis, left to right (``total``: only the last), as np.add.accumulate
     adds them: ``s[i] = s[i - 1] + x[i]``, the same additions in the same order, so the same bits either
     way.  np.add.accumulate runs its inner loop along that short axis (5 joints), a few ns per element;
-    over many rows one add per column, each over all the rows at once, is 2-4x faster, but costs a call
+    over many rows one add per column, each over all the rows at once, is faster, but costs a call
     per column, which counts at a small batch (the swarm's one configuration, the batch's last goals)."""
     x = np.asarray(x)
     if not _loops(x, total):
@@ -54,7 +54,7 @@ def scan(x: np.ndarray, total: bool = False) -> np.ndarray:
 def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(a - b, axis=-1)`` for points (2 or 3 coordinates): the squares summed left to
     right, the scalar twin's order and np.add.reduce's below 8 terms; over many rows by ``scan``'s loop,
-    ~6x faster than np.add.reduce along so short an axis."""
+    faster than np.add.reduce along so short an axis."""
     diff = a - b
     square = diff * diff
     return np.sqrt(scan(square, total=True) if _loops(square, True) else np.add.reduce(square, axis=-1))
@@ -129,7 +129,7 @@ class PlanarChain:
         """``fk`` of one configuration (floats) in plain Python: the same IEEE operations in the same order,
         so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
         ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
-        where numpy's cost per call is most of the work (planar5: ~1.3 µs against ~7–9 µs)."""
+        where numpy's cost per call is most of the work."""
         ex, ey, _, _ = self._sums_one(q, 0)
         return ex, ey
 
