@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from arph.bench.paper import PAPER_ERROR_MM, PAPER_J23_DEG, TRACK_RUNS, link_crossings
 from arph.cli.app import app
-from arph.cli.paper import PAPER_ERROR_MM, PAPER_J23_DEG, TRACK_RUNS, link_crossings
 from arph.sim.robots import load_arm
 from arph.sim.workspace import PAPER_GRID_POINTS
 
