@@ -234,10 +234,12 @@ def test_the_batch_shows_the_joint_agents_where_the_platform_goes(monkeypatch):
 
 
 def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
+    """Waited for while the base keeps up; after a wait in vain, not again until it is on time.  The commands
+    that arrive during a wait are put once the joint waits (no timers): the test holds on a loaded machine."""
     import threading
     import time
 
-    from arph.agents.host import BaseWatch
+    from arph.agents.watches import BaseWatch
     from arph.bus.messages import BaseCommand
 
     class Bus:
@@ -247,34 +249,46 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
             assert key.endswith("cmd/base") and cls is BaseCommand
             self.put = handler
 
-    bus, dt = Bus(), 0.06
-    watch = BaseWatch(bus, BODY, dt, 0.5 * dt)
+    bus, dt, wait = Bus(), 0.06, 0.5
+    watch = BaseWatch(bus, BODY, dt, wait)
+
+    def during_the_wait(tick: int, vw=(1.0, 0.0)) -> threading.Thread:
+        def put() -> None:
+            while watch.asked[0][0] != tick:  # the joint has asked: it waits, or is about to (under the lock)
+                time.sleep(0.001)
+            bus.put(BaseCommand(vw=vw, tick=tick), "cmd/base")
+
+        thread = threading.Thread(target=put)
+        thread.start()
+        return thread
+
+    def timed(tick: int) -> tuple[object, float]:
+        started = time.monotonic()
+        return watch.drive(tick, (0.0, 0.0)), time.monotonic() - started
+
     assert watch.drive(0, (0.0, 0.0)) is None  # nothing heard from the base: no command, no wait
     bus.put(BaseCommand(vw=(1.0, 0.0), tick=0), "cmd/base")
     assert watch.drive(0, (0.0, 0.0)) == pytest.approx(BODY.limit(1.0, 0.0, 0.0, 0.0, dt))  # within the limits
-    threading.Timer(0.005, bus.put, (BaseCommand(vw=(0.0, 0.5), tick=1), "cmd/base")).start()
+    during_the_wait(1, (0.0, 0.5))
     assert watch.drive(1, (0.03, 0.0)) == pytest.approx(BODY.limit(0.0, 0.5, 0.03, 0.0, dt))  # waited for it
-    started = time.monotonic()
-    assert watch.drive(2, (0.0, 0.0)) is None  # it answered the tick before: waited half a tick, in vain
-    assert time.monotonic() - started >= 0.5 * dt * 0.9
-    started = time.monotonic()
-    assert watch.drive(4, (0.0, 0.0)) is None  # it fell behind (dead, frozen): no wait
-    assert time.monotonic() - started < 0.5 * dt * 0.5
-    time.sleep(0.5 * dt * 1.2)
+    got, took = timed(2)
+    assert got is None and took >= wait * 0.9  # it answered the tick before: waited, in vain
+    got, took = timed(4)
+    assert got is None and took < wait / 2  # it fell behind (dead, frozen): no wait
+    time.sleep(wait * 1.2)
     bus.put(BaseCommand(vw=(0.0, 0.0), tick=4), "cmd/base")  # a slow base: it answers, but after the wait
-    started = time.monotonic()
-    assert watch.drive(5, (0.0, 0.0)) is None  # the last wait was in vain: not again, though it answered 4
-    assert time.monotonic() - started < 0.5 * dt * 0.5
+    got, took = timed(5)
+    assert got is None and took < wait / 2  # the last wait was in vain: not again, though it answered 4
     bus.put(BaseCommand(vw=(1.0, 0.0), tick=6), "cmd/base")  # on time again: here before the joint asks
     assert watch.drive(6, (0.0, 0.0)) is not None
-    threading.Timer(0.005, bus.put, (BaseCommand(vw=(1.0, 0.0), tick=7), "cmd/base")).start()
+    during_the_wait(7)
     assert watch.drive(7, (0.0, 0.0)) is not None  # and waited for once more
     bus.put(BaseCommand(vw=(1.0, 0.0), tick=0), "cmd/base")  # the simulator restarted: ticks go back
     assert watch.drive(0, (0.0, 0.0)) is not None
     assert watch.drive(1, (0.0, 0.0)) is None  # waited in vain: lagging
     assert watch.drive(2, (0.0, 0.0)) is None  # not waited for ...
     bus.put(BaseCommand(vw=(1.0, 0.0), tick=2), "cmd/base")  # ... but it came within the wait it would have had
-    threading.Timer(0.005, bus.put, (BaseCommand(vw=(1.0, 0.0), tick=3), "cmd/base")).start()
+    during_the_wait(3)
     assert watch.drive(3, (0.0, 0.0)) is not None  # on time again: waited for
 
 
