@@ -145,11 +145,13 @@ class Target:
         self.client.close()
 
     def fresh_goal(self, status: dict) -> list[float]:
-        """A goal the arm reaches without its base: the end effector of a posture near the present one,
-        inside the workspace (within INTERIOR of the reach: the edge is where MSMA is slow, issue 18's, not
-        what this machine is after)."""
-        arm, q = self.arm, np.array(status["q"], dtype=float)
+        """A goal the arm reaches without its base, inside its workspace (within INTERIOR of the reach: the
+        edge is where MSMA is slow, issue 18's matter, not this machine's): the end effector of a posture near
+        the present one (a fixed arm), or near its home posture where the platform stands (a mobile arm,
+        whose present posture would drift round by round to the awkward reaches of a tall arm)."""
+        arm = self.arm
         base = None if self.body is None else np.array(status["base"], dtype=float)
+        q = np.array(status["q"], dtype=float) if base is None else self.body.home()[0]
         foot = np.zeros(arm.dim) if base is None else self.body.points(q, base)[0]
         spread = NEAR_RAD
         while True:

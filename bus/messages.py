@@ -41,7 +41,7 @@ def Vector(most: int, least: int = 0) -> Any:  # noqa: N802 (a type, spelled as 
 
 
 Point = Vector(3, 2)  # a 2-D or 3-D position
-Telemetry = dict[Text, int | Finite | Text | bool | None | tuple[Finite, ...]]
+Telemetry = dict[Text, Int | Finite | Text | bool | None | tuple[Finite, ...]]
 
 
 class MessageError(ValueError):

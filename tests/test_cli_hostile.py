@@ -42,7 +42,7 @@ from arph.sim.workspace import reachable_grid
 
 runner = CliRunner()
 APP = full()
-NOWHERE = f"tcp/127.0.0.1:{free_port()}"  # nothing listens here: a client fails at once
+NOWHERE = "tcp/127.0.0.1:1"  # nothing listens on a privileged port no test binds: a client fails at once
 LONG = "a" * 300
 EXAMPLES = int(os.environ.get("ARPH_HOSTILE_EXAMPLES", "12"))  # per command; more for a longer hunt
 PNG = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(range(256))

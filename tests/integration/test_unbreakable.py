@@ -122,6 +122,16 @@ class TestOneSwarm:
         status = planar.status()
         assert not any(k.startswith("k") for k in planar.agent(status, "joint3")["info"])
 
+    def test_a_forged_heartbeat_with_a_uint64_in_its_telemetry_does_not_break_status(self, planar):
+        """Found by the 30-minute soak: an int beyond int64 in a heartbeat's telemetry was copied into the
+        status reply, which could then not be sent.  The codec drops such a heartbeat."""
+        with client(planar) as session:
+            real = heartbeat_of(session, planar, "joint3")
+            session.put(keys.status(planar.name, "joint3"), forge(real, step=2**64 - 1))
+            time.sleep(0.2)
+        status = planar.status()
+        assert planar.agent(status, "joint3")["info"].get("step") != 2**64 - 1
+
     def test_a_second_swarm_of_the_same_name_on_one_router_is_refused(self, planar):
         up = subprocess.run(
             [sys.executable, "-m", "arph.cli.app", "up", "--headless", "--connect", planar.endpoint, "--swarm",
