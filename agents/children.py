@@ -8,7 +8,6 @@ import os
 import subprocess
 import threading
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import psutil
 
@@ -16,10 +15,9 @@ from arph.agents.lifecycle import RestartPolicy, State, Watch
 from arph.bus.limits import check_goal
 from arph.bus.messages import Status
 from arph.bus.node import ANNOUNCE_FD_ENV
+from arph.sim.arm import Arm
+from arph.sim.mobile import MobileArm
 from arph.sim.world import MAX_GOAL_SEQ
-
-if TYPE_CHECKING:
-    from arph.agents.supervisor import Supervisor
 
 
 @dataclass(frozen=True)
@@ -39,8 +37,8 @@ class SimView:
     beyond_reach_m: float
 
     @staticmethod
-    def checked(sup: Supervisor, st: Status, now: float) -> SimView:
-        info, arm, body = st.info, sup.arm, sup.body
+    def checked(st: Status, now: float, arm: Arm, body: MobileArm | None, goal_bound: float) -> SimView:
+        info = st.info
         dim = arm.dim if body is None else body.dim
 
         def vector(name: str, n: int) -> tuple[float, ...]:
@@ -57,7 +55,7 @@ class SimView:
 
         goal = info.get("goal")
         if goal is not None:
-            goal = tuple(check_goal(goal if isinstance(goal, tuple) else (goal,), dim, sup.spec.goal_bound))
+            goal = tuple(check_goal(goal if isinstance(goal, tuple) else (goal,), dim, goal_bound))
         seq = info.get("goal_seq", 0)
         if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= MAX_GOAL_SEQ:
             raise ValueError("simulator heartbeat: goal_seq is not a count")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from arph.agents.dls import DlsController
 from arph.agents.md import MdController
-from arph.agents.msma import MsmaParams, msma_team
+from arph.agents.msma import MsmaParams
 from arph.agents.policy import MODES, Controller
+from arph.agents.team import msma_team
 from arph.sim.arm import Arm
 
 METHODS = ("msma", "md", "dls")

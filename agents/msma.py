@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.agents import chance
-from arph.agents.policy import Observation, StateArrays, Team
+from arph.agents.policy import Observation, StateArrays
 from arph.sim.arm import Arm, clip
 from arph.sim.kinematics import distance, distance_of
 
@@ -440,74 +440,12 @@ AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
 
 
 # A mobile arm's model-mode agents go round this many times a tick, each revising its answer shown the others'
-# newer steps (``Team``; the swarm's agents, ``agents/host.py``): the second round takes the paper line's first
-# step from 1.34 to 0.70 mm; a third changes little.
+# newer steps (``Team``; the swarm's agents, ``agents/host.py``): a second round halves the first step's error,
+# a third changes little (benchmarks/README.md).
 ROUNDS = 2
-
-SCALAR_BELOW = 3  # episodes: with fewer left, ModelTeam runs its agents as their scalar twins
-
-
-class ModelTeam(StateArrays):
-    """A fixed-base arm's model-mode team for the batch: its MSMA agents as one ``ModelJointAgent``
-    over their joints (same decisions as ``Team`` of one agent each, at a fraction of the numpy
-    calls), the other joints held.
-
-    Once fewer than ``SCALAR_BELOW`` episodes remain (a batch's last goals, often hundreds of ticks
-    of exploring), each episode's agents go on as ``ScalarModelAgent``s taking over their state: the
-    same rule bit for bit (``tests/test_scalar_agent.py``), without numpy's cost per call, which is
-    then most of a tick (planar5: ~70 us a tick for the group at one episode, ~30 us for five scalars)."""
-
-    def __init__(self, arm: Arm, dt: float, params: MsmaParams):
-        self.n = arm.n
-        self.joints = arm.positions()
-        self.agents = ModelJointAgent(arm, self.joints, dt, params)
-        self.twins: list[list] | None = None  # per episode, per agent: the scalar twins, once taken over
-
-    def reset(self, batch: int) -> None:
-        self.agents.reset(batch)
-        self.twins = None
-
-    def keep(self, mask: np.ndarray) -> None:
-        if self.twins is None:
-            self.agents.keep(mask)
-        else:
-            self.twins = [row for row, kept in zip(self.twins, mask.tolist(), strict=True) if kept]
-
-    def act(self, obs: Observation) -> np.ndarray:
-        if self.twins is None and len(obs.goal) < SCALAR_BELOW:
-            from arph.agents.scalar import ScalarModelAgent  # it imports this module
-
-            columns = range(len(self.joints))
-            self.twins = [
-                [ScalarModelAgent.taking_over(self.agents, b, k) for k in columns] for b in range(len(obs.goal))
-            ]
-        if self.twins is None:
-            moves = self.agents.act(obs)
-        else:
-            seen = zip(
-                self.twins, obs.goal.tolist(), obs.episode.tolist(), obs.tick.tolist(), obs.q.tolist(), strict=True
-            )
-            moves = np.array([[a.act(goal, e, t, q) for a in row] for row, goal, e, t, q in seen])
-            moves = moves.reshape(len(obs.goal), len(self.joints))
-        if self.joints == tuple(range(self.n)):
-            return moves.copy()  # not my velocity itself: the caller may write to it
-        out = np.zeros((len(obs.goal), self.n))
-        out[:, self.joints] = moves
-        return out
 
 
 def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, body=None) -> _Agent | HoldAgent:
     """The agent of one joint: MSMA for the joints that place the end effector, else a hold."""
     kind = AGENTS[mode] if joint in arm.positions() else HoldAgent
     return kind(arm, joint, dt, params, body)
-
-
-def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams = MsmaParams(), body=None) -> Team | ModelTeam:
-    """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass).  On a
-    mobile base, model mode, the agents decide in turn, each shown the steps of the joints before it,
-    then go round again (``ROUNDS``), as the swarm's agents read them off the bus (``agents/host.py``);
-    its ticks are long enough."""
-    if mode == "model" and body is None:
-        return ModelTeam(arm, dt, params)
-    agents = [agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)]
-    return Team(agents, sequential=mode == "model", rounds=ROUNDS)

@@ -287,7 +287,7 @@ class Supervisor:
             child.info["dropped"] = st.dropped
             if child.role == "simulator":  # its 10 Hz status carries q and ee: no per-tick subscriptions here
                 try:
-                    self.sim = SimView.checked(self, st, now)
+                    self.sim = SimView.checked(st, now, self.arm, self.body, self.spec.goal_bound)
                 except ValueError as exc:
                     self.node.drops.count(key, str(exc))
                     return

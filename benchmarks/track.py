@@ -22,8 +22,9 @@ import numpy as np
 
 from arph.agents.base import BaseAgent
 from arph.agents.mim import MimController
-from arph.agents.msma import MsmaParams, msma_team
+from arph.agents.msma import MsmaParams
 from arph.agents.policy import Observation
+from arph.agents.team import msma_team
 from arph.sim.joints import advance
 from arph.sim.mobile import MobileArm
 

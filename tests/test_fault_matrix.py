@@ -12,7 +12,7 @@ import itertools
 import numpy as np
 import pytest
 
-from arph.agents.msma import msma_team
+from arph.agents.team import msma_team
 from arph.bench.harness import DT, run_batch
 from arph.sim.robots import load_arm
 from arph.sim.workspace import random_reachable_goals

@@ -24,11 +24,20 @@ def modules() -> dict[str, Path]:
     return out
 
 
+def _type_checking(node: ast.AST) -> bool:
+    return isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
+
+
 def imports(path: Path) -> set[str]:
     """The modules ``path`` imports, anywhere in it (``from arph.x import y`` counts ``arph.x.y`` when it is
-    a module, else ``arph.x``)."""
+    a module, else ``arph.x``), but under ``if TYPE_CHECKING:``: those name types for annotations and never
+    run (import-linter's ``exclude_type_checking_imports``)."""
+    tree = ast.parse(path.read_text(), str(path))
+    skipped = {id(n) for block in ast.walk(tree) if _type_checking(block) for n in ast.walk(block)}
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:

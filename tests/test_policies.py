@@ -6,16 +6,9 @@ import numpy as np
 import pytest
 
 from arph.agents.methods import MethodError, controller
-from arph.agents.msma import (
-    SCALAR_BELOW,
-    BlindJointAgent,
-    ModelJointAgent,
-    ModelTeam,
-    MsmaParams,
-    agent_for,
-    msma_team,
-)
+from arph.agents.msma import BlindJointAgent, ModelJointAgent, MsmaParams, agent_for
 from arph.agents.policy import Observation, Team
+from arph.agents.team import SCALAR_BELOW, ModelTeam, msma_team
 from arph.bench.harness import DT, run_batch, start_pose
 from arph.sim.joints import advance
 from arph.sim.robots import load_arm

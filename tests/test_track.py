@@ -189,8 +189,9 @@ def test_swarm_track_is_msma_only():
 def test_joint_agents_counter_the_motion_of_the_base_they_are_shown():
     """A still goal at the gripper and the base's command for this tick driving forward: the joint agents,
     shown it, move to keep the gripper there; not shown it (the base at rest so far), they hold."""
-    from arph.agents.msma import MsmaParams, msma_team
+    from arph.agents.msma import MsmaParams
     from arph.agents.policy import Observation
+    from arph.agents.team import msma_team
     from arph.sim.joints import advance
 
     dt = 0.06

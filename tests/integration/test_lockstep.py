@@ -7,7 +7,8 @@ import queue
 import numpy as np
 import pytest
 
-from arph.agents.msma import MsmaParams, msma_team
+from arph.agents.msma import MsmaParams
+from arph.agents.team import msma_team
 from arph.bench.harness import run_batch
 from arph.bus import keys
 from arph.bus.messages import Blackboard, Command, EePose, Goal, decode

@@ -1,0 +1,73 @@
+"""The MSMA team of an arm: one independent agent per joint, run for a batch of episodes.  A fixed-base
+model-mode team runs as one numpy agent over its joints and, for a batch's last few episodes, as scalar
+twins of it (``agents/scalar.py``); every other team is a ``Team`` of one agent a joint."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arph.agents.msma import ROUNDS, ModelJointAgent, MsmaParams, agent_for
+from arph.agents.policy import Observation, StateArrays, Team
+from arph.agents.scalar import ScalarModelAgent
+from arph.sim.arm import Arm
+
+SCALAR_BELOW = 3  # episodes: with fewer left, ModelTeam runs its agents as their scalar twins
+
+
+class ModelTeam(StateArrays):
+    """A fixed-base arm's model-mode team for the batch: its MSMA agents as one ``ModelJointAgent``
+    over their joints (same decisions as ``Team`` of one agent each, at a fraction of the numpy
+    calls), the other joints held.
+
+    Once fewer than ``SCALAR_BELOW`` episodes remain (a batch's last goals, often hundreds of ticks
+    of exploring), each episode's agents go on as ``ScalarModelAgent``s taking over their state: the
+    same rule bit for bit (``tests/test_scalar_agent.py``), without numpy's cost per call, which is
+    then most of a tick (``benchmarks/README.md``)."""
+
+    def __init__(self, arm: Arm, dt: float, params: MsmaParams):
+        self.n = arm.n
+        self.joints = arm.positions()
+        self.agents = ModelJointAgent(arm, self.joints, dt, params)
+        self.twins: list[list] | None = None  # per episode, per agent: the scalar twins, once taken over
+
+    def reset(self, batch: int) -> None:
+        self.agents.reset(batch)
+        self.twins = None
+
+    def keep(self, mask: np.ndarray) -> None:
+        if self.twins is None:
+            self.agents.keep(mask)
+        else:
+            self.twins = [row for row, kept in zip(self.twins, mask.tolist(), strict=True) if kept]
+
+    def act(self, obs: Observation) -> np.ndarray:
+        if self.twins is None and len(obs.goal) < SCALAR_BELOW:
+            columns = range(len(self.joints))
+            self.twins = [
+                [ScalarModelAgent.taking_over(self.agents, b, k) for k in columns] for b in range(len(obs.goal))
+            ]
+        if self.twins is None:
+            moves = self.agents.act(obs)
+        else:
+            seen = zip(
+                self.twins, obs.goal.tolist(), obs.episode.tolist(), obs.tick.tolist(), obs.q.tolist(), strict=True
+            )
+            moves = np.array([[a.act(goal, e, t, q) for a in row] for row, goal, e, t, q in seen])
+            moves = moves.reshape(len(obs.goal), len(self.joints))
+        if self.joints == tuple(range(self.n)):
+            return moves.copy()  # not my velocity itself: the caller may write to it
+        out = np.zeros((len(obs.goal), self.n))
+        out[:, self.joints] = moves
+        return out
+
+
+def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams | None = None, body=None) -> Team | ModelTeam:
+    """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass).  On a
+    mobile base, model mode, the agents decide in turn, each shown the steps of the joints before it,
+    then go round again (``ROUNDS``), as the swarm's agents read them off the bus (``agents/host.py``);
+    its ticks are long enough."""
+    params = params or MsmaParams()
+    if mode == "model" and body is None:
+        return ModelTeam(arm, dt, params)
+    agents = [agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)]
+    return Team(agents, sequential=mode == "model", rounds=ROUNDS)
