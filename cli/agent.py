@@ -16,7 +16,6 @@ import typer
 from arph.agents import host
 from arph.agents.msma import AGENTS
 from arph.bus import access, realtime
-from arph.bus.client import SwarmError, call
 from arph.bus.process import AgentSpec, Clock
 from arph.cli.errors import fail
 from arph.cli.options import (
@@ -41,15 +40,12 @@ def agent(
     rt_priority: RtPriority = 0,
 ) -> None:
     """Run one joint agent in the foreground, joining a swarm started with `arph up --except NAME`."""
-    connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
+    swarm = at.swarm
     try:
         realtime.check_priority(rt_priority)
     except ValueError as exc:
         raise fail(str(exc)) from None
-    try:
-        status = call("status", {}, connect, swarm, user=user, password=password, tls_ca=tls_ca)
-    except (SwarmError, ValueError) as exc:
-        raise fail(str(exc), code=1) from None
+    status = at.call("status")
     try:
         arm = arm or status["arm"]
         model, body = load_robot(arm)
@@ -69,13 +65,13 @@ def agent(
             raise ValueError(f"{name} runs {where}, pid {present['pid']}: one agent per joint{hint}")
     except (ArmError, ValueError) as exc:
         raise fail(str(exc)) from None
-    if password is not None:
-        os.environ[access.PASSWORD_ENV] = password  # the host reads it from the environment, never argv
+    if at.password is not None:
+        os.environ[access.PASSWORD_ENV] = at.password  # the host reads it from the environment, never argv
     clock = Clock(rate=float(status.get("rate", 100.0)), lockstep=bool(status.get("lockstep", False)),
                   deadline=float(status.get("deadline", 0.05)))  # fmt: skip
-    spec = AgentSpec(swarm=swarm, connect=(connect,), arm=arm, clock=clock, rt_priority=rt_priority, user=user,
-                     tls_ca=tls_ca, seed=status.get("seed", 0) if seed is None else seed, name=name, mode=mode,
+    spec = AgentSpec(swarm=swarm, connect=(at.connect,), arm=arm, clock=clock, rt_priority=rt_priority,
+                     user=at.user, tls_ca=at.tls_ca, seed=status.get("seed", 0) if seed is None else seed, name=name, mode=mode,
                      standalone=True)  # fmt: skip
-    typer.echo(f"{name}: joining swarm {swarm!r} at {connect} ({arm}, {mode}); Ctrl-C to stop")
+    typer.echo(f"{name}: joining swarm {swarm!r} at {at.connect} ({arm}, {mode}); Ctrl-C to stop")
     host.run(spec)
     typer.echo(f"{name}: stopped")

@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from arph.bus import keys
-from arph.bus.client import Client, SwarmError
+from arph.bus.client import SwarmError
 from arph.bus.messages import Blackboard, DropCounter, EePose, decode_or_drop
 from arph.bus.node import stop_on_signals
 from arph.cli import parse
@@ -60,13 +60,13 @@ def lag(
     at: SwarmAddress,
 ) -> None:
     """Age of the swarm's blackboard and pose samples here (same-clock hosts): the cost of each router hop."""
-    connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
+    connect, swarm = at.connect, at.swarm
     try:
         parse.between(seconds, "--seconds", 0, MAX_SECONDS)
     except ValueError as exc:
         raise fail(str(exc)) from None
     try:
-        client = Client(connect, swarm, user=user, password=password, tls_ca=tls_ca)
+        client = at.client()
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc), code=1) from None
     stop, got, lock, drops = threading.Event(), threading.Event(), threading.Lock(), DropCounter()

@@ -96,8 +96,9 @@ class SwarmAddress:
     tls_ca: str | None = None
 
     def security(self) -> dict[str, Any]:
-        """The session's credentials and TLS, as ``call``, ``Client`` and the dashboard's store take them."""
-        return {k: v for k, v in (("user", self.user), ("password", self.password), ("tls_ca", self.tls_ca)) if v}
+        """The session's credentials and TLS, as ``session.config``, ``call``, ``Client`` and the dashboard's
+        store take them; a user without a password (or the reverse) is a ``ValueError``."""
+        return access.credentials(self.user, self.password) | ({"tls_ca": self.tls_ca} if self.tls_ca else {})
 
     def call(self, verb: str, args: dict | None = None) -> dict:
         """One verb in its own session; a swarm that does not answer or refuses is one error line (exit 1)."""

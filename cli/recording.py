@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from arph.bus import access, keys
+from arph.bus import keys
 from arph.bus.node import stop_on_signals
 from arph.bus.recording import RAW, McapLog, record_swarm
 from arph.bus.replay import Recording, RecordingError, ReplayStatus, load, replay, serve_status
@@ -25,13 +25,6 @@ from arph.cli.errors import fail, needs_matplotlib, one_line
 from arph.cli.options import SwarmAddress, checked, client_options
 
 console = Console(highlight=False, emoji=False)
-
-
-def _security(user: str | None, password: str | None, tls_ca: str | None) -> dict:
-    security = access.credentials(user, password)
-    if tls_ca:
-        security["tls_ca"] = tls_ca
-    return security
 
 
 def _load(path: Path) -> Recording:
@@ -67,11 +60,11 @@ def register(app: typer.Typer) -> None:
         at: SwarmAddress,
     ) -> None:
         """Record a swarm's bus into an MCAP file (readable in Foxglove) until Ctrl-C or --duration."""
-        connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
+        connect, swarm = at.connect, at.swarm
         try:
             if duration is not None and not (math.isfinite(duration) and duration > 0):
                 raise ValueError(f"--duration must be a positive number of seconds, not {duration}")
-            security = _security(user, password, tls_ca)
+            security = at.security()
         except ValueError as exc:
             raise fail(str(exc)) from None
         try:
@@ -114,10 +107,10 @@ def register(app: typer.Typer) -> None:
         at: SwarmAddress,
     ) -> None:
         """Put a recording back onto the bus at its pacing, as swarm --swarm (watch it with `arph dash`)."""
-        connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
+        connect, swarm = at.connect, at.swarm
         try:
             parse.between(speed, "--speed", 0.01, 1000)
-            security = _security(user, password, tls_ca)
+            security = at.security()
         except ValueError as exc:
             raise fail(str(exc)) from None
         rec = _load(path)

@@ -19,7 +19,7 @@ import typer
 from rich.console import Console
 
 from arph.bus import keys, limits
-from arph.bus.client import Client, SwarmError
+from arph.bus.client import SwarmError
 from arph.bus.messages import DropCounter, EePose, Goal, decode_or_drop, encode
 from arph.bus.node import stop_on_signals
 from arph.bus.session import fast_publisher
@@ -62,7 +62,7 @@ def line(
     at: SwarmAddress,
 ) -> None:
     """Drive the gripper from where it is along (DX, DY[, DZ]) at --speed; print the tracking error."""
-    connect, swarm, user, password, tls_ca = at.connect, at.swarm, at.user, at.password, at.tls_ca
+    swarm = at.swarm
     delta = np.array([dx, dy] if dz is None else [dx, dy, dz], dtype=float)
     try:
         length = _length(delta)
@@ -76,7 +76,7 @@ def line(
     except ValueError as exc:
         raise fail(str(exc)) from None
     try:
-        client = Client(connect, swarm, user=user, password=password, tls_ca=tls_ca)
+        client = at.client()
         status = client.call("status")
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc), code=1) from None

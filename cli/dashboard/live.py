@@ -117,9 +117,10 @@ def register(app: typer.Typer) -> None:
         try:
             if not (math.isfinite(refresh) and 0.5 <= refresh <= 60):
                 raise ValueError(f"--refresh must be between 0.5 and 60 Hz, not {refresh}")
+            security = at.security()
         except ValueError as exc:
             raise fail(str(exc)) from None
         if once or not sys.stdout.isatty():
-            print_once(at.connect, at.swarm, at.security())
+            print_once(at.connect, at.swarm, security)
         else:
-            run_dashboard(at.connect, at.swarm, refresh, security=at.security())
+            run_dashboard(at.connect, at.swarm, refresh, security=security)

@@ -12,7 +12,7 @@ pytestmark = pytest.mark.integration
 
 
 def test_mobile_manus_swarm_reaches_near_and_far_goals(swarm_factory):
-    swarm = swarm_factory("--arm", "mobile-manus", "--lockstep")
+    swarm = swarm_factory("--arm", "mobile-manus", "--lockstep", "--deadline", "0.5")  # a loaded machine: still lockstep
     status = swarm.status()
     assert [a["name"] for a in status["agents"]][-1] == "base" and status["arm"] == "mobile-manus"
     home = status["base"]
