@@ -27,8 +27,9 @@ import numpy as np
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
+from arph.bench.launcher import wait_for
 from arph.bus import keys
-from arph.bus.client import Client, SwarmError
+from arph.bus.client import Client
 from arph.bus.messages import FAULT_KINDS, VERSION, Reply, Request, Status, decode
 from arph.sim.robots import load_robot
 
@@ -328,18 +329,18 @@ class HostileSwarm(RuleBasedStateMachine):
 
 
 def reach(t: Target, goal: list[float], timeout: float = GOAL_S, tolerance: float = 1e-3) -> dict:
-    deadline = time.monotonic() + timeout
+    """The status once ``goal`` is in effect and reached; a goal not reached in time is a failure of the round."""
     status: dict = {}
-    while time.monotonic() < deadline:
-        try:
-            status = t.status()
-        except SwarmError:
-            continue
+
+    def reached() -> dict | None:
+        status.update(t.status())
         d = status.get("distance")
-        if status.get("goal") is not None and np.allclose(status["goal"], goal) and d is not None and d < tolerance:
-            return status
-        time.sleep(0.01)
-    raise AssertionError(f"fresh goal {goal} not reached in {timeout:g} s: distance {status.get('distance')}")
+        return status if status.get("goal") is not None and np.allclose(status["goal"], goal) and d is not None and d < tolerance else None  # fmt: skip
+
+    try:
+        return wait_for(reached, timeout, f"fresh goal {goal}", period=0.01)
+    except TimeoutError:
+        raise AssertionError(f"fresh goal {goal} not reached in {timeout:g} s: distance {status.get('distance')}") from None
 
 
 def _legitimate_and_disruptive(verb: str, selector: str, payload: bytes | None, t: Target) -> bool:

@@ -19,7 +19,7 @@ import numpy as np
 import psutil
 
 from arph.bench.compare import ratio_of
-from arph.bench.launcher import LocalSwarm
+from arph.bench.launcher import LocalSwarm, wait_for
 from arph.bus import keys, realtime
 from arph.bus.messages import Goal, encode
 from arph.bus.raw import REPLY, TICK, raw_config
@@ -258,11 +258,8 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
             procs[who] = subprocess.Popen(
                 argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
             )
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while not any(k > 0 for k, _, _ in rec.ticks):  # tick 1 means every agent answered tick 0
-            if time.monotonic() > deadline or procs["simulator"].poll() is not None:
-                raise RuntimeError("the raw ping-pong did not start")
-            time.sleep(0.02)
+        wait_for(lambda: any(k > 0 for k, _, _ in rec.ticks), START_TIMEOUT_S,  # tick 1: every agent answered tick 0
+                 "the raw ping-pong's first tick", alive=lambda: procs["simulator"].poll() is not None and "its simulator exited")  # fmt: skip
         pids = {who: psutil.Process(p.pid) for who, p in procs.items()}
         ticks, replies, usage = _window(rec, lambda: Usage(pids), seconds, None)
     finally:

@@ -49,7 +49,7 @@ def loop(
         console.print(f"SCHED_FIFO priority {rt_priority} for both: simulator, agents, router threads (rt marks)")
     try:
         result = measure_loop(arm, subject, seconds, rates, rt_priority, lambda line: console.print(escape(line)))
-    except RuntimeError as exc:
+    except (RuntimeError, TimeoutError) as exc:
         raise fail(str(exc), code=1) from None
     clocks, raw, raw_rates, ratio = (result[k] for k in ("clocks", "raw", "raw_rates", "ratio_arph_over_raw"))
     console.print(_loop_table(clocks, raw, ratio, raw_rates))
