@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -30,6 +31,28 @@ def new_figure(ncols: int, nrows: int = 1, width: float = 5.0, height: float = 4
 def save(fig: Figure, out: Path, name: str, section: Section) -> None:
     fig.savefig(out / name, dpi=110)
     section.pngs.append(name)
+
+
+def tick_histogram(ticks: np.ndarray, reached: np.ndarray, path: Path, title: str) -> Path:
+    """A PNG of how many ticks the reached goals took (log-spaced bins, counts on a log scale, so the
+    tail shows), the median, p99 and maximum marked; the title counts the goals not reached."""
+    fig, axes = new_figure(1, width=7.0, height=4.0)
+    ax, done = axes[0, 0], np.asarray(ticks)[np.asarray(reached)]
+    missed = len(reached) - len(done)
+    ax.set_title(textwrap.fill(f"{title}: {len(done)} reached, {missed} not", 90), fontsize=9)
+    ax.set(xlabel="ticks to reach (10 ms each)", ylabel="goals")
+    if len(done):
+        top = max(int(done.max()), 1)
+        ax.hist(np.maximum(done, 1), bins=np.geomspace(1, top + 1, 50), color="tab:blue")
+        for value, name, style in ((np.median(done), "median", "-"), (np.percentile(done, 99), "p99", "--")):
+            ax.axvline(value, ls=style, color="black", lw=1, label=f"{name} {value:.0f}")
+        ax.axvline(top, ls=":", color="tab:red", lw=1, label=f"max {top}")
+        ax.set(xscale="log", yscale="log", ylim=(0.5, None))  # a bar of one goal shows
+        ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
 
 
 def draw_arm(

@@ -44,6 +44,7 @@ class BatchResult:
             "fraction": float(self.reached.mean()) if n else 0.0,
             "median_ticks": float(np.median(done)) if len(done) else None,
             "p99_ticks": float(np.percentile(done, 99)) if len(done) else None,
+            "max_ticks": int(done.max()) if len(done) else None,
             "seconds": round(self.seconds, 3),
         }
 

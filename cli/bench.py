@@ -19,8 +19,8 @@ from arph.agents.msma import MsmaParams
 from arph.agents.policy import MODES
 from arph.bench.harness import DT, BatchResult, run_batch
 from arph.cli import parse
-from arph.cli.errors import fail
-from arph.cli.options import arm_option, output_option, seed_option, write_output
+from arph.cli.errors import fail, needs_matplotlib
+from arph.cli.options import arm_option, checked, output_option, seed_option, write_output
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_arm
 from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reachable_grid
@@ -46,8 +46,17 @@ def coverage(
     tolerance: Annotated[float, typer.Option(help="Reached means within this many metres.")] = 0.001,
     max_ticks: Annotated[int, typer.Option(help="Give up on a goal after this many ticks.")] = 60000,
     seed: Annotated[int, seed_option("Seed for the agents' random choices and random goals.")] = 0,
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write a histogram of the ticks to reach (ticks.png) into this directory.",
+            callback=checked(parse.output_dir),
+        ),
+    ] = None,
 ) -> None:
     """Run a controller over thousands of goals from the start pose and report how many it reaches."""
+    if plot is not None:
+        needs_matplotlib("arph bench coverage --plot")
     try:
         model = load_arm(arm)
         locked = model.locks(broken or [])
@@ -80,6 +89,18 @@ def coverage(
     if json_out is not None:
         write_output(json_out, json.dumps(_json(model.name, mode, method, tolerance, names, result)))
         console.print(f"wrote {escape(str(json_out))}")
+    if plot is not None:
+        _plot(plot, what, result)
+
+
+def _plot(out: Path, what: str, result: BatchResult) -> None:
+    from arph.bench.drawing import tick_histogram  # matplotlib: only when a figure is drawn
+
+    try:
+        path = tick_histogram(result.ticks, result.reached, out / "ticks.png", what)
+    except OSError as exc:
+        raise fail(f"cannot write into {out}: {exc.strerror or exc}", code=1) from None
+    console.print(f"wrote {escape(str(path))}")
 
 
 @contextlib.contextmanager
@@ -105,7 +126,7 @@ def _progress(total: int) -> Iterator[Callable[[int, int], None] | None]:
 
 def _table(summary: dict, mode: str, method: str) -> Table:
     table = Table(title="coverage")
-    for col in ("method", "mode", "goals", "reached", "fraction", "median ticks", "p99 ticks", "seconds"):
+    for col in ("method", "mode", "goals", "reached", "fraction", "median ticks", "p99 ticks", "max ticks", "seconds"):
         table.add_column(col, justify="right")
     table.add_row(
         method,
@@ -115,6 +136,7 @@ def _table(summary: dict, mode: str, method: str) -> Table:
         f"{summary['fraction']:.2%}",
         _num(summary["median_ticks"]),
         _num(summary["p99_ticks"]),
+        _num(summary["max_ticks"]),
         f"{summary['seconds']:.2f}",
     )
     return table

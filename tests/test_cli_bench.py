@@ -31,15 +31,48 @@ def test_coverage_json_contract(tmp_path):
     reached = np.linalg.norm(ARM.fk(q) - goals, axis=1) < 0.001
     assert data["reached"] == reached.tolist()
     s = data["summary"]
-    assert set(s) == {"n", "reached", "fraction", "median_ticks", "p99_ticks", "seconds"}
+    assert set(s) == {"n", "reached", "fraction", "median_ticks", "p99_ticks", "max_ticks", "seconds"}
     assert s["n"] == 40 and s["reached"] == int(reached.sum()) and s["fraction"] == pytest.approx(reached.mean())
     assert len(data["ticks"]) == 40
+    assert s["max_ticks"] == max(t for t, r in zip(data["ticks"], data["reached"], strict=True) if r)
+    assert s["median_ticks"] <= s["p99_ticks"] <= s["max_ticks"]
 
 
 def test_coverage_grid_says_how_many_points(tmp_path):
     result = runner.invoke(app, ["bench", "coverage", "--grid-points", "60", "--method", "dls", "--max-ticks", "800"])
     assert result.exit_code == 0, result.output
     assert "systematic grid of" in result.output and "reachable points" in result.output
+
+
+def test_coverage_prints_the_maximum_and_plots_a_tick_histogram(tmp_path):
+    out = tmp_path / "figs" / "new"  # made if need be
+    args = ["bench", "coverage", "--random", "12", "--json", str(tmp_path / "c.json"), "--plot", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "max" in result.output  # the table's column (its header wraps at 80 characters)
+    s = json.loads((tmp_path / "c.json").read_text())["summary"]
+    row = next(line for line in result.output.splitlines() if "│" in line and "msma" in line)
+    assert f"{s['max_ticks']}" in row.split()
+    png = out / "ticks.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "ticks.png" in result.output
+
+
+def test_coverage_plot_needs_matplotlib(monkeypatch, tmp_path):
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else find_spec(name, *a)
+    )
+    result = runner.invoke(app, ["bench", "coverage", "--random", "3", "--plot", str(tmp_path)])
+    assert result.exit_code == 1 and "pip install 'arph[plots]'" in result.output and "Traceback" not in result.output
+
+
+def test_coverage_plot_into_a_file_is_refused(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("")
+    result = runner.invoke(app, ["bench", "coverage", "--random", "3", "--plot", str(f / "sub")])
+    assert result.exit_code == 2 and "is not a directory" in result.output and "Traceback" not in result.output
 
 
 def test_coverage_goals_file(tmp_path):
