@@ -40,6 +40,15 @@ exploration.  Explorations per goal are capped (``max_explorations``); when the
 budget is spent a model agent returns to its joint value at the best distance seen,
 so an unreachable goal ends as close as the team got, not mid-sweep.
 
+**Blind exploration spends its ticks where the distance falls**, from the shared distance
+and the agent's own state alone.  A sweep ends where the arm comes nearer the goal
+than ever this goal (a joint come round to the far side of a local minimum: the rest of the
+sweep would take the arm away again) and descent starts afresh there.  And once a descent
+has cut the distance below ``closing`` of where it began, a collapsed step is no sign of a
+local minimum: the 1/5-rule step shrinks with the distance left, so a few millimetres from
+the goal it collapses while the team still converges; there only the crawl's patience starts
+an exploration, which would otherwise throw a nearly finished goal away.
+
 Every agent moves at once at a step of the same size, so the motion is spread over
 all joints rather than done link by link (contrast ``agents/md.py``).  On a mobile base
 (model mode, 60 ms ticks) they decide in turn within the tick, each shown the steps the
@@ -82,6 +91,7 @@ class MsmaParams:
     collapse: float = 0.01  # a step below this fraction of the speed limit has collapsed
     crawl: int = 10  # a crawl without collapse is given this many times the patience
     max_explorations: int = 100
+    closing: float = 0.01  # blind mode: a descent below this share of the distance it began at is closing in
     seed: int = 0
 
 
@@ -119,10 +129,12 @@ class _Agent(StateArrays):
         self.seen = obs.goal.copy()
         return moved
 
-    def _watch(self, d: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False) -> np.ndarray:
         """Update the stuck watch with the shared distance; True where stuck: no 1%
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
-        narrow valley still makes progress and keeps a step; a local minimum does not)."""
+        narrow valley still makes progress and keeps a step; a local minimum does not).
+        Where ``closing``, a collapsed step is no sign of a local minimum (the blind agent's
+        step shrinks with the distance left): only the crawl's longer patience applies."""
         p = self.params
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
@@ -130,7 +142,7 @@ class _Agent(StateArrays):
         waiting = self.idle > p.patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
-        collapsed = self.step < self.collapsed_below
+        collapsed = (self.step < self.collapsed_below) & ~closing
         return (
             waiting
             & (collapsed | (self.idle > p.patience * p.crawl))
@@ -353,7 +365,10 @@ class BlindJointAgent(_Agent):
         self.span = float(arm.upper[joint] - arm.lower[joint])
         super().__init__(arm, joint, dt, params, body)
 
-    _fields = ("step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen")
+    _fields = (
+        "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",
+        "origin",
+    )  # fmt: skip
 
     def reset(self, batch: int) -> None:
         self.step = np.full(batch, self.params.step0 * self.max_step)
@@ -367,10 +382,14 @@ class BlindJointAgent(_Agent):
         self.sweep = np.zeros(batch, dtype=int)  # ticks of exploration sweep left ...
         self.back = np.zeros(batch, dtype=int)  # ... of which the last ones come back from the stop
         self.seen = np.zeros((batch, 0))
+        self.best = np.full(batch, np.inf)  # the least distance seen this episode
+        self.origin = np.full(batch, np.inf)  # the distance where the present descent began
 
     def act(self, obs: Observation) -> np.ndarray:
         p = self.params
         d = np.linalg.norm(obs.ee - obs.goal, axis=-1)
+        record = d < self.best
+        self.best = np.minimum(self.best, d)
         judged = np.isfinite(self.accepted) & (self.offset != 0)
         success = judged & (d < self.accepted)
         failure = judged & ~success
@@ -393,13 +412,17 @@ class BlindJointAgent(_Agent):
         # Explore like a robot without encoders homes: drive my joint against one of its hard
         # stops (a full range at full speed), then back by a random share of the range: a
         # set-point uniform over my range, found with no encoder and no model.
-        stuck = self._watch(d, self._goal_moved(obs))
+        moved = self._goal_moved(obs)
+        self.origin = np.where((self.mark == np.inf) | moved, d, self.origin)  # a descent begins here
+        stuck = self._watch(d, moved, d < self.origin * p.closing)
         start = stuck & (self.sweep == 0)
         home = int(np.ceil(self.span / self.max_step))
         back = np.floor(self._draw(obs, 2) * self.span / self.max_step).astype(int)
         self.sweep = np.where(start, home + back, self.sweep)
         self.back = np.where(start, back, self.back)
         self.explored = self.explored + start
+        cut = record & ~start & (self.sweep > 0)  # a sweep nearer the goal than ever ends with this tick
+        self.sweep = np.where(cut, 1, self.sweep)
         sweeping = self.sweep > 0
         toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
         move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
