@@ -61,6 +61,8 @@ class BaseParams:
     reached_m: float = 0.001  # a gripper this close to the goal is tracking it, not deadlocked
     align_s: float = 1.0  # the platform turns the arm round to its front over this time, while the shoulder follows
     still_m_s: float = 0.001  # a goal seen moving slower than this stands still
+    approach_s: float = 0.5  # approaching a goal that stands still: the heading error taken up over this
+    brake: float = 0.8  # ... and the share of the acceleration limits planned on when slowing down
 
 
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
@@ -71,6 +73,7 @@ STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
 class BaseAgent(StateArrays):
     _fields = (
         "v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged", "still_for",
+        "turning",
     )  # fmt: skip
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
@@ -90,6 +93,7 @@ class BaseAgent(StateArrays):
         self.prev_q = np.zeros((batch, 0))  # the blackboard last tick
         self.was_engaged = np.zeros(batch, dtype=bool)  # the base was engaged last tick (the joints had work)
         self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
+        self.turning = np.zeros(batch)  # approaching: the way (+1 left, -1 right) the platform turns round to a goal behind
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -148,6 +152,28 @@ class BaseAgent(StateArrays):
         out[rows] = err[rows] - reach[..., 0]
         return out
 
+    def _approach(self, obs: Observation, column: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(v, w) wanted to bring the arm's foot within a comfortable reach of a goal that stands still
+        beyond it: turn to face the goal, and drive forward as the heading allows (not at all while the
+        goal is abeam or behind), each at a speed from which the platform can still stop where it
+        should (the heading on the goal, the foot ``comfort_m`` from it, or the gripper, ``gap`` from the
+        goal, on it: an arm that reaches the goal stretched is not pushed past it).  A goal behind is turned to
+        the way the platform already turns, so it does not turn back and forth over the goal's bearing."""
+        p, lim = self.params, self.body.limits
+        to_goal = obs.goal[:, :2] - obs.base[:, :2]
+        bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0]) - obs.base[:, 2]
+        bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+        behind = np.abs(bearing) > 0.75 * np.pi
+        way = np.where(self.turning != 0, self.turning, np.where(self.w != 0, np.sign(self.w), np.sign(bearing)))
+        self.turning = np.where(behind, way, 0.0)
+        bearing = np.where(behind & (np.sign(bearing) != way), bearing + 2 * np.pi * way, bearing)
+        foot = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) - p.comfort_m
+        ahead = np.maximum(np.minimum(foot, gap), 0.0)
+        turn = np.minimum(np.minimum(np.abs(bearing) / p.approach_s, lim.max_w),
+                          np.sqrt(2 * p.brake * lim.max_dw * np.abs(bearing)))  # fmt: skip
+        speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
+        return speed * np.maximum(np.cos(bearing), 0.0) ** 2, np.sign(bearing) * turn
+
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
         p, body, dt = self.params, self.body, self.dt
@@ -172,8 +198,13 @@ class BaseAgent(StateArrays):
         # same error at once would only make them overshoot each other) and forgets the lasting error.
         column = body.points(obs.q, obs.base)[:, 0, :2]  # the arm's foot: where it stands, however it turns
         far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
-        engaged = ((np.linalg.norm(goal_v, axis=-1) > p.still_m_s) | far)[:, None]
-        self.held = np.where(engaged, self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
+        moving = np.linalg.norm(goal_v, axis=-1) > p.still_m_s
+        engaged = (moving | far)[:, None]
+        # A goal that stands still beyond the arm's comfort is approached (``_approach``): the base brings the
+        # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
+        # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
+        approach = far & ~moving
+        self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
         # The part of the error the arm cannot take up (a broken joint) is the base's alone: taken up at once,
         # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
         beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
@@ -198,13 +229,19 @@ class BaseAgent(StateArrays):
         still = ~engaged[:, 0]  # the arm's goal: stop, turning included (the platform's turn would move the gripper)
         v = np.where(still, np.maximum(self.v - dv, 0.0), v)
         w = np.where(still, self.w - np.clip(self.w, -dw, dw), w)
+        if approach.any():
+            v_go, w_go = self._approach(obs, column, d_now)
+            v = np.where(approach, np.clip(v_go, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
+            w = np.where(approach, np.clip(w_go, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
+        else:
+            self.turning = np.zeros(len(v))
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]
         dq1 = np.nan_to_num(q1 - self.prev_q1)
         opposed = (np.sign(self.w) * np.sign(dq1) < 0) & (np.abs(self.w * dt + dq1) < 0.25 * np.abs(dq1) + 1e-9)
         stalled = (d_now > self.last_d - p.progress_m) & (d_now > p.reached_m)
-        self.against = np.where(opposed & stalled, self.against + 1, 0)
+        self.against = np.where(opposed & stalled & ~approach, self.against + 1, 0)
         start = (self.against >= p.patience) & (self.waiting == 0)
         self.waiting = np.where(start, p.wait, self.waiting)
         hold = self.waiting > 0

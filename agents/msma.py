@@ -317,7 +317,8 @@ class ModelJointAgent(_Agent):
 
         # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
         # explores or has spent the budget): numpy's cost per call is most of a tick at small B.
-        stuck = self._watch(d0, moved)
+        carried = False if obs.base_cmd is None else self._mine(np.any(obs.base_cmd != 0, axis=-1))
+        stuck = self._watch(d0, moved | carried)  # a base that moves carries me: no exploring, as while the goal moves
         start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
