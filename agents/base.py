@@ -68,6 +68,7 @@ class BaseParams:
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
 # change its speed quickly and hold it finely (a coarse step would shake the gripper every tick).
 STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
+STEPS2 = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (v, w)
 
 
 class BaseAgent(StateArrays):
@@ -93,7 +94,9 @@ class BaseAgent(StateArrays):
         self.prev_q = np.zeros((batch, 0))  # the blackboard last tick
         self.was_engaged = np.zeros(batch, dtype=bool)  # the base was engaged last tick (the joints had work)
         self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
-        self.turning = np.zeros(batch)  # approaching: the way (+1 left, -1 right) the platform turns round to a goal behind
+        self.turning = np.zeros(
+            batch
+        )  # approaching: the way (+1 left, -1 right) the platform turns round to a goal behind
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -120,6 +123,11 @@ class BaseAgent(StateArrays):
         rate = np.where(follows, obs.q[:, 0] / self.params.align_s, 0.0)
         arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
         return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
+
+    def _forget_arm(self, obs: Observation, engaged: np.ndarray) -> None:
+        """``_beyond_arm``'s watch of the joints on a tick it is not asked: it starts afresh next time."""
+        self.prev_q, self.was_engaged = obs.q.copy(), engaged.copy()
+        self.still_for = np.zeros((len(obs.q), len(self.body.arm.positions())), dtype=int)
 
     def _beyond_arm(self, obs: Observation, err: np.ndarray, engaged: np.ndarray) -> np.ndarray:
         """The part of ``err`` that no position joint seen moving can take up: the part normal to the
@@ -174,51 +182,28 @@ class BaseAgent(StateArrays):
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
         return speed * np.maximum(np.cos(bearing), 0.0) ** 2, np.sign(bearing) * turn
 
-    def act(self, obs: Observation) -> np.ndarray:
-        """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
+    def _reach(self, obs: Observation, ee, err, goal_v, engaged, local) -> tuple[np.ndarray, np.ndarray]:
+        """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
         p, body, dt = self.params, self.body, self.dt
         lim = body.limits
-        # The gripper against the goal it was last sent toward (the goal may have moved on since).
-        aimed = self.seen if self.seen.shape == obs.goal.shape else obs.goal
-        ee = body.fk(obs.q, obs.base)
-        d_now = np.linalg.norm(ee - aimed, axis=-1)
         dv, dw = lim.max_dv * dt, lim.max_dw * dt
-        steps = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (v, w)
-        v = np.clip(self.v[:, None] + steps[:, 0] * dv, 0.0, lim.max_v)  # (B, C): never backwards
-        w = np.clip(self.w[:, None] + steps[:, 1] * dw, -lim.max_w, lim.max_w)
-        # Reach: the velocity at which the platform should carry the gripper (arm held) is the goal's
-        # plus the position error taken up over one horizon (and a lasting one over integral_s more).
-        # The platform moves the gripper only in the floor's plane, so only that part counts.
-        err = (aimed - ee) * [1.0, 1.0, 0.0]
-        if self.held.shape != err.shape:
-            self.held = np.zeros_like(err)
-        goal_v = self._goal_velocity(obs.goal)
-        # Engaged while the goal moves, or while it stands beyond the arm's comfortable reach; a goal
-        # that stands still within it is the arm's to reach: the platform stops (both correcting the
-        # same error at once would only make them overshoot each other) and forgets the lasting error.
-        column = body.points(obs.q, obs.base)[:, 0, :2]  # the arm's foot: where it stands, however it turns
-        far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
-        moving = np.linalg.norm(goal_v, axis=-1) > p.still_m_s
-        engaged = (moving | far)[:, None]
-        # A goal that stands still beyond the arm's comfort is approached (``_approach``): the base brings the
-        # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
-        # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
-        approach = far & ~moving
-        self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
+        v = np.clip(self.v[:, None] + STEPS2[:, 0] * dv, 0.0, lim.max_v)  # (B, C): never backwards
+        w = np.clip(self.w[:, None] + STEPS2[:, 1] * dw, -lim.max_w, lim.max_w)
         # The part of the error the arm cannot take up (a broken joint) is the base's alone: taken up at once,
         # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
         beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
         take_up = (err - beyond) / p.horizon_s + beyond / dt
         want = np.where(engaged, goal_v + take_up + self.held + self._align_turn(obs, ee), 0.0)
-        q = obs.q[:, None, :]
-        carried = (body.fk(q, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
+        # the arm held: the same gripper and shoulder in the platform's frame for every candidate
+        ee_local, shoulder_local = local[0][:, None, :], local[1][:, None, 2, :]
+        carried = (to_world(ee_local, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
         d = np.linalg.norm((carried - want[:, None, :])[..., :2], axis=-1) * p.horizon_s  # m at the horizon
         base = body.drive(obs.base[:, None, :], v, w, p.horizon_s)  # (B, C, 3)
         goal = (obs.goal + self.goal_v * p.horizon_s)[:, None, :]
 
         # 1. goal, 2. comfortable reach (forward), 3. alignment: lexicographic within bands.
         good = d <= d.min(axis=1, keepdims=True) + p.band_m
-        shoulder = body.points(q, base)[..., 2, :2]  # world x, y of the shoulder at the horizon
+        shoulder = to_world(shoulder_local, base)[..., :2]  # world x, y of the shoulder at the horizon
         excess = np.maximum(np.linalg.norm(goal[..., :2] - shoulder, axis=-1) - p.comfort_m, 0.0)
         excess = np.where(good, excess, np.inf)
         comfy = excess <= excess.min(axis=1, keepdims=True) + p.band_m
@@ -229,12 +214,55 @@ class BaseAgent(StateArrays):
         still = ~engaged[:, 0]  # the arm's goal: stop, turning included (the platform's turn would move the gripper)
         v = np.where(still, np.maximum(self.v - dv, 0.0), v)
         w = np.where(still, self.w - np.clip(self.w, -dw, dw), w)
-        if approach.any():
-            v_go, w_go = self._approach(obs, column, d_now)
-            v = np.where(approach, np.clip(v_go, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
-            w = np.where(approach, np.clip(w_go, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
+        return v, w
+
+    def act(self, obs: Observation) -> np.ndarray:
+        """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
+        p, body, dt = self.params, self.body, self.dt
+        lim = body.limits
+        if obs.vw is not None and len(obs.vw) == len(self.v):
+            # The platform's speed as it is, not as I last commanded it: in real time a command of mine that
+            # came late, or was lost, is a tick the platform braked, and accelerating from my own command
+            # instead of from the platform's speed left the platform standing while I believed it drove.
+            self.v, self.w = obs.vw[:, 0].astype(float), obs.vw[:, 1].astype(float)
+        # The gripper against the goal it was last sent toward (the goal may have moved on since).
+        aimed = self.seen if self.seen.shape == obs.goal.shape else obs.goal
+        local = body.arm.fk(obs.q) + body.mount, body.arm.points(obs.q) + body.mount  # gripper, joints: platform frame
+        ee = to_world(local[0], obs.base)
+        d_now = np.linalg.norm(ee - aimed, axis=-1)
+        dv, dw = lim.max_dv * dt, lim.max_dw * dt
+        # Reach: the velocity at which the platform should carry the gripper (arm held) is the goal's
+        # plus the position error taken up over one horizon (and a lasting one over integral_s more).
+        # The platform moves the gripper only in the floor's plane, so only that part counts.
+        err = (aimed - ee) * [1.0, 1.0, 0.0]
+        if self.held.shape != err.shape:
+            self.held = np.zeros_like(err)
+        goal_v = self._goal_velocity(obs.goal)
+        # Engaged while the goal moves, or while it stands beyond the arm's comfortable reach; a goal
+        # that stands still within it is the arm's to reach: the platform stops (both correcting the
+        # same error at once would only make them overshoot each other) and forgets the lasting error.
+        column = to_world(local[1][:, 0], obs.base)[:, :2]  # the arm's foot: where it stands, however it turns
+        far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
+        moving = np.linalg.norm(goal_v, axis=-1) > p.still_m_s
+        engaged = (moving | far)[:, None]
+        # A goal that stands still beyond the arm's comfort is approached (``_approach``): the base brings the
+        # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
+        # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
+        approach = far & ~moving
+        self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
+        if approach.all():  # the swarm's one episode, approaching: no candidates to weigh (a cheaper tick)
+            self._forget_arm(obs, engaged[:, 0])
+            v, w = self._approach(obs, column, d_now)
         else:
-            self.turning = np.zeros(len(v))
+            v, w = self._reach(obs, ee, err, goal_v, engaged, local)
+            if approach.any():
+                v = np.where(approach, (go := self._approach(obs, column, d_now))[0], v)
+                w = np.where(approach, go[1], w)
+            else:
+                self.turning = np.zeros(len(v))
+        # what the approach wants, within the platform's limits (never backwards)
+        v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
+        w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]

@@ -55,12 +55,13 @@ class BatchOfOne:
     def reset(self) -> None:
         self.agent.reset(1)
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False):
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False,
+            vw=None):  # fmt: skip
         """A joint's step (float), or the base agent's (v, w); ``again``: a revised answer to the same tick."""
         obs = Observation(
             goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
             ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
-            base=None if not base else np.array([base]),
+            base=None if not base else np.array([base]), vw=None if not vw else np.array([vw], dtype=float),
         )  # fmt: skip
         if shown is not None:
             base_cmd, dq_cmd, dq_last = shown
@@ -116,7 +117,7 @@ class Episode:
         if self.goal is not None and self.goal.seq == seq and p and tuple(p) != self.goal.p:
             self.goal = msgspec.structs.replace(self.goal, p=tuple(p))
 
-    def answer(self, tick: int, seq: int, q=None, ee=None, base=None, shown=None, again=False):
+    def answer(self, tick: int, seq: int, q=None, ee=None, base=None, shown=None, again=False, vw=None):
         """My answer to a tick of goal ``seq`` (a joint's step, the base's (v, w)); None (no motion) without
         a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
         where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
@@ -126,7 +127,9 @@ class Episode:
             return None
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != self.arm.dim):
             return None
-        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown, again=again)
+        more = {} if vw is None else {"vw": vw}  # the base's: the platform's (v, w) now
+        out = self.policy.act(goal.p, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown, again=again,
+                              **more)  # fmt: skip
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # plain floats: numpy costs more per call
         return out if finite else None
 
@@ -185,7 +188,7 @@ def run(spec: AgentSpec) -> None:
                 send.put(Command, dq=dq, tick=m.tick)
             elif is_base:
                 dq = 0.0  # (v, w), not a joint step: the telemetry shows them
-                v, w = episode.answer(m.tick, m.seq, q=m.q, base=m.base) or (0.0, 0.0)
+                v, w = episode.answer(m.tick, m.seq, q=m.q, base=m.base, vw=m.vw) or (0.0, 0.0)
                 send.put(BaseCommand, vw=(v, w), tick=m.tick)
             elif watch is None:
                 dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base) or 0.0

@@ -36,6 +36,9 @@ class Observation:
     # (B, 2) the (v, w) the platform drives this tick, as the base agent commanded it and the platform's
     # limits allow: the joint agents of a mobile arm read the base's command off the bus before deciding.
     base_cmd: np.ndarray | None = None
+    # (B, 2) the (v, w) that drove the platform to this tick, as the simulator applied it (the base agent's own
+    # commands may have been late, or lost).
+    vw: np.ndarray | None = None
     # (B, n) the steps the joints that decide before me this tick commanded, nan where not known (in a later
     # round of turns, every other joint's newest).
     dq_cmd: np.ndarray | None = None

@@ -127,9 +127,10 @@ def _msma(body: MobileArm, mode: str, dt: float, seed: int):
     def act(i: int, q: np.ndarray, base: np.ndarray, target: np.ndarray, vw: np.ndarray):
         obs = Observation(
             goal=target[None], episode=np.zeros(1, int), tick=np.array([i]),
-            ee=body.fk(q, base)[None], q=q[None], base=base[None],
+            ee=body.fk(q, base)[None], q=q[None], base=base[None], vw=np.asarray(vw, dtype=float)[None],
         )  # fmt: skip
         v, w = base_agent.act(obs)[0]
+        obs.vw = None
         obs.base_cmd = np.array([body.limit(v, w, *vw, dt)], dtype=float)
         dq = team.act(obs)[0]
         return v, w, dq

@@ -1,7 +1,7 @@
 """The simulator's two clocks: what decides when tick k+1 starts.
 
-``RealTime``: a tick every period whoever answered (the latest unconsumed command of a joint wins, one
-answering a tick more than ``STALE_TICKS`` old is no motion: the deadman).  ``Lockstep``: tick k+1 once
+``RealTime``: a tick every period whoever answered (the latest unconsumed command of a joint wins, the
+base's latest (v, w) holds; one answering a tick more than ``STALE_TICKS`` old is no motion: the deadman).  ``Lockstep``: tick k+1 once
 every live agent answered k, or after the deadline; an agent that missed a deadline is not waited for
 again until it answers, so a dead or frozen agent costs one deadline, not a stall.  The callback that
 delivers the last awaited answer runs the next tick (``answered``); the main thread watches the deadline.

@@ -49,18 +49,24 @@ class Inbox:
             return False
 
     def take(self, tick: int, oldest: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """Joint steps, and the base's (v, w) (None: no fresh one), of the commands answering ticks
-        in [oldest, tick]; each is consumed, and each tick's answer is driven once: a later round of a
-        tick already driven (it came after the tick ended) is not driven again the tick after."""
+        """Joint steps, and the base's (v, w) (None: none), of the commands answering ticks in [oldest,
+        tick]; a joint's is consumed, and each tick's answer is driven once: a later round of a tick already
+        driven (it came after the tick ended) is not driven again the tick after.  The base's is a velocity:
+        it holds until a newer one comes or it is older than ``oldest`` (the deadman), so a tick the base
+        agent missed in real time keeps the platform going instead of braking it."""
         with self.lock:
             dq, vw = np.zeros(self.n), None
             for j, cmd in enumerate(self.commands):
+                if j == self.n:  # the base
+                    if cmd is not None and oldest <= cmd.tick <= tick:
+                        self.driven[j] = max(self.driven[j], cmd.tick)
+                        vw = np.array(cmd.vw)
+                    elif cmd is not None and cmd.tick < oldest:
+                        self.commands[j] = None
+                    continue
                 if cmd is not None and max(oldest, self.driven[j] + 1) <= cmd.tick <= tick:
                     self.driven[j] = cmd.tick
-                    if j < self.n:
-                        dq[j] = cmd.dq
-                    else:
-                        vw = np.array(cmd.vw)
+                    dq[j] = cmd.dq
                 self.commands[j] = None
             return dq, vw
 
