@@ -63,6 +63,8 @@ class BaseParams:
     still_m_s: float = 0.001  # a goal seen moving slower than this stands still
     approach_s: float = 0.5  # approaching a goal that stands still: the heading error taken up over this
     brake: float = 0.8  # ... and the share of the acceleration limits planned on when slowing down
+    arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
+    resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
 
 
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
@@ -74,7 +76,7 @@ STEPS2 = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (
 class BaseAgent(StateArrays):
     _fields = (
         "v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged", "still_for",
-        "turning",
+        "turning", "arrived",
     )  # fmt: skip
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
@@ -94,9 +96,8 @@ class BaseAgent(StateArrays):
         self.prev_q = np.zeros((batch, 0))  # the blackboard last tick
         self.was_engaged = np.zeros(batch, dtype=bool)  # the base was engaged last tick (the joints had work)
         self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
-        self.turning = np.zeros(
-            batch
-        )  # approaching: the way (+1 left, -1 right) the platform turns round to a goal behind
+        self.turning = np.zeros(batch)  # approaching: the way (+1 left, -1 right) it turns round to a goal behind
+        self.arrived = np.zeros(batch, dtype=bool)  # approaching: the gripper was on the goal (the arm reaches it)
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -165,7 +166,8 @@ class BaseAgent(StateArrays):
         beyond it: turn to face the goal, and drive forward as the heading allows (not at all while the
         goal is abeam or behind), each at a speed from which the platform can still stop where it
         should (the heading on the goal, the foot ``comfort_m`` from it, or the gripper, ``gap`` from the
-        goal, on it: an arm that reaches the goal stretched is not pushed past it).  A goal behind is turned to
+        goal, on it: an arm that reaches the goal stretched is not pushed past it; once the gripper has been
+        on it, the platform stays where it is).  A goal behind is turned to
         the way the platform already turns, so it does not turn back and forth over the goal's bearing."""
         p, lim = self.params, self.body.limits
         to_goal = obs.goal[:, :2] - obs.base[:, :2]
@@ -176,7 +178,8 @@ class BaseAgent(StateArrays):
         self.turning = np.where(behind, way, 0.0)
         bearing = np.where(behind & (np.sign(bearing) != way), bearing + 2 * np.pi * way, bearing)
         foot = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) - p.comfort_m
-        ahead = np.maximum(np.minimum(foot, gap), 0.0)
+        self.arrived |= gap <= p.arrived_m
+        ahead = np.where(self.arrived, 0.0, np.maximum(np.minimum(foot, gap), 0.0))
         turn = np.minimum(np.minimum(np.abs(bearing) / p.approach_s, lim.max_w),
                           np.sqrt(2 * p.brake * lim.max_dw * np.abs(bearing)))  # fmt: skip
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
@@ -221,10 +224,13 @@ class BaseAgent(StateArrays):
         p, body, dt = self.params, self.body, self.dt
         lim = body.limits
         if obs.vw is not None and len(obs.vw) == len(self.v):
-            # The platform's speed as it is, not as I last commanded it: in real time a command of mine that
-            # came late, or was lost, is a tick the platform braked, and accelerating from my own command
-            # instead of from the platform's speed left the platform standing while I believed it drove.
-            self.v, self.w = obs.vw[:, 0].astype(float), obs.vw[:, 1].astype(float)
+            # The platform's speed as it is where it parted from my last command by more than a few ticks of
+            # latency explain: in real time my commands can go unheard long enough for the platform to stop
+            # (the deadman), and accelerating from a speed it does not have would leave it standing.
+            lost = (np.abs(obs.vw[:, 0] - self.v) > p.resync_ticks * lim.max_dv * dt) | (
+                np.abs(obs.vw[:, 1] - self.w) > p.resync_ticks * lim.max_dw * dt
+            )
+            self.v, self.w = np.where(lost, obs.vw[:, 0], self.v), np.where(lost, obs.vw[:, 1], self.w)
         # The gripper against the goal it was last sent toward (the goal may have moved on since).
         aimed = self.seen if self.seen.shape == obs.goal.shape else obs.goal
         local = body.arm.fk(obs.q) + body.mount, body.arm.points(obs.q) + body.mount  # gripper, joints: platform frame
@@ -260,6 +266,7 @@ class BaseAgent(StateArrays):
                 w = np.where(approach, go[1], w)
             else:
                 self.turning = np.zeros(len(v))
+        self.arrived &= approach
         # what the approach wants, within the platform's limits (never backwards)
         v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)

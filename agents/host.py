@@ -197,7 +197,7 @@ def run(spec: AgentSpec) -> None:
                 shown = watch.shown(m.tick, m.vw)
                 for r in range(ROUNDS):
                     shown = watch.again(m.tick, r) if r else shown
-                    dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0) or 0.0
+                    dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0, vw=m.vw) or 0.0
                     send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, spec.mode, dq))

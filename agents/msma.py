@@ -317,7 +317,8 @@ class ModelJointAgent(_Agent):
 
         # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
         # explores or has spent the budget): numpy's cost per call is most of a tick at small B.
-        carried = False if obs.base_cmd is None else self._mine(np.any(obs.base_cmd != 0, axis=-1))
+        drives = [x for x in (obs.base_cmd, obs.vw) if x is not None]  # what the base is commanded, and does
+        carried = self._mine(np.any(np.concatenate(drives, axis=-1) != 0, axis=-1)) if drives else False
         stuck = self._watch(d0, moved | carried)  # a base that moves carries me: no exploring, as while the goal moves
         start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw

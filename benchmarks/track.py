@@ -130,7 +130,6 @@ def _msma(body: MobileArm, mode: str, dt: float, seed: int):
             ee=body.fk(q, base)[None], q=q[None], base=base[None], vw=np.asarray(vw, dtype=float)[None],
         )  # fmt: skip
         v, w = base_agent.act(obs)[0]
-        obs.vw = None
         obs.base_cmd = np.array([body.limit(v, w, *vw, dt)], dtype=float)
         dq = team.act(obs)[0]
         return v, w, dq
