@@ -63,6 +63,7 @@ class BaseParams:
     still_m_s: float = 0.001  # a goal seen moving slower than this stands still
     approach_s: float = 0.5  # approaching a goal that stands still: the heading error taken up over this
     brake: float = 0.8  # ... and the share of the acceleration limits planned on when slowing down
+    gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
     arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
 
@@ -179,7 +180,8 @@ class BaseAgent(StateArrays):
         bearing = np.where(behind & (np.sign(bearing) != way), bearing + 2 * np.pi * way, bearing)
         foot = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) - p.comfort_m
         self.arrived |= gap <= p.arrived_m
-        ahead = np.where(self.arrived, 0.0, np.maximum(np.minimum(foot, gap), 0.0))
+        # the gripper's gap as a distance to brake over at gap_brake of the planned deceleration
+        ahead = np.where(self.arrived, 0.0, np.maximum(np.minimum(foot, gap * p.gap_brake), 0.0))
         turn = np.minimum(np.minimum(np.abs(bearing) / p.approach_s, lim.max_w),
                           np.sqrt(2 * p.brake * lim.max_dw * np.abs(bearing)))  # fmt: skip
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
