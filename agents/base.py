@@ -29,6 +29,15 @@ ones above it leave equal:
    the swing of the turn that brings joint1 to 0, which the shoulder then turns back; only
    while joint1 is seen to move (a broken shoulder never does, and could not turn back).
 
+Approach: a goal that stands still beyond the arm's comfortable reach is not one the gripper can be
+carried at (the error is metres, the platform's speed a third of a metre a second: the lasting error winds
+up and the platform circles).  The base turns to face it and drives forward as the heading allows, each at
+a speed from which it can stop with the arm's foot ``comfort_m`` from the goal, or the gripper on it, and
+stays once the gripper has been on it (``_approach``).
+
+Real time: the base accelerates from its own last command, and takes the platform's (v, w) from the
+state only where the two parted by more than a few ticks of latency explain (its commands went unheard).
+
 Deadlock: when the platform and the shoulder (joint1) turn against each other, so the
 gripper's direction does not change, and the gripper, away from the goal, makes no
 progress for ``patience`` ticks, the agent stops turning for ``wait`` ticks (leaving the

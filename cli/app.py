@@ -50,6 +50,7 @@ def full() -> typer.Typer:
     bench.app.command("loop")(perf.loop)
     bench.app.command("compare")(perf.compare)
     bench.app.command("track")(track.track)
+    bench.app.command("mobile")(track.mobile)
     bench.app.command("paper")(paper.paper)
     bench.app.command("lag")(lag.lag)
     app.add_typer(bench.app, name="bench")

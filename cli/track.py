@@ -95,3 +95,28 @@ def _shift(body: MobileArm, locked: dict[int, float], text: str) -> np.ndarray:
     except ValueError as exc:
         raise ValueError(f"--shift {text}: the line's last target is too far: {exc}") from None
     return step
+
+
+def mobile(
+    runs: Annotated[int, typer.Option(help="Fresh swarms, each setting one goal per direction in turn.")] = 1,
+    seed: Annotated[int, seed_option("Seed of the goals and of the agents' random choices.")] = 0,
+    rate: Annotated[float, typer.Option(help="The swarm's real-time tick rate, Hz.")] = 100.0,
+    json_out: Annotated[Path | None, output_option("--json", help="Write every goal's figures here.")] = None,
+) -> None:
+    """Far goals (1-3 m) ahead, beside and behind mobile-manus in a real-time swarm: seconds to reach each."""
+    from arph.bench.mobile_goals import run_goals, summary
+
+    if runs < 1:
+        raise fail("--runs must be at least 1")
+    result = summary(run_goals(runs, seed=seed, args=("--rate", f"{rate:g}"), log=lambda s: console.print(escape(s))))
+    table = Table(title=f"mobile-manus, {rate:g} Hz, {runs} fresh run(s)")
+    for col in ("direction", "reached", "within budget", "median s", "max s", "circling", "backwards", "explored"):
+        table.add_column(col)
+    for name, row in result["per_direction"].items():
+        table.add_row(name, f"{row['reached']}/{row['goals']}", f"{row['ok']}/{row['goals']}",
+                      "-" if row["median_s"] is None else f"{row['median_s']:.2f}",
+                      "-" if row["max_s"] is None else f"{row['max_s']:.2f}",
+                      str(row["circling"]), str(row["backwards"]), str(row["explored"]))  # fmt: skip
+    console.print(table)
+    if json_out is not None:
+        write_output(json_out, json.dumps(result, indent=1))

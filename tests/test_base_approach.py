@@ -1,0 +1,62 @@
+"""The base agent approaching a goal that stands still beyond the arm's comfort, in any direction: it
+turns to face the goal and drives forward, never backwards and never circling, and the arm reaches the
+goal and holds it; in real time, the platform keeps the base's (v, w) through a tick the base missed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from arph.agents.base import BaseAgent
+from arph.agents.policy import Observation
+from arph.bench.track import run_goal
+from arph.bus.messages import BaseCommand, Command
+from arph.sim.clocks import STALE_TICKS
+from arph.sim.inbox import Inbox
+from arph.sim.robots import load_mobile
+
+BODY = load_mobile("mobile-manus")
+
+
+@pytest.mark.parametrize("goal", [(1.32, -0.87, 0.82), (0.1, -2.0, 0.6), (-2.0, 0.3, 0.5)],
+                         ids=["behind-right", "behind", "left"])  # fmt: skip
+def test_a_far_goal_in_any_direction_is_approached_forward_without_circling(goal):
+    q, base = BODY.home()
+    beyond = BODY.beyond_reach(q, base, np.asarray(goal))
+    r = run_goal(BODY, goal, ticks=1500)
+    err = np.linalg.norm(r.ee - r.target, axis=1)
+    reached = np.flatnonzero(err < 1e-3)
+    assert len(reached) and reached[0] * 0.01 < beyond / BODY.limits.max_v + 8.0
+    assert err[-200:].max() < 1e-3  # held
+    assert r.summary()["base_backward_m"] == 0.0
+    turns = np.diff(r.base[:, 2])
+    assert np.abs(turns).sum() < abs(turns.sum()) + 0.05  # one way round, not back and forth
+    assert np.abs(turns).sum() < np.pi + 0.3  # never more than the half turn to face a goal behind
+
+
+def test_the_base_accelerates_from_the_platforms_speed_when_its_commands_went_unheard():
+    agent = BaseAgent(BODY, 0.01)
+    agent.reset(1)
+    q, base = BODY.home()
+    obs = Observation(goal=np.array([[0.1, 3.0, 0.6]]), episode=np.zeros(1, int), tick=np.zeros(1, int),
+                      q=q[None], base=base[None], vw=np.array([[0.0, 0.0]]))  # fmt: skip
+    agent.v[:] = 0.2  # it believes the platform drives; the platform stood (its commands were lost)
+    v, _ = agent.act(obs)[0]
+    assert v <= BODY.limits.max_dv * 0.01 + 1e-12
+    agent.v[:] = 0.2
+    obs.vw = np.array([[0.2 - 2 * BODY.limits.max_dv * 0.01, 0.0]])  # a tick or two of latency: its own command holds
+    v, _ = agent.act(obs)[0]
+    assert v > 0.2
+
+
+def test_real_time_keeps_the_bases_velocity_through_a_missed_tick_until_the_deadman():
+    inbox = Inbox(2, base=True)
+    inbox.put(2, BaseCommand(vw=(0.2, 0.1), tick=10))
+    inbox.put(0, Command(dq=0.01, tick=10, final=True))
+    dq, vw = inbox.take(10, 10 - STALE_TICKS)
+    assert dq.tolist() == [0.01, 0.0] and vw.tolist() == [0.2, 0.1]
+    dq, vw = inbox.take(11, 11 - STALE_TICKS)  # nobody answered 11: a joint's step is not driven twice ...
+    assert dq.tolist() == [0.0, 0.0] and vw.tolist() == [0.2, 0.1]  # ... the base's velocity holds
+    assert inbox.take(10 + STALE_TICKS + 1, 11)[1] is None  # the deadman
+    inbox.put(2, BaseCommand(vw=(0.2, 0.1), tick=20))
+    assert inbox.take(20, 20)[1] is not None and inbox.take(21, 21)[1] is None  # lockstep: its own tick's only
