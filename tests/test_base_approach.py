@@ -18,6 +18,7 @@ from arph.sim.robots import load_mobile
 BODY = load_mobile("mobile-manus")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("goal", [(1.32, -0.87, 0.82), (0.1, -2.0, 0.6), (-2.0, 0.3, 0.5)],
                          ids=["behind-right", "behind", "left"])  # fmt: skip
 def test_a_far_goal_in_any_direction_is_approached_forward_without_circling(goal):

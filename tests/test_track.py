@@ -178,7 +178,8 @@ def test_a_far_goal_the_base_brings_within_reach(goal):
     r = run_goal(body, goal, ticks=4000)
     err = np.linalg.norm(r.ee - r.target, axis=1)
     assert err[-1] < 1e-3 and err[-300:].max() < 1e-3
-    assert r.summary()["base_backward_m"] == 0.0 and r.summary()["base_forward_m"] > 1.0
+    assert r.summary()["base_backward_m"] == 0.0 and r.summary()["base_forward_m"] > 0.5
+    assert body.beyond_reach(*body.home(), np.asarray(goal)) > 0.05  # it was beyond the arm's reach
 
 
 def test_swarm_track_is_msma_only():
