@@ -194,7 +194,7 @@ class BaseAgent(StateArrays):
         turn = np.minimum(np.minimum(np.abs(bearing) / p.approach_s, lim.max_w),
                           np.sqrt(2 * p.brake * lim.max_dw * np.abs(bearing)))  # fmt: skip
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
-        return speed * np.maximum(np.cos(bearing), 0.0) ** 2, np.sign(bearing) * turn
+        return speed * np.maximum(np.cos(bearing), 0.0), np.sign(bearing) * turn
 
     def _reach(self, obs: Observation, ee, err, goal_v, engaged, local) -> tuple[np.ndarray, np.ndarray]:
         """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
