@@ -29,6 +29,15 @@ ones above it leave equal:
    the swing of the turn that brings joint1 to 0, which the shoulder then turns back; only
    while joint1 is seen to move (a broken shoulder never does, and could not turn back).
 
+Approach: a goal that stands still beyond the arm's comfortable reach is not one the gripper can be
+carried at (the error is metres, the platform's speed a third of a metre a second: the lasting error winds
+up and the platform circles).  The base turns to face it and drives forward as the heading allows, each at
+a speed from which it can stop with the arm's foot ``comfort_m`` from the goal, or the gripper on it, and
+stays once the gripper has been on it (``_approach``).
+
+Real time: the base accelerates from its own last command, and takes the platform's (v, w) from the
+state only where the two parted by more than a few ticks of latency explain (its commands went unheard).
+
 Deadlock: when the platform and the shoulder (joint1) turn against each other, so the
 gripper's direction does not change, and the gripper, away from the goal, makes no
 progress for ``patience`` ticks, the agent stops turning for ``wait`` ticks (leaving the
@@ -61,16 +70,23 @@ class BaseParams:
     reached_m: float = 0.001  # a gripper this close to the goal is tracking it, not deadlocked
     align_s: float = 1.0  # the platform turns the arm round to its front over this time, while the shoulder follows
     still_m_s: float = 0.001  # a goal seen moving slower than this stands still
+    approach_s: float = 0.5  # approaching a goal that stands still: the heading error taken up over this
+    brake: float = 0.8  # ... and the share of the acceleration limits planned on when slowing down
+    gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
+    arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
+    resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
 
 
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
 # change its speed quickly and hold it finely (a coarse step would shake the gripper every tick).
 STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
+STEPS2 = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (v, w)
 
 
 class BaseAgent(StateArrays):
     _fields = (
         "v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged", "still_for",
+        "turning", "arrived",
     )  # fmt: skip
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
@@ -90,6 +106,8 @@ class BaseAgent(StateArrays):
         self.prev_q = np.zeros((batch, 0))  # the blackboard last tick
         self.was_engaged = np.zeros(batch, dtype=bool)  # the base was engaged last tick (the joints had work)
         self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
+        self.turning = np.zeros(batch)  # approaching: the way (+1 left, -1 right) it turns round to a goal behind
+        self.arrived = np.zeros(batch, dtype=bool)  # approaching: the gripper was on the goal (the arm reaches it)
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -116,6 +134,11 @@ class BaseAgent(StateArrays):
         rate = np.where(follows, obs.q[:, 0] / self.params.align_s, 0.0)
         arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
         return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
+
+    def _forget_arm(self, obs: Observation, engaged: np.ndarray) -> None:
+        """``_beyond_arm``'s watch of the joints on a tick it is not asked: it starts afresh next time."""
+        self.prev_q, self.was_engaged = obs.q.copy(), engaged.copy()
+        self.still_for = np.zeros((len(obs.q), len(self.body.arm.positions())), dtype=int)
 
     def _beyond_arm(self, obs: Observation, err: np.ndarray, engaged: np.ndarray) -> np.ndarray:
         """The part of ``err`` that no position joint seen moving can take up: the part normal to the
@@ -148,46 +171,53 @@ class BaseAgent(StateArrays):
         out[rows] = err[rows] - reach[..., 0]
         return out
 
-    def act(self, obs: Observation) -> np.ndarray:
-        """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
+    def _approach(self, obs: Observation, column: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(v, w) wanted to bring the arm's foot within a comfortable reach of a goal that stands still
+        beyond it: turn to face the goal, and drive forward as the heading allows (not at all while the
+        goal is abeam or behind), each at a speed from which the platform can still stop where it
+        should (the heading on the goal, the foot ``comfort_m`` from it, or the gripper, ``gap`` from the
+        goal, on it: an arm that reaches the goal stretched is not pushed past it; once the gripper has been
+        on it, the platform stays where it is).  A goal behind is turned to
+        the way the platform already turns, so it does not turn back and forth over the goal's bearing."""
+        p, lim = self.params, self.body.limits
+        to_goal = obs.goal[:, :2] - obs.base[:, :2]
+        bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0]) - obs.base[:, 2]
+        bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+        behind = np.abs(bearing) > 0.75 * np.pi
+        way = np.where(self.turning != 0, self.turning, np.where(self.w != 0, np.sign(self.w), np.sign(bearing)))
+        self.turning = np.where(behind, way, 0.0)
+        bearing = np.where(behind & (np.sign(bearing) != way), bearing + 2 * np.pi * way, bearing)
+        foot = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) - p.comfort_m
+        self.arrived |= gap <= p.arrived_m
+        # the gripper's gap as a distance to brake over at gap_brake of the planned deceleration
+        ahead = np.where(self.arrived, 0.0, np.maximum(np.minimum(foot, gap * p.gap_brake), 0.0))
+        turn = np.minimum(np.minimum(np.abs(bearing) / p.approach_s, lim.max_w),
+                          np.sqrt(2 * p.brake * lim.max_dw * np.abs(bearing)))  # fmt: skip
+        speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
+        return speed * np.maximum(np.cos(bearing), 0.0), np.sign(bearing) * turn
+
+    def _reach(self, obs: Observation, ee, err, goal_v, engaged, local) -> tuple[np.ndarray, np.ndarray]:
+        """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
         p, body, dt = self.params, self.body, self.dt
         lim = body.limits
-        # The gripper against the goal it was last sent toward (the goal may have moved on since).
-        aimed = self.seen if self.seen.shape == obs.goal.shape else obs.goal
-        ee = body.fk(obs.q, obs.base)
-        d_now = np.linalg.norm(ee - aimed, axis=-1)
         dv, dw = lim.max_dv * dt, lim.max_dw * dt
-        steps = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (v, w)
-        v = np.clip(self.v[:, None] + steps[:, 0] * dv, 0.0, lim.max_v)  # (B, C): never backwards
-        w = np.clip(self.w[:, None] + steps[:, 1] * dw, -lim.max_w, lim.max_w)
-        # Reach: the velocity at which the platform should carry the gripper (arm held) is the goal's
-        # plus the position error taken up over one horizon (and a lasting one over integral_s more).
-        # The platform moves the gripper only in the floor's plane, so only that part counts.
-        err = (aimed - ee) * [1.0, 1.0, 0.0]
-        if self.held.shape != err.shape:
-            self.held = np.zeros_like(err)
-        goal_v = self._goal_velocity(obs.goal)
-        # Engaged while the goal moves, or while it stands beyond the arm's comfortable reach; a goal
-        # that stands still within it is the arm's to reach: the platform stops (both correcting the
-        # same error at once would only make them overshoot each other) and forgets the lasting error.
-        column = body.points(obs.q, obs.base)[:, 0, :2]  # the arm's foot: where it stands, however it turns
-        far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
-        engaged = ((np.linalg.norm(goal_v, axis=-1) > p.still_m_s) | far)[:, None]
-        self.held = np.where(engaged, self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
+        v = np.clip(self.v[:, None] + STEPS2[:, 0] * dv, 0.0, lim.max_v)  # (B, C): never backwards
+        w = np.clip(self.w[:, None] + STEPS2[:, 1] * dw, -lim.max_w, lim.max_w)
         # The part of the error the arm cannot take up (a broken joint) is the base's alone: taken up at once,
         # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
         beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
         take_up = (err - beyond) / p.horizon_s + beyond / dt
         want = np.where(engaged, goal_v + take_up + self.held + self._align_turn(obs, ee), 0.0)
-        q = obs.q[:, None, :]
-        carried = (body.fk(q, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
+        # the arm held: the same gripper and shoulder in the platform's frame for every candidate
+        ee_local, shoulder_local = local[0][:, None, :], local[1][:, None, 2, :]
+        carried = (to_world(ee_local, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
         d = np.linalg.norm((carried - want[:, None, :])[..., :2], axis=-1) * p.horizon_s  # m at the horizon
         base = body.drive(obs.base[:, None, :], v, w, p.horizon_s)  # (B, C, 3)
         goal = (obs.goal + self.goal_v * p.horizon_s)[:, None, :]
 
         # 1. goal, 2. comfortable reach (forward), 3. alignment: lexicographic within bands.
         good = d <= d.min(axis=1, keepdims=True) + p.band_m
-        shoulder = body.points(q, base)[..., 2, :2]  # world x, y of the shoulder at the horizon
+        shoulder = to_world(shoulder_local, base)[..., :2]  # world x, y of the shoulder at the horizon
         excess = np.maximum(np.linalg.norm(goal[..., :2] - shoulder, axis=-1) - p.comfort_m, 0.0)
         excess = np.where(good, excess, np.inf)
         comfy = excess <= excess.min(axis=1, keepdims=True) + p.band_m
@@ -198,13 +228,66 @@ class BaseAgent(StateArrays):
         still = ~engaged[:, 0]  # the arm's goal: stop, turning included (the platform's turn would move the gripper)
         v = np.where(still, np.maximum(self.v - dv, 0.0), v)
         w = np.where(still, self.w - np.clip(self.w, -dw, dw), w)
+        return v, w
+
+    def act(self, obs: Observation) -> np.ndarray:
+        """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
+        p, body, dt = self.params, self.body, self.dt
+        lim = body.limits
+        if obs.vw is not None and len(obs.vw) == len(self.v):
+            # The platform's speed as it is where it parted from my last command by more than a few ticks of
+            # latency explain: in real time my commands can go unheard long enough for the platform to stop
+            # (the deadman), and accelerating from a speed it does not have would leave it standing.
+            lost = (np.abs(obs.vw[:, 0] - self.v) > p.resync_ticks * lim.max_dv * dt) | (
+                np.abs(obs.vw[:, 1] - self.w) > p.resync_ticks * lim.max_dw * dt
+            )
+            self.v, self.w = np.where(lost, obs.vw[:, 0], self.v), np.where(lost, obs.vw[:, 1], self.w)
+        # The gripper against the goal it was last sent toward (the goal may have moved on since).
+        aimed = self.seen if self.seen.shape == obs.goal.shape else obs.goal
+        local = body.arm.fk(obs.q) + body.mount, body.arm.points(obs.q) + body.mount  # gripper, joints: platform frame
+        ee = to_world(local[0], obs.base)
+        d_now = np.linalg.norm(ee - aimed, axis=-1)
+        dv, dw = lim.max_dv * dt, lim.max_dw * dt
+        # Reach: the velocity at which the platform should carry the gripper (arm held) is the goal's
+        # plus the position error taken up over one horizon (and a lasting one over integral_s more).
+        # The platform moves the gripper only in the floor's plane, so only that part counts.
+        err = (aimed - ee) * [1.0, 1.0, 0.0]
+        if self.held.shape != err.shape:
+            self.held = np.zeros_like(err)
+        goal_v = self._goal_velocity(obs.goal)
+        # Engaged while the goal moves, or while it stands beyond the arm's comfortable reach; a goal
+        # that stands still within it is the arm's to reach: the platform stops (both correcting the
+        # same error at once would only make them overshoot each other) and forgets the lasting error.
+        column = to_world(local[1][:, 0], obs.base)[:, :2]  # the arm's foot: where it stands, however it turns
+        far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
+        moving = np.linalg.norm(goal_v, axis=-1) > p.still_m_s
+        engaged = (moving | far)[:, None]
+        # A goal that stands still beyond the arm's comfort is approached (``_approach``): the base brings the
+        # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
+        # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
+        approach = far & ~moving
+        self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
+        if approach.all():  # the swarm's one episode, approaching: no candidates to weigh (a cheaper tick)
+            self._forget_arm(obs, engaged[:, 0])
+            v, w = self._approach(obs, column, d_now)
+        else:
+            v, w = self._reach(obs, ee, err, goal_v, engaged, local)
+            if approach.any():
+                v = np.where(approach, (go := self._approach(obs, column, d_now))[0], v)
+                w = np.where(approach, go[1], w)
+            else:
+                self.turning = np.zeros(len(v))
+        self.arrived &= approach
+        # what the approach wants, within the platform's limits (never backwards)
+        v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
+        w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]
         dq1 = np.nan_to_num(q1 - self.prev_q1)
         opposed = (np.sign(self.w) * np.sign(dq1) < 0) & (np.abs(self.w * dt + dq1) < 0.25 * np.abs(dq1) + 1e-9)
         stalled = (d_now > self.last_d - p.progress_m) & (d_now > p.reached_m)
-        self.against = np.where(opposed & stalled, self.against + 1, 0)
+        self.against = np.where(opposed & stalled & ~approach, self.against + 1, 0)
         start = (self.against >= p.patience) & (self.waiting == 0)
         self.waiting = np.where(start, p.wait, self.waiting)
         hold = self.waiting > 0
