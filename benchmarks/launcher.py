@@ -105,6 +105,15 @@ class LocalSwarm:
             self._drop_client()  # a session refused or gone (the router not up yet): a fresh one next time
             return None
 
+    def lock(self, angles: dict[str, float], timeout: float = 30.0) -> dict:
+        """Lock each joint of ``angles`` (name -> radians) through the ``break`` verb and wait until every one
+        is at its angle (the simulator drives a locked joint there at its speed)."""
+        for name, angle in angles.items():
+            self.call("break", joint=name, kind="locked", deg=float(np.degrees(angle)))
+        index = {name: self.status()["joints"].index(name) for name in angles} if angles else {}
+        return self.wait_until(lambda s: all(abs(s["q"][index[n]] - a) < 1e-6 for n, a in angles.items()), timeout,
+                               "the locked joints at their angles")  # fmt: skip
+
     def reach(self, goal, timeout: float = 90.0, tolerance: float = 1e-3) -> dict:
         """Set ``goal`` and wait until the end effector is within ``tolerance`` of it."""
         self.call("goal", p=[float(v) for v in goal])

@@ -27,10 +27,7 @@ SETTLE_S = 30.0  # broken joints driven to their angles
 def run_track_swarm(body: MobileArm, locked: dict[int, float], shift: np.ndarray, seed: int = 0,
                     steps: int = STEPS) -> TrackResult:  # fmt: skip
     with LocalSwarm("--arm", body.name, "--rate", str(1 / DT), "--seed", str(seed), timeout=START_S) as swarm:
-        for j, angle in locked.items():
-            swarm.call("break", joint=body.joints[j], kind="locked", deg=float(np.degrees(angle)))
-        swarm.wait_until(lambda s: all(abs(s["q"][j] - a) < 1e-6 for j, a in locked.items()), SETTLE_S,
-                         "its broken joints at their angles")  # fmt: skip
+        swarm.lock({body.joints[j]: angle for j, angle in locked.items()}, SETTLE_S)
         return _follow(swarm.client(), swarm.name, shift, steps)
 
 

@@ -17,6 +17,9 @@ from rich.table import Table
 from arph.agents.methods import METHODS, MethodError, controller
 from arph.agents.msma import MsmaParams
 from arph.agents.policy import MODES
+from arph.bench.coverage_swarm import RATE_HZ, run_coverage_swarm
+from arph.bench.coverage_swarm import sample as sample_goals
+from arph.bench.coverage_swarm import summary as swarm_summary
 from arph.bench.harness import DT, BatchResult, run_batch
 from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib
@@ -27,6 +30,7 @@ from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reacha
 
 app = typer.Typer(help="Benchmarks and experiments; each prints its figures.", no_args_is_help=True)
 console = Console(emoji=False)
+MAX_SAMPLE = 10_000  # goals of --swarm: each is seconds of real time
 
 
 @app.command()
@@ -53,6 +57,11 @@ def coverage(
             callback=checked(parse.output_dir),
         ),
     ] = None,
+    swarm: Annotated[
+        bool, typer.Option(help=f"Then set --sample of the goals in turn in a real {RATE_HZ:g} Hz swarm: seconds to reach each.")
+    ] = False,
+    sample: Annotated[int, typer.Option(help="How many goals --swarm sets.")] = 50,
+    swarm_timeout: Annotated[float, typer.Option(help="Seconds a goal of --swarm is waited for.")] = 60.0,
 ) -> None:
     """Run a controller over thousands of goals from the start pose and report how many it reaches."""
     if plot is not None:
@@ -66,6 +75,10 @@ def coverage(
         parse.count(max_ticks, "--max-ticks", 1, parse.MAX_TICKS)
         parse.count(random, "--random", 0, parse.MAX_GOALS)
         parse.count(grid_points, "--grid-points", 1, parse.MAX_GOALS)
+        parse.count(sample, "--sample", 1, MAX_SAMPLE)
+        parse.between(swarm_timeout, "--swarm-timeout", 1, 3600, " s")
+        if swarm and method != "msma":
+            raise ValueError(f"--swarm runs the swarm's own agents (msma), not {method}")
         if goals is not None:
             targets, source = parse.goals_file(model, goals), f"{goals}"
         elif random:
@@ -86,11 +99,24 @@ def coverage(
         )
     summary = result.summary()
     console.print(_table(summary, mode, method))
-    if json_out is not None:
-        write_output(json_out, json.dumps(_json(model.name, mode, method, tolerance, names, result)))
-        console.print(f"wrote {escape(str(json_out))}")
+    data = _json(model.name, mode, method, tolerance, names, result)
     if plot is not None:
         _plot(plot, what, result)
+    if swarm:
+        picked = sample_goals(targets, sample, seed)
+        console.print(f"{len(picked)} of the goals in turn in a fresh {RATE_HZ:g} Hz swarm ({mode}, the same locks)")
+        try:
+            seconds = run_coverage_swarm(arm, mode, model.joints, locked, targets[picked], seed, tolerance, swarm_timeout,
+                                         on_goal=lambda k, s: console.print(f"  goal {k}: " + ("not reached" if s is None else f"{s:.2f} s")))  # fmt: skip
+        except (RuntimeError, TimeoutError) as exc:  # the swarm would not start, or died
+            raise fail(str(exc), code=1) from None
+        figures = swarm_summary(seconds)
+        console.print(_swarm_table(figures, swarm_timeout))
+        data["swarm"] = {"rate_hz": RATE_HZ, "timeout_s": swarm_timeout, "index": picked.tolist(),
+                         "swarm_seconds": seconds, "summary": figures}  # fmt: skip
+    if json_out is not None:
+        write_output(json_out, json.dumps(data))
+        console.print(f"wrote {escape(str(json_out))}")
 
 
 def _plot(out: Path, what: str, result: BatchResult) -> None:
@@ -139,6 +165,15 @@ def _table(summary: dict, mode: str, method: str) -> Table:
         _num(summary["max_ticks"]),
         f"{summary['seconds']:.2f}",
     )
+    return table
+
+
+def _swarm_table(figures: dict, timeout: float) -> Table:
+    table = Table(title=f"in the swarm ({RATE_HZ:g} Hz)")
+    for col in ("goals", f"reached in {timeout:g} s", "median s", "p99 s", "max s"):
+        table.add_column(col, justify="right")
+    seconds = [("-" if figures[k] is None else f"{figures[k]:.2f}") for k in ("median_s", "p99_s", "max_s")]
+    table.add_row(str(figures["n"]), str(figures["reached"]), *seconds)
     return table
 
 

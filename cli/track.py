@@ -12,9 +12,12 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from arph.bench.mobile_goals import run_goals
+from arph.bench.mobile_goals import summary as mobile_summary
 from arph.bench.track import SCENARIOS, SHIFT, STEPS, run_track, start
 from arph.bench.track_swarm import run_track_swarm
 from arph.bus import limits
+from arph.cli import parse
 from arph.cli.errors import fail
 from arph.cli.options import output_option, seed_option, write_output
 from arph.sim.arm import ArmError
@@ -22,6 +25,7 @@ from arph.sim.mobile import MobileArm
 from arph.sim.robots import load_mobile
 
 console = Console(emoji=False)
+MAX_RUNS = 100  # fresh swarms of `bench mobile`: each is a minute or more
 METHODS = ("msma", "mim")
 
 # The paper's figures for the same task (section 4.2), for the side-by-side table.
@@ -62,7 +66,7 @@ def track(
     if swarm:
         try:
             result = run_track_swarm(body, locked, step, seed=seed)
-        except RuntimeError as exc:
+        except (RuntimeError, TimeoutError) as exc:  # the swarm would not start, or died
             raise fail(str(exc), code=1) from None
     else:
         result = run_track(body, method, locked, seed=seed, shift=step)
@@ -104,11 +108,16 @@ def mobile(
     json_out: Annotated[Path | None, output_option("--json", help="Write every goal's figures here.")] = None,
 ) -> None:
     """Far goals (1-3 m) ahead, beside and behind mobile-manus in a real-time swarm: seconds to reach each."""
-    from arph.bench.mobile_goals import run_goals, summary
-
-    if runs < 1:
-        raise fail("--runs must be at least 1")
-    result = summary(run_goals(runs, seed=seed, args=("--rate", f"{rate:g}"), log=lambda s: console.print(escape(s))))
+    try:
+        parse.count(runs, "--runs", 1, MAX_RUNS)
+        parse.between(rate, "--rate", 1, 5000, " Hz")
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+    try:
+        goals = run_goals(runs, seed=seed, args=("--rate", f"{rate:g}"), log=lambda s: console.print(escape(s)))
+    except (RuntimeError, TimeoutError) as exc:  # a swarm would not start, or died
+        raise fail(str(exc), code=1) from None
+    result = mobile_summary(goals)
     table = Table(title=f"mobile-manus, {rate:g} Hz, {runs} fresh run(s)")
     for col in ("direction", "reached", "within budget", "median s", "max s", "circling", "backwards", "explored"):
         table.add_column(col)

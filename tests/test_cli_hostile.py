@@ -157,6 +157,8 @@ def stand_ins(tmp_path_factory):
             m, locked, target=min(target, 40), seed=seed, samples=2000))  # fmt: skip
         mp.setattr(track, "run_track", lambda *args, **kw: run_track(*args, **(kw | {"steps": 5})))
         mp.setattr(track, "run_track_swarm", no_swarm)
+        mp.setattr(track, "run_goals", no_swarm)
+        mp.setattr(bench, "run_coverage_swarm", no_swarm)
         mp.setattr(paper, "_regenerate", lambda out, sizes: None)
         yield specs
 

@@ -25,7 +25,7 @@ def test_mobile_manus_swarm_reaches_near_and_far_goals(swarm_factory):
     seen = swarm.wait_until(lambda s: s["goal"] == far and s["out_of_reach"], 10, "the far goal out of the arm's reach")
     assert seen["beyond_reach_m"] > 0.1
     swarm.call("kill", agent="base")  # restarted by policy; the simulator keeps the base where it is
-    done = swarm.wait_until(lambda s: s["goal"] == far and s["distance"] < 1e-3, 120, f"far goal {far}")
+    done = swarm.wait_until(lambda s: s["goal"] == far and s["distance"] is not None and s["distance"] < 1e-3, 120, f"far goal {far}")
     assert not done["out_of_reach"] and np.linalg.norm(np.subtract(done["base"][:2], home[:2])) > 1.0
     assert swarm.agent(done, "base")["restarts"] >= 1
 
