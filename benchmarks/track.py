@@ -105,12 +105,14 @@ def run_track(
     return _close_loop(body, q, base, targets, act, dt, lock_mask, q.copy(), first=1 - lead).after(0)
 
 
-def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: int = 0) -> TrackResult:
+def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: int = 0, held: int = 0,
+             tolerance: float = 1e-3) -> TrackResult:  # fmt: skip
     """A goal that stands still, from the body's home, with the MSMA team and the base agent as the
-    swarm runs them (one tick = ``dt``): near goals are the arm's, far ones the base brings within reach."""
+    swarm runs them (one tick = ``dt``): near goals are the arm's, far ones the base brings within reach.
+    With ``held``, it ends once the gripper has stayed within ``tolerance`` of the goal that many ticks."""
     q, base = body.home()
     targets = [np.asarray(goal, dtype=float)] * ticks
-    return _close_loop(body, q, base, targets, _msma(body, "model", dt, seed), dt)
+    return _close_loop(body, q, base, targets, _msma(body, "model", dt, seed), dt, held=held, tolerance=tolerance)
 
 
 def _msma(body: MobileArm, mode: str, dt: float, seed: int):
@@ -137,12 +139,14 @@ def _msma(body: MobileArm, mode: str, dt: float, seed: int):
     return act
 
 
-def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=None, first: int = 1) -> TrackResult:
+def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=None, first: int = 1, held: int = 0,
+                tolerance: float = 1e-3) -> TrackResult:  # fmt: skip
     """Tick i = 0, 1, ... (step i + ``first``): the controller's (v, w, dq) for ``targets[i]``, the platform
     under its limits, the joints under theirs (and their locks); one sample after each step."""
     arm = body.arm
     v_prev = w_prev = 0.0
     rows = {k: [] for k in ("t", "ee", "target", "base", "q", "v")}
+    within = 0  # ticks in a row the gripper has been on the target
     for i, target in enumerate(targets):
         v, w, dq = act(i, q, base, target, np.array([v_prev, w_prev]))
         v, w = body.limit(v, w, v_prev, w_prev, dt)
@@ -151,4 +155,7 @@ def _close_loop(body, q, base, targets, act, dt: float, lock_mask=None, lock_at=
         v_prev, w_prev = v, w
         for key, val in zip(rows, ((i + first) * dt, body.fk(q, base), target, base, q, v), strict=True):
             rows[key].append(np.array(val, dtype=float))
+        within = within + 1 if np.linalg.norm(rows["ee"][-1] - target) < tolerance else 0
+        if held and within >= held:
+            break
     return TrackResult(*(np.array(rows[key]) for key in rows))

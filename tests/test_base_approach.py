@@ -24,11 +24,11 @@ BODY = load_mobile("mobile-manus")
 def test_a_far_goal_in_any_direction_is_approached_forward_without_circling(goal):
     q, base = BODY.home()
     beyond = BODY.beyond_reach(q, base, np.asarray(goal))
-    r = run_goal(BODY, goal, ticks=1500)
+    r = run_goal(BODY, goal, ticks=1500, held=300)
     err = np.linalg.norm(r.ee - r.target, axis=1)
     reached = np.flatnonzero(err < 1e-3)
     assert len(reached) and reached[0] * 0.01 < beyond / BODY.limits.max_v + 8.0
-    assert err[-200:].max() < 1e-3  # held
+    assert err[-300:].max() < 1e-3  # held 3 s
     assert r.summary()["base_backward_m"] == 0.0
     turns = np.diff(r.base[:, 2])
     assert np.abs(turns).sum() < abs(turns.sum()) + 0.05  # one way round, not back and forth

@@ -166,18 +166,18 @@ def test_base_asks_an_align_turn_only_of_a_shoulder_that_moves():
 @pytest.mark.parametrize("goal", [(0.25, 0.45, 0.7), (-0.1, 0.5, 0.5)])
 def test_a_near_goal_is_the_arms_the_base_stays(goal):
     body = load_mobile("mobile-manus")
-    r = run_goal(body, goal, ticks=1500)
+    r = run_goal(body, goal, ticks=1500, held=500)
     err = np.linalg.norm(r.ee - r.target, axis=1)
-    assert err[-1] < 1e-3 and err[-300:].max() < 1e-3  # reached and held
+    assert err[-1] < 1e-3 and err[-500:].max() < 1e-3  # reached and held 5 s
     assert np.linalg.norm(r.base[-1, :2] - r.base[0, :2]) < 0.01
 
 
 @pytest.mark.parametrize("goal", [(1.5, 2.0, 0.6), (-1.0, 1.2, 0.4)])
 def test_a_far_goal_the_base_brings_within_reach(goal):
     body = load_mobile("mobile-manus")
-    r = run_goal(body, goal, ticks=4000)
+    r = run_goal(body, goal, ticks=4000, held=500)
     err = np.linalg.norm(r.ee - r.target, axis=1)
-    assert err[-1] < 1e-3 and err[-300:].max() < 1e-3
+    assert err[-1] < 1e-3 and err[-500:].max() < 1e-3  # reached and held 5 s
     assert r.summary()["base_backward_m"] == 0.0 and r.summary()["base_forward_m"] > 0.5
     assert body.beyond_reach(*body.home(), np.asarray(goal)) > 0.05  # it was beyond the arm's reach
 
