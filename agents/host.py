@@ -31,9 +31,10 @@ import msgspec
 import numpy as np
 
 from arph.agents.base import BaseAgent
-from arph.agents.msma import AGENTS, ROUNDS, ModelJointAgent, MsmaParams, agent_for
+from arph.agents.msma import ModelJointAgent, MsmaParams
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
+from arph.agents.team import AGENTS, ROUNDS, agent_for
 from arph.agents.watches import LinkWatch, TurnWatch
 from arph.bus import keys, realtime
 from arph.bus.messages import BaseCommand, Command, EePose, Goal, State, decode_or_drop

@@ -101,7 +101,7 @@ def _as_slice(joints: np.ndarray) -> slice | np.ndarray:
     return slice(int(run[0]), int(run[-1]) + 1) if np.array_equal(joints, run) else joints
 
 
-class _Agent(StateArrays):
+class JointAgent(StateArrays):
     """What both modes share: identity, per-tick step limit, the stuck watch."""
 
     def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None):
@@ -154,7 +154,7 @@ class _Agent(StateArrays):
         return chance.uniform(self.params.seed, self.joint, self._mine(obs.episode), self._mine(obs.tick), draw)
 
 
-class ModelJointAgent(_Agent):
+class ModelJointAgent(JointAgent):
     """Reads the blackboard, tries its own joint at +-step with the forward model.
 
     On a fixed base a trial is not a forward kinematics of its own: with the others held, turning
@@ -358,90 +358,6 @@ class ModelJointAgent(_Agent):
         return move
 
 
-class BlindJointAgent(_Agent):
-    """Sees only the measured end effector; probes, keeps what helped, returns from what did not.
-
-    It knows its own motor (speed limit, range of motion) but nothing of the arm."""
-
-    def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None):
-        self.span = float(arm.upper[joint] - arm.lower[joint])
-        super().__init__(arm, joint, dt, params, body)
-
-    _fields = (
-        "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",
-        "origin",
-    )  # fmt: skip
-
-    def reset(self, batch: int) -> None:
-        self.step = np.full(batch, self.params.step0 * self.max_step)
-        self.direction = np.zeros(batch)
-        self.bias = np.zeros(batch)  # learnt preference for +1 (>0) or -1 (<0)
-        self.offset = np.zeros(batch)  # my probe: where my joint stands relative to the accepted point
-        self.accepted = np.full(batch, np.inf)  # inf: measure afresh this tick
-        self.mark = np.full(batch, np.inf)
-        self.idle = np.zeros(batch, dtype=int)
-        self.explored = np.zeros(batch, dtype=int)
-        self.sweep = np.zeros(batch, dtype=int)  # ticks of exploration sweep left ...
-        self.back = np.zeros(batch, dtype=int)  # ... of which the last ones come back from the stop
-        self.seen = np.zeros((batch, 0))
-        self.best = np.full(batch, np.inf)  # the least distance seen this episode
-        self.origin = np.full(batch, np.inf)  # the distance where the present descent began
-
-    def act(self, obs: Observation) -> np.ndarray:
-        p = self.params
-        d = np.linalg.norm(obs.ee - obs.goal, axis=-1)
-        record = d < self.best
-        self.best = np.minimum(self.best, d)
-        judged = np.isfinite(self.accepted) & (self.offset != 0)
-        success = judged & (d < self.accepted)
-        failure = judged & ~success
-        fresh = ~judged
-
-        reward = np.where(success, np.sign(self.direction), -np.sign(self.direction))
-        self.bias = np.where(judged, (1 - p.learn) * self.bias + p.learn * reward, self.bias)
-        drawn = chance.uniform(p.seed, self.joint, obs.episode, obs.tick, 1) < 0.5 * (1 + self.bias)
-        spread = 2.0 ** (p.spread * (2 * self._draw(obs, 4) - 1))
-        self.direction = np.where(fresh, np.where(drawn, 1.0, -1.0) * spread, self.direction)
-        grown = np.minimum(self.step * p.blind_grow, self.max_step)
-        shrunk = np.maximum(self.step * p.blind_shrink, p.min_step)
-        self.step = np.where(success, grown, np.where(failure, shrunk, self.step))
-        # Success or fresh: (re)measure here and probe on; failure: go back, measure next tick.
-        self.accepted = np.where(failure, np.inf, d)
-        probe = np.clip(self.direction * self.step, -self.max_step, self.max_step)
-        move = np.where(failure, -self.offset, probe)
-        self.offset = np.where(failure, 0.0, probe)
-
-        # Explore like a robot without encoders homes: drive my joint against one of its hard
-        # stops (a full range at full speed), then back by a random share of the range: a
-        # set-point uniform over my range, found with no encoder and no model.
-        moved = self._goal_moved(obs)
-        self.origin = np.where((self.mark == np.inf) | moved, d, self.origin)  # a descent begins here
-        stuck = self._watch(d, moved, d < self.origin * p.closing)
-        start = stuck & (self.sweep == 0)
-        home = int(np.ceil(self.span / self.max_step))
-        back = np.floor(self._draw(obs, 2) * self.span / self.max_step).astype(int)
-        self.sweep = np.where(start, home + back, self.sweep)
-        self.back = np.where(start, back, self.back)
-        self.explored = self.explored + start
-        cut = record & ~start & (self.sweep > 0)  # a sweep nearer the goal than ever ends with this tick
-        self.sweep = np.where(cut, 1, self.sweep)
-        sweeping = self.sweep > 0
-        toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
-        move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
-        self.sweep = np.maximum(self.sweep - 1, 0)
-        ended = sweeping & (self.sweep == 0)
-        # After a sweep: start afresh from wherever the arm now is.
-        self.idle = np.where(sweeping, 0, self.idle)
-        self.mark = np.where(ended, np.inf, self.mark)
-        self.step = np.where(ended, p.step0 * self.max_step, self.step)
-
-        hold = d <= p.hold_m
-        move = np.where(hold, 0.0, move)
-        self.offset = np.where(hold | sweeping, 0.0, self.offset)
-        self.accepted = np.where(hold | sweeping, np.inf, self.accepted)
-        return move
-
-
 class HoldAgent(StateArrays):
     """A joint that does not take part in placing the end effector (e.g. a wrist): it holds."""
 
@@ -459,18 +375,3 @@ class HoldAgent(StateArrays):
         return np.zeros(len(obs.goal))
 
     again = act
-
-
-AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
-
-
-# A mobile arm's model-mode agents go round this many times a tick, each revising its answer shown the others'
-# newer steps (``Team``; the swarm's agents, ``agents/host.py``): a second round halves the first step's error,
-# a third changes little (benchmarks/README.md).
-ROUNDS = 2
-
-
-def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, body=None) -> _Agent | HoldAgent:
-    """The agent of one joint: MSMA for the joints that place the end effector, else a hold."""
-    kind = AGENTS[mode] if joint in arm.positions() else HoldAgent
-    return kind(arm, joint, dt, params, body)

@@ -128,7 +128,7 @@ class ScalarModelAgent:
         self.step = _clip(step * factor, p.min_step, ms)
         self.last = direction
 
-        # the stuck watch (_Agent._watch)
+        # the stuck watch (JointAgent._watch)
         if d0 < self.mark * p.progress or moved:
             self.mark, self.idle = d0, 0
         else:

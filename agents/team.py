@@ -6,10 +6,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from arph.agents.msma import ROUNDS, ModelJointAgent, MsmaParams, agent_for
+from arph.agents.blind import BlindJointAgent
+from arph.agents.msma import HoldAgent, JointAgent, ModelJointAgent, MsmaParams
 from arph.agents.policy import Observation, StateArrays, Team
 from arph.agents.scalar import ScalarModelAgent
 from arph.sim.arm import Arm
+
+AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
+
+
+# A mobile arm's model-mode agents go round this many times a tick, each revising its answer shown the others'
+# newer steps (``Team``; the swarm's agents, ``agents/host.py``): a second round halves the first step's error,
+# a third changes little (benchmarks/README.md).
+ROUNDS = 2
+
+
+def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, body=None) -> JointAgent | HoldAgent:
+    """The agent of one joint: MSMA for the joints that place the end effector, else a hold."""
+    kind = AGENTS[mode] if joint in arm.positions() else HoldAgent
+    return kind(arm, joint, dt, params, body)
+
 
 SCALAR_BELOW = 3  # episodes: with fewer left, ModelTeam runs its agents as their scalar twins
 

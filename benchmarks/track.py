@@ -119,7 +119,7 @@ def _msma(body: MobileArm, mode: str, dt: float, seed: int):
     """The MSMA team and the base agent as one step function: (tick, q, base, target, the platform's (v, w)
     now) -> (v, w, dq).  The base agent answers first and the joint agents are shown what its command
     drives this tick, then decide in turn, each shown the steps of the joints before it, and go round
-    again, each shown the others' newer steps (``msma.ROUNDS``), as in the swarm, where they read them off
+    again, each shown the others' newer steps (``team.ROUNDS``), as in the swarm, where they read them off
     ``cmd/base`` and ``cmd/<joint>`` (``agents/host.py``)."""
     team = msma_team(body.arm, mode, dt, MsmaParams(seed=seed), body=body)
     team.reset(1)

@@ -120,7 +120,7 @@ class Goal(Message, tag=VERSION):
 
 class Command(Message, tag=VERSION):
     """A joint's angle step (rad) for the next tick, answering simulator tick ``tick``.  A mobile arm's joint
-    agents answer a tick in rounds (``agents/msma.py`` ROUNDS), each revising the last: ``round`` counts
+    agents answer a tick in rounds (``agents/team.py`` ROUNDS), each revising the last: ``round`` counts
     them, ``final`` marks the last (the simulator drives the newest; in lockstep it waits for the final)."""
 
     dq: Finite

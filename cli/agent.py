@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from arph.agents import host
-from arph.agents.msma import AGENTS
+from arph.agents.team import AGENTS
 from arph.bus import access, realtime
 from arph.bus.process import AgentSpec, Clock
 from arph.cli.errors import fail

@@ -15,8 +15,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from arph.agents.msma import AGENTS
 from arph.agents.supervisor import Supervisor
+from arph.agents.team import AGENTS
 from arph.bus import access, limits, realtime
 from arph.bus.process import SwarmSpec
 from arph.bus.recording import start_recording

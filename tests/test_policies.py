@@ -5,10 +5,11 @@ import itertools
 import numpy as np
 import pytest
 
+from arph.agents.blind import BlindJointAgent
 from arph.agents.methods import MethodError, controller
-from arph.agents.msma import BlindJointAgent, ModelJointAgent, MsmaParams, agent_for
+from arph.agents.msma import ModelJointAgent, MsmaParams
 from arph.agents.policy import Observation, Team
-from arph.agents.team import SCALAR_BELOW, ModelTeam, msma_team
+from arph.agents.team import SCALAR_BELOW, ModelTeam, agent_for, msma_team
 from arph.bench.harness import DT, run_batch, start_pose
 from arph.sim.joints import advance
 from arph.sim.robots import load_arm

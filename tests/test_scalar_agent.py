@@ -11,9 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from arph.agents.msma import ModelJointAgent, MsmaParams, agent_for
+from arph.agents.msma import ModelJointAgent, MsmaParams
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
+from arph.agents.team import agent_for
 from arph.sim.joints import advance
 from arph.sim.robots import load_arm
 

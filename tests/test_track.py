@@ -216,7 +216,8 @@ def test_joint_agents_counter_the_motion_of_the_base_they_are_shown():
 def test_the_batch_shows_the_joint_agents_where_the_platform_goes(monkeypatch):
     """In the batch, as in the swarm, the base answers first and every joint agent's view of the base next
     tick is where the platform really ends the tick (its command within the platform's limits)."""
-    from arph.agents.msma import ROUNDS, ModelJointAgent
+    from arph.agents.msma import ModelJointAgent
+    from arph.agents.team import ROUNDS
 
     seen = []
     ahead = ModelJointAgent._base_ahead
@@ -296,8 +297,9 @@ def test_a_joint_agent_waits_for_the_bases_command_of_its_tick():
 
 def _first_step(sequential: bool, rounds: int = 1) -> float:
     """The gripper's distance to a goal moved one step along the line, after one tick of the model team."""
-    from arph.agents.msma import MsmaParams, agent_for
+    from arph.agents.msma import MsmaParams
     from arph.agents.policy import Observation, Team
+    from arph.agents.team import agent_for
     from arph.sim.joints import advance
 
     dt = 0.06

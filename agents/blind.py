@@ -1,0 +1,97 @@
+"""The blind joint agent: MSMA with external localisation only (the rule, ``agents/msma.py``).
+
+It sees the measured end effector and the goal, nothing of the arm: it probes its own joint, keeps what
+brought the end effector closer, returns from what did not, and explores by sweeping its range."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arph.agents import chance
+from arph.agents.msma import JointAgent, MsmaParams
+from arph.agents.policy import Observation
+from arph.sim.arm import Arm
+
+
+class BlindJointAgent(JointAgent):
+    """Sees only the measured end effector; probes, keeps what helped, returns from what did not.
+
+    It knows its own motor (speed limit, range of motion) but nothing of the arm."""
+
+    def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None):
+        self.span = float(arm.upper[joint] - arm.lower[joint])
+        super().__init__(arm, joint, dt, params, body)
+
+    _fields = (
+        "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",
+        "origin",
+    )  # fmt: skip
+
+    def reset(self, batch: int) -> None:
+        self.step = np.full(batch, self.params.step0 * self.max_step)
+        self.direction = np.zeros(batch)
+        self.bias = np.zeros(batch)  # learnt preference for +1 (>0) or -1 (<0)
+        self.offset = np.zeros(batch)  # my probe: where my joint stands relative to the accepted point
+        self.accepted = np.full(batch, np.inf)  # inf: measure afresh this tick
+        self.mark = np.full(batch, np.inf)
+        self.idle = np.zeros(batch, dtype=int)
+        self.explored = np.zeros(batch, dtype=int)
+        self.sweep = np.zeros(batch, dtype=int)  # ticks of exploration sweep left ...
+        self.back = np.zeros(batch, dtype=int)  # ... of which the last ones come back from the stop
+        self.seen = np.zeros((batch, 0))
+        self.best = np.full(batch, np.inf)  # the least distance seen this episode
+        self.origin = np.full(batch, np.inf)  # the distance where the present descent began
+
+    def act(self, obs: Observation) -> np.ndarray:
+        p = self.params
+        d = np.linalg.norm(obs.ee - obs.goal, axis=-1)
+        record = d < self.best
+        self.best = np.minimum(self.best, d)
+        judged = np.isfinite(self.accepted) & (self.offset != 0)
+        success = judged & (d < self.accepted)
+        failure = judged & ~success
+        fresh = ~judged
+
+        reward = np.where(success, np.sign(self.direction), -np.sign(self.direction))
+        self.bias = np.where(judged, (1 - p.learn) * self.bias + p.learn * reward, self.bias)
+        drawn = chance.uniform(p.seed, self.joint, obs.episode, obs.tick, 1) < 0.5 * (1 + self.bias)
+        spread = 2.0 ** (p.spread * (2 * self._draw(obs, 4) - 1))
+        self.direction = np.where(fresh, np.where(drawn, 1.0, -1.0) * spread, self.direction)
+        grown = np.minimum(self.step * p.blind_grow, self.max_step)
+        shrunk = np.maximum(self.step * p.blind_shrink, p.min_step)
+        self.step = np.where(success, grown, np.where(failure, shrunk, self.step))
+        # Success or fresh: (re)measure here and probe on; failure: go back, measure next tick.
+        self.accepted = np.where(failure, np.inf, d)
+        probe = np.clip(self.direction * self.step, -self.max_step, self.max_step)
+        move = np.where(failure, -self.offset, probe)
+        self.offset = np.where(failure, 0.0, probe)
+
+        # Explore like a robot without encoders homes: drive my joint against one of its hard
+        # stops (a full range at full speed), then back by a random share of the range: a
+        # set-point uniform over my range, found with no encoder and no model.
+        moved = self._goal_moved(obs)
+        self.origin = np.where((self.mark == np.inf) | moved, d, self.origin)  # a descent begins here
+        stuck = self._watch(d, moved, d < self.origin * p.closing)
+        start = stuck & (self.sweep == 0)
+        home = int(np.ceil(self.span / self.max_step))
+        back = np.floor(self._draw(obs, 2) * self.span / self.max_step).astype(int)
+        self.sweep = np.where(start, home + back, self.sweep)
+        self.back = np.where(start, back, self.back)
+        self.explored = self.explored + start
+        cut = record & ~start & (self.sweep > 0)  # a sweep nearer the goal than ever ends with this tick
+        self.sweep = np.where(cut, 1, self.sweep)
+        sweeping = self.sweep > 0
+        toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
+        move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
+        self.sweep = np.maximum(self.sweep - 1, 0)
+        ended = sweeping & (self.sweep == 0)
+        # After a sweep: start afresh from wherever the arm now is.
+        self.idle = np.where(sweeping, 0, self.idle)
+        self.mark = np.where(ended, np.inf, self.mark)
+        self.step = np.where(ended, p.step0 * self.max_step, self.step)
+
+        hold = d <= p.hold_m
+        move = np.where(hold, 0.0, move)
+        self.offset = np.where(hold | sweeping, 0.0, self.offset)
+        self.accepted = np.where(hold | sweeping, np.inf, self.accepted)
+        return move
