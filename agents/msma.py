@@ -274,15 +274,31 @@ class ModelJointAgent(JointAgent):
         return self._decide(obs)
 
     def _decide(self, obs: Observation) -> np.ndarray:
-        p, ms = self.params, self.max_step
+        """One tick of the rule, in its steps: try a step either side of where I would go (``_trials``),
+        take the better side or the parabola's vertex between them (``_choose``), adapt my step
+        (``_rprop``), explore when stuck (``_explore``), go back to my best once the exploration budget is
+        spent (``_fall_back``), and hold on the goal."""
         qj = obs.q[:, self.columns]
-        base = self._base_ahead(obs)
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).
         moved_ep = self._goal_moved(obs)
         moved = self._mine(moved_ep)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
+        center, up, down, d0, d_plus, d_minus, d_center = self._trials(obs, qj, moved, moved_ep, tracking)
+        move, better, side = self._choose(obs, qj, center, up, down, d_plus, d_minus, d_center)
+        self._rprop(center, side, better, moved, tracking)
+        move, exploring = self._explore(obs, qj, d0, moved, move)
+        move = self._fall_back(qj, d0, exploring, move)
+        hold = (d0 <= self.params.hold_m) & ~moved if tracking else d0 <= self.params.hold_m
+        move = np.where(hold, 0.0, move)
+        self.velocity = move
+        return move
+
+    def _trials(self, obs: Observation, qj, moved, moved_ep, tracking: bool) -> tuple[np.ndarray, ...]:
+        """The distances where I am, a step either side of where keeping going puts me (the centre), and
+        at the centre itself where the goal moved; the best distance seen and my joint value there."""
         lo, hi = self.lo, self.hi
+        base = self._base_ahead(obs)
         center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
         up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
         ahead = self._others_ahead(obs, moved_ep, tracking)
@@ -292,6 +308,10 @@ class ModelJointAgent(JointAgent):
         self.best_q = np.where(d0 < self.best, qj, self.best_q)
         self.best = np.minimum(self.best, d0)
         d_center = np.where(moved, d_moved[0], d0) if tracking else d0
+        return center, up, down, d0, d_plus, d_minus, d_center
+
+    def _choose(self, obs: Observation, qj, center, up, down, d_plus, d_minus, d_center) -> tuple[np.ndarray, ...]:
+        """My move: to the better side where it beats the centre, else part way to the vertex."""
         side = np.where(d_plus <= d_minus, up, down)
         better = np.minimum(d_plus, d_minus) < d_center
         # Both sides worse: the best value of my joint lies within +-step; go part way to the
@@ -306,29 +326,35 @@ class ModelJointAgent(JointAgent):
         )
         curve = f_plus - 2 * f_center + f_minus
         vertex = clip(0.5 * self.step * (f_minus - f_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
-        settle = p.settle_seen if seen else p.settle
-        inside = clip(center + settle * vertex, lo, hi)
+        settle = self.params.settle_seen if seen else self.params.settle
+        inside = clip(center + settle * vertex, self.lo, self.hi)
         # Shown the joints before me, I take the vertex wherever the parabola has one within my bracket:
         # a side can beat staying while the vertex beats the side (my best value a little past half my
         # step), and taking the side overshot it, which the next round's agents then chased.
         jump = better & (curve <= 0) if seen else better
-        move = clip(np.where(jump, side, inside) - qj, -ms, ms)
-        # Rprop on my correction (the side I took relative to where keeping going would put me):
-        # the same side again means my speed is still off the same way, a longer step; a reversal
-        # or a hold, a shorter one.  While the goal moves, a side taken after a hold or a reversal
-        # keeps its step: tracking, the correction swings about the speed that works as the goal and
-        # the base change pace, and shortening the step at each swing (and again after the hold)
-        # collapsed it to hundredths of a degree while millimetres of error grew.  A hold still
-        # shortens it.  For a goal that stands still the centre is where I am.
+        ms = self.max_step
+        return clip(np.where(jump, side, inside) - qj, -ms, ms), better, side
+
+    def _rprop(self, center, side, better, moved, tracking: bool) -> None:
+        """Rprop on my correction (the side I took relative to where keeping going would put me): the same
+        side again means my speed is still off the same way, a longer step; a reversal or a hold, a shorter
+        one.  While the goal moves, a side taken after a hold or a reversal keeps its step: tracking, the
+        correction swings about the speed that works as the goal and the base change pace, and shortening
+        the step at each swing (and again after the hold) collapsed it while the error grew.  A hold still
+        shortens it.  For a goal that stands still the centre is where I am."""
+        p = self.params
         direction = np.where(better, np.sign(side - center), 0.0)
         kept = better & (direction == self.last)
         held = better & moved if tracking else False  # while the goal moves, a reversal or a side after a hold
         factor = np.where(kept, p.grow, np.where(held, 1.0, p.shrink))
-        self.step = clip(self.step * factor, p.min_step, ms)
+        self.step = clip(self.step * factor, p.min_step, self.max_step)
         self.last = direction
 
-        # Each ``if`` below only skips work that would change nothing (most ticks, nobody starts,
-        # explores or has spent the budget): numpy's cost per call is most of a tick at small B.
+    def _explore(self, obs: Observation, qj, d0, moved, move) -> tuple[np.ndarray, np.ndarray]:
+        """Stuck (the stuck watch): head for a random value of my range, then take up the rule there.
+        Each ``if`` only skips work that would change nothing (most ticks nobody starts or explores):
+        numpy's cost per call is most of a tick at small B."""
+        p, ms, lo, hi = self.params, self.max_step, self.lo, self.hi
         drives = [x for x in (obs.base_cmd, obs.vw) if x is not None]  # what the base is commanded, and does
         carried = self._mine(np.any(np.concatenate(drives, axis=-1) != 0, axis=-1)) if drives else False
         stuck = self._watch(d0, moved | carried)  # a base that moves carries me: no exploring, as while the goal moves
@@ -346,15 +372,15 @@ class ModelJointAgent(JointAgent):
                 self.target = np.where(arrived, np.nan, self.target)
                 self.mark = np.where(arrived, np.inf, self.mark)
                 self.step = np.where(arrived, p.step0 * ms, self.step)
+        return move, exploring
 
-        # Budget spent: go back to my joint value at the best distance seen.
+    def _fall_back(self, qj, d0, exploring, move) -> np.ndarray:
+        """Budget spent: go back to my joint value at the best distance seen."""
+        p = self.params
         spent = self.explored >= p.max_explorations
         if spent.any():
             spent &= ~exploring & (self.idle > p.patience) & (d0 > self.best)
-            move = np.where(spent, clip(self.best_q - qj, -ms, ms), move)
-        hold = (d0 <= p.hold_m) & ~moved if tracking else d0 <= p.hold_m
-        move = np.where(hold, 0.0, move)
-        self.velocity = move
+            move = np.where(spent, clip(self.best_q - qj, -self.max_step, self.max_step), move)
         return move
 
 

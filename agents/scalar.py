@@ -99,7 +99,7 @@ class ScalarModelAgent:
         goal = tuple(goal)
         moved = self.seen is not None and goal != self.seen
         self.seen = goal
-        # the others ahead (ModelJointAgent._others_ahead): their last motion kept while the goal moves
+        # trials (ModelJointAgent._trials); the others ahead (_others_ahead): their last motion kept while the goal moves
         prev = row if self.q_prev is None or len(self.q_prev) != len(row) else self.q_prev
         self.q_prev = row
         others = [2 * a - b for a, b in zip(row, prev, strict=True)] if moved else row
@@ -116,19 +116,21 @@ class ScalarModelAgent:
         values = (up, down, center) if moved else (up, down)
         d_plus, d_minus, *d_moved = (self._distance(turned(v - ahead_j), goal) for v in values)
         d_center = d_moved[0] if moved else d0
+        # choose (_choose): the better side, else part way to the vertex
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center
         curve = d_plus - 2 * d_center + d_minus
         vertex = _clip(0.5 * step * (d_minus - d_plus) / (curve if curve > 0 else INF), -step, step)
         inside = _clip(center + p.settle * vertex, lo, hi)
         move = _clip((side if better else inside) - qj, -ms, ms)
+        # Rprop (_rprop)
         direction = _sign(side - center) if better else 0.0
         kept = better and direction == self.last
         factor = p.grow if kept else 1.0 if better and moved else p.shrink
         self.step = _clip(step * factor, p.min_step, ms)
         self.last = direction
 
-        # the stuck watch (JointAgent._watch)
+        # explore (_explore): the stuck watch (JointAgent._watch), then a random value of my range
         if d0 < self.mark * p.progress or moved:
             self.mark, self.idle = d0, 0
         else:
@@ -151,6 +153,7 @@ class ScalarModelAgent:
             if abs(self.target - qj) <= ms:  # arrived
                 self.target, self.mark, self.step = NAN, INF, p.step0 * ms
 
+        # fall back (_fall_back), then hold on the goal
         spent = self.explored >= p.max_explorations and not exploring and self.idle > p.patience and d0 > self.best
         if spent:
             move = _clip(self.best_q - qj, -ms, ms)
