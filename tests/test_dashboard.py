@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from rich.console import Console
 
@@ -294,6 +294,7 @@ def test_any_snapshot_renders(snap, width, height):
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(reply=st.dictionaries(st.sampled_from(list(STATUS_REPLY) + ["alarms", "base", "x"]), ANYTHING))
+@example(reply={"goal": [0.0, 4.2802217496721805e306]})  # found by this test: a finite goal off every canvas
 def test_any_status_reply_makes_a_snapshot_that_renders(monkeypatch, reply):
     """What a status reply holds is another process's data: whatever it is, the store's snapshot draws."""
     session = FakeSession()  # the same patches for every example: they only differ in the reply

@@ -17,6 +17,11 @@ _BITS = ((0x01, 0x08), (0x02, 0x10), (0x04, 0x20), (0x40, 0x80))
 BLANK = " "  # an empty cell; U+2800 looks blank too but some fonts draw it as an empty frame
 
 
+def _on_canvas(v: float, size: int) -> float:
+    """A coordinate kept within one canvas size of its edges: a point a kilometre away is drawn off the rim
+    of what is shown, not as a line of a billion dots or an overflow (NaN: the centre)."""
+    return size / 2 if math.isnan(v) else min(max(v, -size), 2.0 * size)
+
 class BrailleCanvas:
     """A width x height grid of terminal cells, drawn on in dot coordinates (x right, y down)."""
 
@@ -112,7 +117,8 @@ class TopView:
         origin = self.points[0] if self.points else (0.0, 0.0)
 
         def dot(p: Sequence[float]) -> tuple[int, int]:
-            return round(w / 2 + (p[0] - origin[0]) * scale), round(h / 2 - (p[1] - origin[1]) * scale)
+            x, y = w / 2 + (p[0] - origin[0]) * scale, h / 2 - (p[1] - origin[1]) * scale
+            return round(_on_canvas(x, w)), round(_on_canvas(y, h))
 
         steps = max(24, int(2 * math.pi * self.reach * scale / 3))  # a dotted circle: every ~3rd dot of the rim
         for i in range(steps):
