@@ -110,7 +110,8 @@ class LocalSwarm:
         is at its angle (the simulator drives a locked joint there at its speed)."""
         for name, angle in angles.items():
             self.call("break", joint=name, kind="locked", deg=float(np.degrees(angle)))
-        index = {name: self.status()["joints"].index(name) for name in angles} if angles else {}
+        joints = self.status()["joints"] if angles else []
+        index = {name: joints.index(name) for name in angles}
         return self.wait_until(lambda s: all(abs(s["q"][index[n]] - a) < 1e-6 for n, a in angles.items()), timeout,
                                "the locked joints at their angles")  # fmt: skip
 
