@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 
 from arph.bus.limits import MAX_NAME
-from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, Message, State, Status
+from arph.bus.messages import BaseCommand, BasePose, Belt, Blackboard, Command, EePose, Fault, Goal, Message, State, Status
 
 PREFIX = "arph"
 BASE = "base"
@@ -70,6 +70,11 @@ def base_pose(swarm: str) -> str:
     return f"{root(swarm)}/pose/base"
 
 
+def belt(swarm: str) -> str:
+    """The platform's ultrasonic ranges, each tick (mobile arms)."""
+    return f"{root(swarm)}/sense/belt"
+
+
 def goal(swarm: str) -> str:
     return f"{root(swarm)}/goal"
 
@@ -112,8 +117,8 @@ def split_key(key: str) -> tuple[str, str] | None:
 
 def message_class(rel: str) -> type[Message] | None:
     """The message class a key below ``arph/<swarm>/`` carries (docs/keys.md), or None."""
-    if rel in ("pose/ee", "pose/base", "goal", "state"):
-        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal, "state": State}[rel]
+    if rel in ("pose/ee", "pose/base", "goal", "state", "sense/belt"):
+        return {"pose/ee": EePose, "pose/base": BasePose, "goal": Goal, "state": State, "sense/belt": Belt}[rel]
     head, _, name = rel.partition("/")
     if not name or "/" in name:
         return None

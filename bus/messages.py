@@ -26,6 +26,7 @@ MAX_PAYLOAD = 64 * 1024  # bytes; larger payloads are rejected before unpacking
 MAX_STR = 256  # characters, for every string including map keys
 MAX_DEPTH = 8  # nesting of free-form maps (Request.args, Reply.data)
 MAX_JOINTS = 64  # joint values in one State
+MAX_BELT = 32  # ranges of one belt
 FAULT_KINDS = ("none", "locked", "noisy", "encoder")
 ROLES = ("agent", "simulator", "supervisor")
 
@@ -88,6 +89,7 @@ class EePose(Message, tag=VERSION):
     goal: Vector(3) = ()  # ... and that goal (it moves within an episode: follow)
     quat: Quat = ()  # the end effector's orientation (spatial arms) ...
     goal_quat: Quat = ()  # ... and the goal's (a pose goal)
+    clearance: Finite | None = None  # mobile arms: metres between the arm and everything else (negative: contact)
 
     def __post_init__(self) -> None:
         _no_position_of_one("EePose.goal", self.goal)
@@ -109,6 +111,9 @@ class State(Message, tag=VERSION):
     vw: Vector(2) = ()  # ... and the (v, w) that drove it to this tick
     quat: Quat = ()  # the end effector's orientation (spatial arms) ...
     goal_quat: Quat = ()  # ... and the goal's (a pose goal)
+    clearance: Finite | None = None  # mobile arms: as on pose/ee ...
+    collisions: Count = 0  # ... the contacts the simulator has stopped ...
+    belt: Vector(MAX_BELT) = ()  # ... and the belt's ranges (m), as on sense/belt
 
     def __post_init__(self) -> None:
         _no_position_of_one("State.goal", self.goal)
@@ -123,6 +128,15 @@ class BasePose(Message, tag=VERSION):
     p: Vector(3, 3)
     tick: Int
     t: Finite
+
+
+class Belt(Message, tag=VERSION):
+    """The ultrasonic belt's ranges (m), sensor by sensor from the right; ``max_m`` where it heard no echo."""
+
+    ranges: Vector(MAX_BELT, 1)
+    tick: Int
+    t: Finite
+    max_m: NonNegative = 3.0
 
 
 class Goal(Message, tag=VERSION):
@@ -221,7 +235,7 @@ def _tree(value: Any, where: str, depth: int) -> None:
         raise MessageError(f"{where}: expected a JSON-like value, got {type(value).__name__}")
 
 
-MESSAGE_TYPES = (Blackboard, EePose, State, BasePose, Goal, Command, BaseCommand, Fault, Status, Request, Reply)
+MESSAGE_TYPES = (Blackboard, EePose, State, BasePose, Belt, Goal, Command, BaseCommand, Fault, Status, Request, Reply)
 
 M = TypeVar("M", bound=Message)
 

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arph.sim.arm import (
-    Arm,
-)
+from arph.sim.arm import Arm
+from arph.sim.belt import BeltGeometry
 
 
 @dataclass(frozen=True)
@@ -26,6 +25,37 @@ class BaseLimits:
 
 
 @dataclass(frozen=True)
+class Footprint:
+    """The platform's outline in its own frame (x forward from the wheel axle, y left), how tall it is (what it
+    runs into), the deck's height (what the arm may not reach into) and the arm's links as capsules."""
+
+    rear: float = -0.30  # m, x of the back edge (negative: behind the axle)
+    front: float = 0.45  # m, x of the front edge
+    half_width: float = 0.28  # m
+    height: float = 0.5  # m: the platform runs into whatever stands lower than this
+    deck: float = 0.06  # m: the top of the deck the arm stands on
+    link_radius: float = 0.04  # m: every moving link is a capsule this thick about its axis
+    column_radius: float = 0.05  # m: the arm's first link (its column), fixed to the deck
+
+    def outline(self, spacing: float = 0.05) -> np.ndarray:
+        """(K, 2) points along the outline, at most ``spacing`` apart, corners included."""
+        x0, x1, h = self.rear, self.front, self.half_width
+        corners = np.array([[x0, -h], [x1, -h], [x1, h], [x0, h], [x0, -h]])
+        out = []
+        for a, b in zip(corners[:-1], corners[1:], strict=True):
+            n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+            out.append(a + np.linspace(0, 1, n, endpoint=False)[:, None] * (b - a))
+        return np.concatenate(out)
+
+    def inside(self, local: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of platform-frame points (..., 2) to the outline (negative within it)."""
+        c = np.array([(self.rear + self.front) / 2, 0.0])
+        half = np.array([(self.front - self.rear) / 2, self.half_width])
+        q = np.abs(local - c) - half
+        return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+
+
+@dataclass(frozen=True)
 class MobileArm:
     name: str
     arm: Arm
@@ -33,6 +63,8 @@ class MobileArm:
     limits: BaseLimits
     home_q: np.ndarray | None = None  # (n,) rad: the start posture of a swarm (None: the arm's zero)
     home_base: np.ndarray | None = None  # (3,) x, y, heading (rad)
+    footprint: Footprint = Footprint()
+    belt: BeltGeometry = BeltGeometry()
 
     # The joint-facing interface is the arm's, so joint agents work unchanged.
     @property

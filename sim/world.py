@@ -18,8 +18,11 @@ import numpy as np
 from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal, check_orientation
 from arph.sim import pose
 from arph.sim.arm import Arm
+from arph.sim.belt import ranges
+from arph.sim.contact import Room
 from arph.sim.joints import advance
 from arph.sim.mobile import MobileArm
+from arph.sim.scene import Scene
 
 FAULTS = ("none", "locked", "noisy", "encoder")
 
@@ -46,9 +49,11 @@ def posable(arm: Arm, body: MobileArm | None) -> bool:
 
 class World:
     """The arm's joints, their faults and the goal; with ``body`` (a mobile manipulator) also the
-    base, driven by (v, w) commands under the base's speed and acceleration limits."""
+    base, driven by (v, w) commands under the base's speed and acceleration limits, in ``scene`` (default the
+    empty room: its floor), where the contact rule stops what would run into something (``sim/contact.py``)."""
 
-    def __init__(self, arm: Arm, dt: float, q: np.ndarray | None = None, seed: int = 0, body: MobileArm | None = None):
+    def __init__(self, arm: Arm, dt: float, q: np.ndarray | None = None, seed: int = 0, body: MobileArm | None = None,
+                 scene: Scene | None = None):  # fmt: skip
         self.arm = arm
         self.dt = dt
         self.body = body
@@ -64,6 +69,11 @@ class World:
         self.goal_since = 0
         self.tick = 0
         self._rng = np.random.default_rng(seed)
+        self._belt_rng = np.random.default_rng([seed, 1])  # its own stream: reading the belt changes no fault's noise
+        self.room = Room(body, scene or Scene("empty")) if body is not None else None
+        self.clear = None if self.room is None else self.room.clearance(self.q, self.base)
+        self.collisions = 0  # contacts stopped (a run of ticks pushing into one counts once)
+        self._touching = False
         self._faulted()
 
     def set_fault(self, joint: int, kind: str, q: float | None = None, amp: float = 0.0) -> None:
@@ -104,12 +114,20 @@ class World:
         """One tick: joint steps ``dq``; for a mobile arm the base's commanded (v, w) (None: stop,
         the deadman, within the acceleration limits)."""
         noise = None if self._amp is None else self._rng.uniform(-1, 1, self.arm.n) * self._amp
-        self.q = advance(self.arm, self.q, dq, self.dt, self._locked, self._locked_at, noise)
+        q = advance(self.arm, self.q, dq, self.dt, self._locked, self._locked_at, noise)
         if self.body is not None:
             v, w = (0.0, 0.0) if vw is None else vw
             v, w = self.body.limit(v, w, self.vw[0], self.vw[1], self.dt)
             self.vw = np.array([v, w], dtype=float)
-            self.base = self.body.drive(self.base, np.float64(v), np.float64(w), self.dt)
+            base = self.body.drive(self.base, np.float64(v), np.float64(w), self.dt)
+            q, base, contact, self.clear = self.room.step(self.clear, self.q, self.base, q, base)
+            if contact.base:
+                self.vw = np.zeros(2)  # stopped against it
+            touching = bool(contact.any)
+            self.collisions += touching and not self._touching
+            self._touching = touching
+            self.base = base
+        self.q = q
         self.tick += 1
 
     def encoders(self) -> np.ndarray:
@@ -131,6 +149,19 @@ class World:
             at, rot = self.arm.frame(self.q)
             return enc, at.tolist(), pose.quat_from_matrix(rot).tolist()
         return enc, self.ee().tolist(), []
+
+    def clearance(self) -> float | None:
+        """Metres between the arm and everything else (mobile arms; negative: in contact)."""
+        return None if self.clear is None else float(self.clear.arm)
+
+    def base_clearance(self) -> float | None:
+        return None if self.clear is None else float(self.clear.base)
+
+    def belt(self) -> list[float]:
+        """The belt's readings now (mobile arms; empty otherwise)."""
+        if self.room is None:
+            return []
+        return ranges(self.body.belt, self.room.scene, self.base, self._belt_rng)[0].tolist()
 
     def goal_orientation(self) -> list[float]:
         """A pose goal's orientation as a list (empty for a position goal)."""
@@ -165,6 +196,8 @@ class World:
         self.tick = state.tick
         if state.base is not None and self.base is not None:
             self.base = np.array(state.base, dtype=float)
+        if self.room is not None:
+            self.clear = self.room.clearance(self.q, self.base)
         if state.goal is not None:
             self.goal = np.array(state.goal, dtype=float)
             self.goal_quat = None if state.goal_quat is None else np.array(state.goal_quat, dtype=float)

@@ -149,9 +149,11 @@ def _sample(cls):
     """One valid message of each type, with a value in every field."""
     return {
         "Blackboard": lambda: Blackboard(q=0.1, tick=3, t=1.0, seq=1),
-        "EePose": lambda: cls(p=(0.1, 0.2), tick=3, t=1.0, seq=1),
-        "State": lambda: cls(tick=3, t=1.0, q=(0.1, -0.2, 0.3), ee=(0.1, 0.2), seq=1, goal=(0.4, 0.5), since=2),
+        "EePose": lambda: cls(p=(0.1, 0.2), tick=3, t=1.0, seq=1, clearance=0.2),
+        "State": lambda: cls(tick=3, t=1.0, q=(0.1, -0.2, 0.3), ee=(0.1, 0.2), seq=1, goal=(0.4, 0.5), since=2,
+                             clearance=0.1, collisions=1, belt=(3.0, 0.5)),
         "BasePose": lambda: cls(p=(0.1, 0.2, 0.3), tick=3, t=1.0),
+        "Belt": lambda: cls(ranges=(3.0, 0.4, 1.2), tick=3, t=1.0, max_m=3.0),
         "Goal": lambda: cls(p=(0.1, 0.2), seq=1, since=2),
         "Command": lambda: Command(dq=0.01, tick=3),
         "BaseCommand": lambda: cls(vw=(0.1, 0.2), tick=3),

@@ -1,0 +1,136 @@
+"""A mobile manipulator in a scene: how clear of everything it is, and the contact the simulator enforces.
+
+Pure and vectorised over a batch.  The arm's moving links are capsules (``Footprint.link_radius``) about the
+segments between its joint origins, sampled along each; they are kept clear of the scene's shapes, the floor,
+the platform's deck and the arm's own column (its first link, fixed to the deck; the next one meets it).  The
+platform is its outline (``Footprint``) against what stands lower than it (``Scene.distance_2d``), and every
+obstacle corner against the outline, so a thin post cannot slip between the outline's samples.
+
+Contact: a tick's motion that would bring the platform or the arm deeper into contact than it was is stopped
+where it was (the base's motion first, then the arm's, so a platform against a wall does not freeze the arm),
+and counted (``Contact``): the simulator's step is one tick, so the robot stops within one tick's motion of
+the contact.  A motion out of contact is never stopped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arph.sim.mobile import MobileArm, to_world
+from arph.sim.scene import Scene
+
+SAMPLE_M = 0.03  # samples along a link at most this far apart (a capsule's surface between them is clear too)
+
+
+@dataclass
+class Contact:
+    """What the contact rule did this tick, per episode: the base's motion stopped, the arm's motion stopped."""
+
+    base: np.ndarray
+    arm: np.ndarray
+
+    @property
+    def any(self) -> np.ndarray:
+        return self.base | self.arm
+
+
+class Room:
+    """``body`` in ``scene``: clearances and the contact rule (the module's docstring)."""
+
+    def __init__(self, body: MobileArm, scene: Scene):
+        self.body, self.scene = body, scene
+        fp = body.footprint
+        pts = body.arm.points(body.arm.zero())  # segment lengths are the same in every configuration
+        seg = [(k, f) for k in range(1, len(pts) - 1)
+               for f in _fractions(np.linalg.norm(pts[k + 1] - pts[k]))]  # fmt: skip
+        self._k = np.array([k for k, _ in seg], dtype=int)
+        self._f = np.array([f for _, f in seg])[:, None]
+        self._near_column = self._k < 2  # the link after the column meets it
+        self._column = (body.mount, body.mount + pts[1])
+        self._deck = (np.array([(fp.rear + fp.front) / 2, 0.0, fp.deck / 2]),
+                      np.array([(fp.front - fp.rear) / 2, fp.half_width, fp.deck / 2]))  # fmt: skip
+        self._outline = np.concatenate([fp.outline(), np.zeros((len(fp.outline()), 1))], axis=-1)
+        self._corners = scene.corners_2d(fp.height)
+
+    def arm_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(samples along the moving links (..., K, 3) in the platform frame, their clearance of the platform itself
+        (..., K): its deck and the arm's column) for joint values ``q``: what does not change as the base moves."""
+        pts = self.body.arm.points(q) + self.body.mount
+        a, b = pts[..., self._k, :], pts[..., self._k + 1, :]
+        local = a + self._f * (b - a)
+        deck = _box(local, *self._deck)
+        column = np.where(self._near_column, np.inf, _to_segment(local, *self._column) - self.body.footprint.column_radius)
+        return local, np.minimum(deck, column)
+
+    def arm_clearance(self, q: np.ndarray, base: np.ndarray, local=None) -> np.ndarray:
+        """(...,) metres between the arm's links and everything else (negative: in contact); ``local``: ``arm_local(q)``."""
+        local, own = self.arm_local(q) if local is None else local
+        world = to_world(local, np.asarray(base)[..., None, :])
+        return np.minimum(self.scene.distance(world), own).min(axis=-1) - self.body.footprint.link_radius
+
+    def base_clearance(self, base: np.ndarray) -> np.ndarray:
+        """(...,) metres between the platform's outline and what it can run into (negative: in contact)."""
+        base = np.asarray(base, dtype=float)
+        fp = self.body.footprint
+        outline = to_world(self._outline, base[..., None, :])
+        d = self.scene.distance_2d(outline[..., :2], fp.height).min(axis=-1)
+        if len(self._corners):
+            d = np.minimum(d, fp.inside(_to_platform(self._corners, base)).min(axis=-1))
+        return d
+
+    def clearance(self, q: np.ndarray, base: np.ndarray) -> Clearance:
+        local = self.arm_local(q)
+        return Clearance(self.arm_clearance(q, base, local), self.base_clearance(base), local)
+
+    def step(self, now: Clearance, q0, base0, q1, base1) -> tuple[np.ndarray, np.ndarray, Contact, Clearance]:
+        """The tick's motion from (q0, base0), whose clearance is ``now``, to (q1, base1) under the contact rule:
+        the joints and the base taken, what was stopped, and the clearance where the robot is then."""
+        local = self.arm_local(q1)
+        plat = self.base_clearance(base1)
+        carried = self.arm_clearance(q0, base1, now.local)  # the arm as it was, where the base takes it
+        base_hit = (plat < np.minimum(now.base, 0.0)) | (carried < np.minimum(now.arm, 0.0))
+        base = np.where(base_hit[..., None], base0, base1)
+        plat = np.where(base_hit, now.base, plat)
+        arm = self.arm_clearance(q1, base, local)
+        arm_hit = arm < np.minimum(np.where(base_hit, now.arm, carried), 0.0)
+        q = np.where(arm_hit[..., None], q0, q1)
+        kept = Clearance(np.where(arm_hit, np.where(base_hit, now.arm, carried), arm), plat,
+                         tuple(np.where(arm_hit[..., None, None] if i == 0 else arm_hit[..., None], a, b)
+                               for i, (a, b) in enumerate(zip(now.local, local, strict=True))))  # fmt: skip
+        return q, base, Contact(base_hit, arm_hit), kept
+
+
+@dataclass
+class Clearance:
+    """How clear a robot is: its arm (m), its platform (m), and its arm's samples as ``Room.arm_local`` gives them."""
+
+    arm: np.ndarray
+    base: np.ndarray
+    local: tuple[np.ndarray, np.ndarray]
+
+
+def _fractions(length: float) -> np.ndarray:
+    """Where along a segment of ``length`` it is sampled (both ends included; none for a zero-length one)."""
+    if length < 1e-9:
+        return np.zeros(0)
+    return np.linspace(0.0, 1.0, int(np.ceil(length / SAMPLE_M)) + 1)
+
+
+def _box(p: np.ndarray, c: np.ndarray, half: np.ndarray) -> np.ndarray:
+    q = np.abs(p - c) - half
+    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+
+
+def _to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points (..., 3) to the segment from ``a`` to ``b``."""
+    t = np.clip(((p - a) @ (b - a)) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * (b - a)), axis=-1)
+
+
+def _to_platform(points: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """World points (K, 2) in the platform frames of base poses (..., 3): (..., K, 2)."""
+    d = points - base[..., None, :2]
+    c, s = np.cos(base[..., 2])[..., None], np.sin(base[..., 2])[..., None]
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
