@@ -10,7 +10,19 @@ from __future__ import annotations
 import re
 
 from arph.bus.limits import MAX_NAME
-from arph.bus.messages import BaseCommand, BasePose, Belt, Blackboard, Command, EePose, Fault, Goal, Message, State, Status
+from arph.bus.messages import (
+    BaseCommand,
+    BasePose,
+    Belt,
+    Blackboard,
+    Command,
+    EePose,
+    Fault,
+    Goal,
+    Message,
+    State,
+    Status,
+)
 
 PREFIX = "arph"
 BASE = "base"
