@@ -44,6 +44,11 @@ class Observation:
     dq_cmd: np.ndarray | None = None
     # (B, n) the step each joint commanded last tick, its last round's (what it was driven by), nan where not known.
     dq_last: np.ndarray | None = None
+    # (B, S) the ultrasonic belt's ranges (m; the belt's max_m: no echo), mobile arms: all the base sees of a room.
+    belt: np.ndarray | None = None
+    # (B,) metres between the arm and everything else, as the simulator measures it (negative: contact): all a
+    # blind joint agent sees of a room.
+    clearance: np.ndarray | None = None
 
 
 class Controller(Protocol):
