@@ -19,9 +19,9 @@ class BlindJointAgent(JointAgent):
 
     It knows its own motor (speed limit, range of motion) but nothing of the arm."""
 
-    def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None):
+    def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None, room=None):
         self.span = float(arm.upper[joint] - arm.lower[joint])
-        super().__init__(arm, joint, dt, params, body)
+        super().__init__(arm, joint, dt, params, body, room)
 
     _fields = (
         "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",

@@ -102,9 +102,9 @@ def _as_slice(joints: np.ndarray) -> slice | np.ndarray:
 class JointAgent(StateArrays):
     """What both modes share: identity, per-tick step limit, the stuck watch."""
 
-    def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None):
+    def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None, room=None):
         self.arm = arm
-        self.body = body  # a MobileArm when the arm stands on a base (model mode predicts through it)
+        self.body, self.room = body, room  # a MobileArm on a base (model mode predicts through it), its room
         self.group = np.ndim(joint) == 1  # model mode: several joints' agents in one pass (ModelTeam)
         self.joint = np.asarray(joint) if self.group else joint
         self.params = params

@@ -30,11 +30,11 @@ AGENTS = {"model": ModelJointAgent, "blind": BlindJointAgent}
 ROUNDS = 2
 
 
-def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, body=None):
+def agent_for(arm: Arm, joint: int, mode: str, dt: float, params: MsmaParams, body=None, room=None):
     """The agent of one joint: MSMA for the joints that place the end effector; for the others (a wrist), on a
     fixed-base spatial arm an MSMA agent of pose goals that holds on position goals, else a hold."""
     if joint in arm.positions():
-        return AGENTS[mode](arm, joint, dt, params, body)
+        return AGENTS[mode](arm, joint, dt, params, body, room)
     if posable(arm, body):
         return WristAgent(AGENTS[mode](arm, joint, dt, params, body))
     return HoldAgent(arm, joint, dt, params, body)
@@ -145,7 +145,7 @@ class ModelTeam(StateArrays):
         return out
 
 
-def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams | None = None, body=None) -> Team | ModelTeam:
+def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams | None = None, body=None, room=None) -> Team | ModelTeam:
     """One independent agent per joint of ``arm`` (a fixed-base model-mode team in one pass).  On a
     mobile base, model mode, the agents decide in turn, each shown the steps of the joints before it,
     then go round again (``ROUNDS``), as the swarm's agents read them off the bus (``agents/host.py``);
@@ -153,5 +153,5 @@ def msma_team(arm: Arm, mode: str, dt: float, params: MsmaParams | None = None, 
     params = params or MsmaParams()
     if mode == "model" and body is None:
         return ModelTeam(arm, dt, params)
-    agents = [agent_for(arm, j, mode, dt, params, body) for j in range(arm.n)]
+    agents = [agent_for(arm, j, mode, dt, params, body, room) for j in range(arm.n)]
     return Team(agents, sequential=mode == "model", rounds=ROUNDS)

@@ -2,7 +2,7 @@
 
 Pure and vectorised over a batch.  The arm's moving links are capsules (``Footprint.link_radius``) about the
 segments between its joint origins, sampled along each; they are kept clear of the scene's shapes, the floor,
-the platform's deck and the arm's own column (its first link, fixed to the deck; the next one meets it).  The
+the platform's deck and the arm's own column (its first link, fixed to the deck; the next two meet it).  The
 platform is its outline (``Footprint``) against what stands lower than it (``Scene.distance_2d``), and every
 obstacle corner against the outline, so a thin post cannot slip between the outline's samples.
 
@@ -47,7 +47,7 @@ class Room:
                for f in _fractions(np.linalg.norm(pts[k + 1] - pts[k]))]  # fmt: skip
         self._k = np.array([k for k, _ in seg], dtype=int)
         self._f = np.array([f for _, f in seg])[:, None]
-        self._near_column = self._k < 2  # the link after the column meets it
+        self._near_column = self._k < 3  # the two links after the column meet it (at the shoulder, its side)
         self._column = (body.mount, body.mount + pts[1])
         self._deck = (np.array([(fp.rear + fp.front) / 2, 0.0, fp.deck / 2]),
                       np.array([(fp.front - fp.rear) / 2, fp.half_width, fp.deck / 2]))  # fmt: skip
