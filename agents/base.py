@@ -51,6 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arph.agents.clearway import ClearParams, Clearway
+from arph.agents.go_round import GoRound, RoundParams
 from arph.agents.policy import Observation, StateArrays
 from arph.sim.jacobian import jacobian
 from arph.sim.mobile import MobileArm, to_world
@@ -77,6 +79,10 @@ class BaseParams:
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
     posture_s: float = 2.0  # ... over this time, asked of the reach as the align turn is
+    clear: ClearParams = ClearParams()  # in a room: the margin kept from what the belt heard ...
+    round: RoundParams = RoundParams()  # ... and how the platform goes round what it cannot pass
+    # the ranked behaviours, highest first: each chooses only among what the ones before it leave equal
+    priorities: tuple[str, ...] = ("clear", "reach", "forward", "align")
 
 
 # Shares of the acceleration limit tried each tick: a geometric ladder, so the base can both
@@ -93,9 +99,16 @@ class BaseAgent(StateArrays):
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
         self.body, self.dt, self.params = body, dt, params
+        self.way = Clearway(body, dt, params.clear)
+        self.round = GoRound(body, params.round)
         if params.posture_deg is not None:
             self._posture_geometry(params.posture_deg)
         self.reset(0)
+
+    def keep(self, mask: np.ndarray) -> None:
+        super().keep(mask)
+        self.way.keep(mask)
+        self.round.keep(mask)
 
     def _posture_geometry(self, angle_deg: float) -> None:
         """The arm's pitch plane at the wanted elbow angle: the shoulder's height on the deck, the
@@ -124,6 +137,8 @@ class BaseAgent(StateArrays):
         self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
         self.turning = np.zeros(batch)  # approaching: the way (+1 left, -1 right) it turns round to a goal behind
         self.arrived = np.zeros(batch, dtype=bool)  # approaching: the gripper was on the goal (the arm reaches it)
+        self.way.reset(batch)
+        self.round.reset(batch)
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -227,13 +242,12 @@ class BaseAgent(StateArrays):
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
         return speed * np.maximum(np.cos(bearing), 0.0), np.sign(bearing) * turn
 
-    def _reach(self, obs: Observation, ee, err, goal_v, engaged, local) -> tuple[np.ndarray, np.ndarray]:
+    def _reach(self, obs: Observation, ee, err, goal_v, engaged, local, echoes) -> tuple[np.ndarray, np.ndarray]:
         """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
         p, body, dt = self.params, self.body, self.dt
         lim = body.limits
         dv, dw = lim.max_dv * dt, lim.max_dw * dt
-        v = np.clip(self.v[:, None] + STEPS2[:, 0] * dv, 0.0, lim.max_v)  # (B, C): never backwards
-        w = np.clip(self.w[:, None] + STEPS2[:, 1] * dw, -lim.max_w, lim.max_w)
+        v, w = self._candidates()
         # The part of the error the arm cannot take up (a broken joint) is the base's alone: taken up at once,
         # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
         beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
@@ -249,20 +263,49 @@ class BaseAgent(StateArrays):
         base = body.drive(obs.base[:, None, :], v, w, p.horizon_s)  # (B, C, 3)
         goal = (obs.goal + self.goal_v * p.horizon_s)[:, None, :]
 
-        # 1. goal, 2. comfortable reach (forward), 3. alignment: lexicographic within bands.
-        good = d <= d.min(axis=1, keepdims=True) + p.band_m
+        # keep clear, reach the goal, comfortable reach (forward), alignment: lexicographic within bands.
         shoulder = to_world(shoulder_local, base)[..., :2]  # world x, y of the shoulder at the horizon
         excess = np.maximum(np.linalg.norm(goal[..., :2] - shoulder, axis=-1) - p.comfort_m, 0.0)
-        excess = np.where(good, excess, np.inf)
-        comfy = excess <= excess.min(axis=1, keepdims=True) + p.band_m
         misalign = np.abs(obs.q[:, None, 0] - w * p.horizon_s)  # turning so the arm comes round to the front
-        choice = np.argmin(np.where(comfy, misalign, np.inf), axis=1)
+        costs = {"reach": (d, p.band_m), "forward": (excess, p.band_m), "align": (misalign, 0.0)}
+        if echoes is not None:
+            costs["clear"] = (self._too_close(obs, v, w, echoes), 0.0)
+        choice = _ranked([costs[name] for name in p.priorities if name in costs])
         rows = np.arange(len(choice))
         v, w = v[rows, choice], w[rows, choice]
         still = ~engaged[:, 0]  # the arm's goal: stop, turning included (the platform's turn would move the gripper)
         v = np.where(still, np.maximum(self.v - dv, 0.0), v)
         w = np.where(still, self.w - np.clip(self.w, -dw, dw), w)
         return v, w
+
+    def _candidates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(B, C) the (v, w) the platform can take next tick: the ladder of changes from its own last command."""
+        lim, dt = self.body.limits, self.dt
+        v = np.clip(self.v[:, None] + STEPS2[:, 0] * lim.max_dv * dt, 0.0, lim.max_v)  # never backwards
+        w = np.clip(self.w[:, None] + STEPS2[:, 1] * lim.max_dw * dt, -lim.max_w, lim.max_w)
+        return v, w
+
+    def _too_close(self, obs: Observation, v: np.ndarray, w: np.ndarray, echoes: np.ndarray) -> np.ndarray:
+        """(B, C) how far each candidate brings the platform within the margin of an echo (0: it keeps clear)."""
+        return np.maximum(self.params.clear.margin_m - self.way.clearance(obs.base, v, w, echoes), 0.0)
+
+    def _clear_approach(self, obs, v, w, wanted, approach, column, gap, echoes) -> tuple[np.ndarray, np.ndarray]:
+        """The approach's (v, w) under keep clear, the highest priority: the candidate nearest to what the approach
+        wants (or, held back, to going round: ``agents/go_round.py``) among those that keep the platform clear."""
+        lim = self.body.limits
+        cv, cw = self._candidates()
+        too_close = self._too_close(obs, cv, cw, echoes)
+        near = ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
+        rows = np.arange(len(v))
+        admitted = cv[rows, _ranked([(too_close, 0.0), (near, 0.0)])]
+        to_goal = obs.goal[:, :2] - obs.base[:, :2]
+        bearing = (np.arctan2(to_goal[:, 1], to_goal[:, 0]) - obs.base[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        dist = np.linalg.norm(obs.goal[:, :2] - column, axis=-1)
+        going, rv, rw = self.round.step(obs.belt, bearing, dist, gap, wanted, admitted, approach)
+        v, w = np.where(going, rv, v), np.where(going, rw, w)
+        near = ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
+        choice = _ranked([(too_close, 0.0), (near, 0.0)])
+        return np.where(approach, cv[rows, choice], v), np.where(approach, cw[rows, choice], w)
 
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
@@ -300,21 +343,28 @@ class BaseAgent(StateArrays):
         # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
         # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
         approach = far & ~moving
+        echoes = None
+        if obs.belt is not None:
+            self.way.see(obs.belt, obs.base)
+            echoes = self.way.nearest(obs.base)
         self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
         if approach.all():  # the swarm's one episode, approaching: no candidates to weigh (a cheaper tick)
             self._forget_arm(obs, engaged[:, 0])
             v, w = self._approach(obs, column, d_now)
         else:
-            v, w = self._reach(obs, ee, err, goal_v, engaged, local)
+            v, w = self._reach(obs, ee, err, goal_v, engaged, local, echoes)
             if approach.any():
                 v = np.where(approach, (go := self._approach(obs, column, d_now))[0], v)
                 w = np.where(approach, go[1], w)
             else:
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
-        # what the approach wants, within the platform's limits (never backwards)
+        wanted = v  # what the approach wants ...
+        # ... within the platform's limits (never backwards)
         v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
+        if echoes is not None and approach.any():
+            v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]
@@ -333,3 +383,14 @@ class BaseAgent(StateArrays):
         self.prev_q1, self.last_d = q1, d_now
         self.v, self.w = v, w
         return np.stack([v, w], axis=-1)
+
+
+def _ranked(costs: list[tuple[np.ndarray, float]]) -> np.ndarray:
+    """(B,) the candidate each row chooses by ranked behaviours: each (cost (B, C), band) keeps the candidates within
+    its band of its best among those the ones before it kept; the last chooses its best."""
+    *filters, (last, _) = costs
+    kept = np.ones(last.shape, dtype=bool)
+    for cost, band in filters:
+        cost = np.where(kept, cost, np.inf)
+        kept = cost <= cost.min(axis=1, keepdims=True) + band
+    return np.argmin(np.where(kept, last, np.inf), axis=1)

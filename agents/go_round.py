@@ -1,0 +1,90 @@
+"""The base agent going round what it cannot pass: the paper's deadlock wait, generalised to a room.
+
+When the platform, approaching a goal, is held back by the keep-clear rule (``agents/clearway.py``: it wants to drive
+on, and no motion toward the goal is clear) and the gripper makes no progress either, it first leaves the arm
+priority for ``patience`` ticks (the arm may reach the goal from here, as over a table's edge); then it goes round the
+obstacle (at once where an echo close ahead stands well short of the goal: it is in the way), keeping it on one side at ``follow_m`` as its side sensors read it (the side the goal lies to, or the
+more open one), turning away from what comes up ahead and round the obstacle's end where the side reads open.  It
+leaves the obstacle once the goal is nearer than where it was stopped and the belt reads the way toward it free:
+a bug algorithm, with only the belt to feel the obstacle.  Each episode alone, vectorised over a batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arph.agents.policy import StateArrays
+from arph.sim.mobile import MobileArm
+
+
+@dataclass(frozen=True)
+class RoundParams:
+    patience: int = 50  # ticks held back with the gripper making no progress before going round
+    progress_m: float = 0.005  # the gripper this much nearer the goal is progress: the arm's turn goes on
+    follow_m: float = 0.35  # the side sensors hold the obstacle this far while going round it ...
+    gain: float = 1.5  # ... turning this many rad/s per metre off it
+    front_m: float = 0.55  # an echo this close ahead: turn away from it (going round, or where the goal lies ...
+    beyond_m: float = 1.0  # ... this much farther: the obstacle is in the way, not what the arm reaches over)
+    lost_m: float = 1.0  # the side reads beyond this: the obstacle's end, turn round it
+    free_m: float = 1.2  # the way toward the goal is free where the sensor facing it reads beyond this (or the goal)
+    leave_m: float = 0.1  # ... and the goal is this much nearer than where the platform was stopped
+    speed: float = 0.6  # share of the top speed going round
+
+
+class GoRound(StateArrays):
+    """Per episode: ticks held back, the least gripper distance since, the side going round (0: not), the distance
+    to the goal where it was stopped."""
+
+    _fields = ("held", "least", "side", "hit")
+
+    def __init__(self, body: MobileArm, params: RoundParams = RoundParams()):
+        self.body, self.params = body, params
+        a = body.belt.angles()
+        self._angles = a
+        self._front = np.abs(a) < np.radians(45)
+        self._right, self._left = a <= -np.radians(50), a >= np.radians(50)
+        self.reset(0)
+
+    def reset(self, batch: int) -> None:
+        self.held = np.zeros(batch, dtype=int)
+        self.least = np.full(batch, np.inf)
+        self.side = np.zeros(batch)  # +1: round by the left (the obstacle on the right), -1: by the right
+        self.hit = np.full(batch, np.inf)
+
+    def step(self, belt: np.ndarray, bearing: np.ndarray, dist: np.ndarray, gap: np.ndarray, wanted: np.ndarray,
+             admitted: np.ndarray, approach: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """(going round, v, w) per episode: ``belt`` (B, S) ranges, ``bearing`` of the goal off the heading (rad),
+        ``dist`` of the goal from the arm's foot and ``gap`` from the gripper (m), the forward speed the approach
+        ``wanted`` and the one the keep-clear rule ``admitted``, ``approach`` where the base approaches a still goal."""
+        p, lim = self.params, self.body.limits
+        if len(self.side) != len(belt):
+            self.reset(len(belt))
+        held_back = approach & (wanted > 0.05 * lim.max_v) & (admitted < 0.25 * wanted) & (self.side == 0)
+        progress = gap < self.least - p.progress_m
+        self.least = np.where(held_back, np.where(progress | (self.held == 0), gap, self.least), np.inf)
+        self.held = np.where(held_back, np.where(progress, 1, self.held + 1), 0)
+        ahead = belt[:, self._front].min(axis=1)
+        in_way = approach & (self.side == 0) & (ahead < p.front_m) & (dist - ahead > p.beyond_m)
+        start = (self.held >= p.patience) | in_way
+        right, left = belt[:, self._right].min(axis=1), belt[:, self._left].min(axis=1)
+        # away from the nearer side's obstacle; with none beside, toward the goal's side
+        sided = np.minimum(left, right) < p.lost_m
+        way = np.where(sided, np.where(left >= right, 1.0, -1.0), np.where(bearing >= 0, 1.0, -1.0))
+        self.side = np.where(start, way, self.side)
+        self.hit = np.where(start, dist, self.hit)
+        self.held = np.where(start, 0, self.held)
+
+        facing = np.abs(self._angles[None] - np.clip(bearing, self._angles[0], self._angles[-1])[:, None]).argmin(axis=1)
+        toward = np.take_along_axis(belt, facing[:, None], axis=1)[:, 0]
+        free = (np.abs(bearing) < np.radians(70)) & (toward > np.minimum(dist, p.free_m)) & (dist < self.hit - p.leave_m)
+        self.side = np.where(free | ~approach, 0.0, self.side)
+        going = self.side != 0
+
+        s = self.side
+        wall = np.where(s > 0, right, left)
+        v = np.where(ahead < p.front_m, 0.0, np.where(wall > p.lost_m, 0.5, 1.0) * p.speed * lim.max_v)
+        w = np.where(ahead < p.front_m, s * 0.6 * lim.max_w,
+                     np.where(wall > p.lost_m, -s * 0.5 * lim.max_w, s * np.clip(p.gain * (p.follow_m - wall), -1, 1) * lim.max_w))  # fmt: skip
+        return going, v, w
