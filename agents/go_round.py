@@ -76,9 +76,13 @@ class GoRound(StateArrays):
         self.hit = np.where(start, dist, self.hit)
         self.held = np.where(start, 0, self.held)
 
-        facing = np.abs(self._angles[None] - np.clip(bearing, self._angles[0], self._angles[-1])[:, None]).argmin(axis=1)
+        facing = np.abs(self._angles[None] - np.clip(bearing, self._angles[0], self._angles[-1])[:, None]).argmin(
+            axis=1
+        )
         toward = np.take_along_axis(belt, facing[:, None], axis=1)[:, 0]
-        free = (np.abs(bearing) < np.radians(70)) & (toward > np.minimum(dist, p.free_m)) & (dist < self.hit - p.leave_m)
+        free = (
+            (np.abs(bearing) < np.radians(70)) & (toward > np.minimum(dist, p.free_m)) & (dist < self.hit - p.leave_m)
+        )
         self.side = np.where(free | ~approach, 0.0, self.side)
         going = self.side != 0
 

@@ -31,6 +31,7 @@ DT = 0.01
 START_CLEAR_M = 0.3  # a start pose is at least this far from everything (the platform) ...
 START_ARM_CLEAR_M = 0.05  # ... and its arm at least this
 MAX_SECONDS = 90.0
+TRAIL_TICKS = 10
 
 
 @dataclass
@@ -46,6 +47,7 @@ class Episodes:
     min_clearance_base: np.ndarray
     path_m: np.ndarray
     distance: np.ndarray  # at the end
+    trail: np.ndarray  # (B, T, 2) the base's x, y every ``TRAIL_TICKS`` ticks (nan after its end)
     wall_s: float = 0.0
 
     def as_json(self, scene: str) -> dict:
@@ -132,7 +134,9 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
     least_arm, least_base = clear.arm.copy(), clear.base.copy()
     path = np.zeros(b)
     final = np.zeros(b)
-    for tick in range(int(round(max_seconds / dt)) + 1):
+    last = int(round(max_seconds / dt))
+    trail = np.full((b, last // TRAIL_TICKS + 1, 2), np.nan)
+    for tick in range(last + 1):
         ee = body.fk(q, base)
         d = np.linalg.norm(ee - goal, axis=-1)
         done = d < tolerance
@@ -151,6 +155,8 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
         if not len(active):
             break
         final[active] = np.linalg.norm(ee - goal, axis=-1)
+        if tick % TRAIL_TICKS == 0:
+            trail[active, tick // TRAIL_TICKS] = base[:, :2]
         belt = ranges(body.belt, scene, base, rng)
         ticks = np.full(len(active), tick)
         seen = Observation(goal=goal, episode=episode, tick=ticks, ee=ee, q=q, base=base, vw=vw, belt=belt,
@@ -170,5 +176,5 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
         touching = hit
         least_arm[active] = np.minimum(least_arm[active], clear.arm)
         least_base[active] = np.minimum(least_base[active], clear.base)
-    return Episodes(start, goals, reached, seconds, collisions, least_arm, least_base, path, final,
+    return Episodes(start, goals, reached, seconds, collisions, least_arm, least_base, path, final, trail,
                     time.perf_counter() - started)  # fmt: skip

@@ -43,7 +43,22 @@ def lean() -> typer.Typer:
 @functools.cache
 def full() -> typer.Typer:
     """Every command."""
-    from arph.cli import agent, bench, chaos, lag, paper, perf, recording, router, swarm, teleop, track, trajectory, viz
+    from arph.cli import (
+        agent,
+        bench,
+        chaos,
+        lag,
+        paper,
+        perf,
+        recording,
+        room,
+        router,
+        swarm,
+        teleop,
+        track,
+        trajectory,
+        viz,
+    )
     from arph.cli.dashboard import live
 
     app = _typer()
@@ -53,6 +68,7 @@ def full() -> typer.Typer:
     bench.app.command("mobile")(track.mobile)
     bench.app.command("paper")(paper.paper)
     bench.app.command("lag")(lag.lag)
+    bench.app.command("room")(room.room)
     app.add_typer(bench.app, name="bench")
     app.add_typer(trajectory.app, name="track")
     swarm.register(app)

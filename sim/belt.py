@@ -47,7 +47,9 @@ def true_ranges(belt: BeltGeometry, scene, base: np.ndarray) -> np.ndarray:
     d = np.stack([np.cos(look), np.sin(look)], axis=-1)
     local = belt.origins()
     c, s = np.cos(base[:, 2])[:, None], np.sin(base[:, 2])[:, None]
-    o = np.stack([c * local[:, 0] - s * local[:, 1] + base[:, 0:1], s * local[:, 0] + c * local[:, 1] + base[:, 1:2]], -1)
+    o = np.stack(
+        [c * local[:, 0] - s * local[:, 1] + base[:, 0:1], s * local[:, 0] + c * local[:, 1] + base[:, 1:2]], -1
+    )
     o = np.broadcast_to(o[:, :, None, :], d.shape)  # (B, S, R, 2)
     best = np.full(d.shape[:-1], np.inf)
     centres, half, yaw = scene.boxes

@@ -61,7 +61,9 @@ class Room:
         a, b = pts[..., self._k, :], pts[..., self._k + 1, :]
         local = a + self._f * (b - a)
         deck = _box(local, *self._deck)
-        column = np.where(self._near_column, np.inf, _to_segment(local, *self._column) - self.body.footprint.column_radius)
+        column = np.where(
+            self._near_column, np.inf, _to_segment(local, *self._column) - self.body.footprint.column_radius
+        )
         return local, np.minimum(deck, column)
 
     def arm_clearance(self, q: np.ndarray, base: np.ndarray, local=None) -> np.ndarray:

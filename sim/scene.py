@@ -325,7 +325,9 @@ def _no_overlap(shapes: list[Shape], source: str) -> None:
             a, b = shapes[i], shapes[j]
             if a.top <= b.bottom + OVERLAP_M or b.top <= a.bottom + OVERLAP_M:
                 continue
-            depth = min(solo[j].distance(samples[i], floor=False).min(), solo[i].distance(samples[j], floor=False).min())
+            depth = min(
+                solo[j].distance(samples[i], floor=False).min(), solo[i].distance(samples[j], floor=False).min()
+            )
             if depth < -OVERLAP_M:
                 raise SceneError(f"{source}: {a.kind} {a.name!r} and {b.kind} {b.name!r} overlap by {-depth:.3f} m")
 
@@ -346,7 +348,9 @@ def _outline(s: Shape, per_m: int = 50) -> np.ndarray:
         ])  # fmt: skip
         cos, sin = math.cos(s.yaw), math.sin(s.yaw)
         ring = np.stack([cx + cos * local[:, 0] - sin * local[:, 1], cy + sin * local[:, 0] + cos * local[:, 1]], -1)
-    pts = np.concatenate([np.repeat(ring[None], len(zs), 0), np.broadcast_to(zs[:, None, None], (len(zs), len(ring), 1))], -1)
+    pts = np.concatenate(
+        [np.repeat(ring[None], len(zs), 0), np.broadcast_to(zs[:, None, None], (len(zs), len(ring), 1))], -1
+    )
     return np.concatenate([pts.reshape(-1, 3), [list(s.center)]])
 
 
