@@ -21,6 +21,7 @@ liveliness token; SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 import signal
 import threading
@@ -43,8 +44,11 @@ from arph.bus.node import Node
 from arph.bus.process import AgentSpec
 from arph.sim import pose
 from arph.sim.arm import Arm, ArmError
+from arph.sim.contact import Room
 from arph.sim.mobile import MobileArm
+from arph.sim.placement import scene_for
 from arph.sim.robots import load_robot
+from arph.sim.scene import SceneError
 from arph.sim.world import posable
 
 GOAL_QUERY_S = 0.5
@@ -60,12 +64,15 @@ class BatchOfOne:
         self.agent.reset(1)
 
     def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False,
-            vw=None):  # fmt: skip
-        """A joint's step (float), or the base agent's (v, w); ``again``: a revised answer to the same tick."""
+            vw=None, belt=None, clearance=None):  # fmt: skip
+        """A joint's step (float), or the base agent's (v, w); ``again``: a revised answer to the same tick;
+        ``belt`` and ``clearance`` what the simulator says of the room (mobile arms)."""
         obs = Observation(
             goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
             ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
             base=None if not base else np.array([base]), vw=None if not vw else np.array([vw], dtype=float),
+            belt=None if not belt else np.array([belt], dtype=float),
+            clearance=None if clearance is None else np.array([clearance], dtype=float),
         )  # fmt: skip
         if shown is not None:
             base_cmd, dq_cmd, dq_last = shown
@@ -86,7 +93,8 @@ class BatchOfOne:
 class Scalar(ScalarModelAgent):
     """The scalar model agent behind the same face as ``BatchOfOne``."""
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False):
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False,
+            **room):  # fmt: skip
         return super().act(goal, episode, tick, q)
 
     def telemetry(self) -> dict:
@@ -112,17 +120,21 @@ class PositionOrPose:
         return self.last.telemetry()
 
 
-def policy_for(arm: Arm, body: MobileArm | None, name: str, mode: str, dt: float, params: MsmaParams):
-    """The policy of agent ``name``: a joint's MSMA agent (its scalar twin where it has one), or the base's."""
+def policy_for(arm: Arm, body: MobileArm | None, name: str, mode: str, dt: float, params: MsmaParams,
+               room: Room | None = None):  # fmt: skip
+    """The policy of agent ``name``: a joint's MSMA agent (its scalar twin where it has one), or the base's; a
+    joint agent is told ``room`` (the scene it keeps the arm clear of) where it takes one."""
     if name == keys.BASE:
         if body is None:
             raise ArmError(f"{arm.name} has no mobile base: no agent {name!r}")
         return BatchOfOne(BaseAgent(body, dt))
-    agent = agent_for(arm, arm.index(name), mode, dt, params, body)
+    told = {"room": room} if room is not None and "room" in inspect.signature(agent_for).parameters else {}
+    agent = agent_for(arm, arm.index(name), mode, dt, params, body, **told)
     if not ScalarModelAgent.covers(agent):
         return BatchOfOne(agent)
     if arm.dim == 3:
-        return PositionOrPose(Scalar(agent), BatchOfOne(agent_for(arm, arm.index(name), mode, dt, params, body)))
+        return PositionOrPose(Scalar(agent), BatchOfOne(agent_for(arm, arm.index(name), mode, dt, params, body,
+                                                                  **told)))  # fmt: skip
     return Scalar(agent)
 
 
@@ -156,7 +168,7 @@ class Episode:
         except ValueError:
             return None
 
-    def answer(self, tick: int, seq: int, q=None, ee=None, base=None, shown=None, again=False, vw=None):
+    def answer(self, tick: int, seq: int, q=None, ee=None, base=None, shown=None, again=False, vw=None, **room):
         """My answer to a tick of goal ``seq`` (a joint's step, the base's (v, w)); None (no motion) without
         a goal of that tick, for a tick before the goal's start, with readings that do not fit my arm, or
         where the rule cannot compute one (absurd values overflow to inf or NaN: no motion rather than a
@@ -167,7 +179,7 @@ class Episode:
         sees = self.arm.dim + len(goal.quat)  # a blind agent of a pose goal sees the end effector's pose
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != sees):
             return None
-        more = {} if vw is None else {"vw": vw}  # the base's: the platform's (v, w) now
+        more = ({} if vw is None else {"vw": vw}) | room  # the base's: the platform's (v, w) now; the room's signals
         out = self.policy.act(goal.p + goal.quat, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown,
                               again=again, **more)  # fmt: skip
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # plain floats: numpy costs more per call
@@ -191,7 +203,11 @@ STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat fall
 def run(spec: AgentSpec) -> None:
     arm, body = load_robot(spec.arm)
     dt = spec.clock.dt
-    policy = policy_for(arm, body, spec.name, spec.mode, dt, MsmaParams(seed=spec.seed))
+    try:  # the supervisor (or `arph agent`) checked it first: a file gone since is one line, and no agent
+        room = None if body is None else Room(body, scene_for(spec.scene or None, arm, body))
+    except SceneError as exc:
+        raise SystemExit(f"{spec.name}: {exc}") from None
+    policy = policy_for(arm, body, spec.name, spec.mode, dt, MsmaParams(seed=spec.seed), room)
     episode = Episode(arm, policy, posable=posable(arm, body))
     is_base = spec.name == keys.BASE
     s = spec.swarm
@@ -224,21 +240,23 @@ def run(spec: AgentSpec) -> None:
             if m.seq and (episode.goal is None or episode.goal.seq != m.seq):
                 episode.adopt(goal_of(m) if whole else fetch_goal(node, m.seq))
             episode.follow(m.seq, m.goal, m.goal_quat)
+            room = {} if body is None else sensed(m)
             if not whole:
-                dq = episode.answer(m.tick, m.seq, ee=m.p + m.quat if m.goal_quat else m.p) or 0.0
+                dq = episode.answer(m.tick, m.seq, ee=m.p + m.quat if m.goal_quat else m.p, **room) or 0.0
                 send.put(Command, dq=dq, tick=m.tick)
             elif is_base:
                 dq = 0.0  # (v, w), not a joint step: the telemetry shows them
-                v, w = episode.answer(m.tick, m.seq, q=m.q, base=m.base, vw=m.vw) or (0.0, 0.0)
+                v, w = episode.answer(m.tick, m.seq, q=m.q, base=m.base, vw=m.vw, **room) or (0.0, 0.0)
                 send.put(BaseCommand, vw=(v, w), tick=m.tick)
             elif watch is None:
-                dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base) or 0.0
+                dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, **room) or 0.0
                 send.put(Command, dq=dq, tick=m.tick)
             else:  # in rounds, each revising the last, shown the others' newer steps
                 shown = watch.shown(m.tick, m.vw)
                 for r in range(ROUNDS):
                     shown = watch.again(m.tick, r) if r else shown
-                    dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0, vw=m.vw) or 0.0
+                    dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0, vw=m.vw,
+                                        **room) or 0.0  # fmt: skip
                     send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
             last[0], last[1] = m.tick, time.monotonic()
             node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, spec.mode, dq))
@@ -267,6 +285,12 @@ def run(spec: AgentSpec) -> None:
                 node.heartbeat(last[0], "waiting", {"mode": spec.mode})
         node.heartbeat(last[0], "stopped", {"mode": spec.mode}, force=True)
     answering.join(1.0)  # the closed session ended its read
+
+
+def sensed(m: State | EePose) -> dict:
+    """What a tick says of the room, as a mobile arm's policy takes it: the belt's ranges (a State's) and the arm's
+    clearance (a blind agent's ``pose/ee`` carries only that)."""
+    return {"belt": getattr(m, "belt", ()), "clearance": m.clearance}
 
 
 def fetch_goal(node: Node, seq: int) -> Goal | None:

@@ -39,6 +39,9 @@ from arph.bus.messages import MAX_STR, Fault, Goal, MessageError, Reply, Request
 from arph.bus.node import Node, Withheld
 from arph.bus.process import AgentSpec, SimulatorSpec, SwarmSpec
 from arph.sim.arm import ArmError
+from arph.sim.contact import Room
+from arph.sim.placement import check_goal as check_clear
+from arph.sim.placement import scene_for, start_pose
 from arph.sim.robots import load_robot
 from arph.sim.world import Resume, posable
 
@@ -51,7 +54,8 @@ GOAL_CONFIRM_S = 0.3  # a simulator heartbeat this long after a goal was put mus
 OTHER_SWARM_S = 1.0  # joining a router: how long to listen for another supervisor of the same swarm name
 
 
-TELEMETRY = ("mode", "dq", "direction", "step", "explored", "v", "w", "rate_hz", "alive", "children", "withheld")
+TELEMETRY = ("mode", "dq", "direction", "step", "explored", "v", "w", "rate_hz", "alive", "children", "withheld",
+             "collisions", "clearance_m", "base_clearance_m", "min_clearance_m")  # fmt: skip
 
 
 RESUME_LEVELS = ("full", "safe", "bare")  # what a restarted simulator takes up: all, all but the goal, nothing
@@ -67,7 +71,10 @@ class Supervisor:
         self.arm, self.body = load_robot(spec.arm)  # the base, if it is a mobile manipulator
         self.robot = self.body.name if self.body is not None else self.arm.name
         self.dim = self.arm.dim if self.body is None else self.body.dim
-        self.base: list[float] | None = None if self.body is None else self.body.home()[1].tolist()
+        self.scene = scene_for(spec.scene or None, self.arm, self.body, spec.start)  # SceneError: nothing started
+        self.room = None if self.body is None else Room(self.body, self.scene)
+        self.base: list[float] | None = None if self.body is None else start_pose(self.scene, self.body,
+                                                                                   spec.start).tolist()
         self.log = log
         self.policy = policy or RestartPolicy()
         self.lock = threading.RLock()
@@ -86,8 +93,8 @@ class Supervisor:
         self.child_env = access.child_env(self.run_user)
         base = [sys.executable, "-m"]
         common = dict(swarm=spec.swarm, connect=tuple(self._child_connect()), arm=spec.arm, clock=spec.clock,
-                      seed=spec.seed, rt_priority=spec.rt_priority, tls_ca=spec.tls_ca)  # fmt: skip
-        simulator = SimulatorSpec(**common, goal_bound=spec.goal_bound)
+                      seed=spec.seed, rt_priority=spec.rt_priority, tls_ca=spec.tls_ca, scene=spec.scene)  # fmt: skip
+        simulator = SimulatorSpec(**common, goal_bound=spec.goal_bound, start=spec.start)
         self._add(Child("simulator", "simulator", [*base, "arph.sim.simulator", *simulator.argv()], self.policy))
         agents = self.arm.joints + ((keys.BASE,) if self.body is not None else ())
         unknown = sorted(set(spec.exclude) - set(agents))
@@ -319,11 +326,17 @@ class Supervisor:
         try:
             p = check_goal(g.p, self.dim, self.spec.goal_bound)
             quat = check_orientation(g.quat, posable(self.arm, self.body))
+            self.check_clear(p)
         except ValueError as exc:  # the simulator drops it too: not a goal in effect
             self.node.drops.count(key, str(exc))
             return
         with self.lock:
             self.goal, self.goal_quat, self.goal_follow, self.goal_sent_at = p, quat, g.follow, time.monotonic()
+
+    def check_clear(self, p: list[float]) -> None:
+        """ValueError unless the gripper can be at goal ``p`` clear of the scene (mobile arms)."""
+        if self.room is not None:
+            check_clear(self.room, p)
 
     def _on_alive(self, name: str, alive: bool) -> None:
         child = self.children.get(name)

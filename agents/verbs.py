@@ -168,6 +168,7 @@ def goal(sup: Supervisor, args: dict) -> dict:
     p = check_goal(args.get("p", []) if isinstance(args.get("p"), list) else [], sup.dim, sup.spec.goal_bound)
     quat = args.get("quat") or []
     quat = check_orientation(quat if isinstance(quat, list) else [quat], posable(sup.arm, sup.body))
+    sup.check_clear(p)
     if sup.simulator.watch.state is State.GAVE_UP:
         raise ValueError(f"the simulator {alarm(sup.simulator)}; the goal was not set")
     follow = bool(args.get("follow", False))  # a trajectory's next point: the same episode
@@ -218,7 +219,7 @@ def status(sup: Supervisor, args: dict) -> dict:
         dist = None if goal is None or ee is None else float(np.linalg.norm(np.subtract(ee, goal)))
         alarms = [alarm(c) for c in sup._managed() if c.watch.state is State.GAVE_UP]
         return {
-            "swarm": sup.spec.swarm, "arm": sup.robot, "mode": sup.spec.mode,
+            "swarm": sup.spec.swarm, "arm": sup.robot, "mode": sup.spec.mode, "scene": sup.spec.scene or "empty",
             "clock": "lockstep" if sup.spec.lockstep else f"{sup.spec.rate:g} Hz",
             "lockstep": sup.spec.lockstep, "deadline": sup.spec.deadline, "rate": sup.spec.rate, "seed": sup.spec.seed,
             "tick": sup.tick, "rate_hz": None if sim is None else sim.rate_hz, "goal": goal, "ee": ee,

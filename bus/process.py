@@ -45,6 +45,7 @@ class ProcessSpec:
     rt_priority: int = 0
     user: str | None = None
     tls_ca: str | None = None
+    scene: str = ""  # the room (a built-in scene's name or a scene file; empty: the empty room)
 
     def argv(self) -> list[str]:
         """This spec as the flags its process's ``main`` reads."""
@@ -58,6 +59,8 @@ class ProcessSpec:
             out += ["--user", self.user]
         if self.tls_ca:
             out += ["--tls-ca", self.tls_ca]
+        if self.scene:
+            out += ["--scene", self.scene]
         return out + self._own_argv()
 
     def _lead(self) -> list[str]:
@@ -87,13 +90,14 @@ class ProcessSpec:
         p.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0: normal scheduling)")
         p.add_argument("--user", default=os.environ.get(USER_ENV), help=f"bus user; its password is ${PASSWORD_ENV}")
         p.add_argument("--tls-ca", default=None, help="CA certificate that signs the router's TLS certificate")
+        p.add_argument("--scene", default="", help="the room: a built-in scene or a scene file (default: empty)")
         cls._add_own(p)
         a = vars(p.parse_args(argv))
         try:
             realtime.check_priority(a["rt_priority"])
         except ValueError as exc:
             p.error(str(exc))
-        a["connect"] = tuple(a["connect"])
+        a = {k: tuple(v) if isinstance(v, list) else v for k, v in a.items()}
         a["clock"] = Clock(rate=a.pop("rate"), lockstep=a.pop("lockstep"), deadline=a.pop("deadline"))
         return cls(**{f.name: a[f.name] for f in fields(cls)})
 
@@ -108,14 +112,17 @@ class SimulatorSpec(ProcessSpec):
 
     state: str = ""  # JSON of the saved state to resume from (``sim.world.Resume``)
     goal_bound: float = GOAL_BOUND_M  # goals farther from the origin are dropped (m)
+    start: tuple[float, float, float] | None = None  # the platform's start pose: x, y (m), heading (rad)
 
     def _own_argv(self) -> list[str]:
-        return ["--goal-bound", repr(self.goal_bound)] + (["--state", self.state] if self.state else [])
+        start = ["--start", *map(repr, self.start)] if self.start is not None else []
+        return ["--goal-bound", repr(self.goal_bound)] + (["--state", self.state] if self.state else []) + start
 
     @classmethod
     def _add_own(cls, p: argparse.ArgumentParser) -> None:
         p.add_argument("--state", default="", help="JSON state to resume from")
         p.add_argument("--goal-bound", type=float, default=GOAL_BOUND_M, help="goals farther are dropped (m)")
+        p.add_argument("--start", type=float, nargs=3, default=None, help="the platform's start: x y (m) heading (rad)")
 
 
 @dataclass(frozen=True)
@@ -159,6 +166,8 @@ class SwarmSpec:
     tls_key: str | None = None
     rt_priority: int = 0  # SCHED_FIFO priority of the simulator, the agents and the router's threads (0: off)
     goal_bound: float = GOAL_BOUND_M  # goals farther from the origin are refused (m)
+    scene: str = ""  # the room (``sim.placement.scene_for``): checked before anything starts
+    start: tuple[float, float, float] | None = None  # the platform's start pose (rad); None: the scene's, else home
 
     @property
     def clock(self) -> Clock:

@@ -3,7 +3,8 @@
 The swarm (``arph up --except NAME``) watches it join and leave through its liveliness
 token and shows it in status as external: it cannot restart a process it did not start,
 so a service manager (``deploy/systemd/arph-agent@.service``) should. The arm, sensing
-mode, clock and seed are the swarm's own unless given, so the agent matches the others.
+mode, clock, seed and scene (the room its model agents are told) are the swarm's own unless given, so the agent
+matches the others.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from arph.cli.errors import fail
 from arph.cli.options import (
     Base,
     RtPriority,
+    Scene,
     SwarmAddress,
     Tip,
     arm_option,
@@ -29,6 +31,7 @@ from arph.cli.options import (
     seed_option,
 )
 from arph.sim.arm import ArmError
+from arph.sim.placement import scene_for
 from arph.sim.robots import load_robot
 
 
@@ -40,6 +43,7 @@ def agent(
     tip: Tip = None,
     mode: Annotated[str | None, typer.Option(help="Sensing mode model | blind (default: the swarm's).")] = None,
     seed: Annotated[int | None, seed_option("Seed of its random choices (default: the swarm's).")] = None,
+    scene: Scene = None,
     *,
     at: SwarmAddress,
     rt_priority: RtPriority = 0,
@@ -62,6 +66,8 @@ def agent(
         joints = model.joints + (("base",) if body is not None else ())
         if name not in joints:
             raise ValueError(f"unknown agent {name!r}; valid: {', '.join(joints)}")
+        scene = scene or str(status.get("scene") or "empty")  # the swarm's, unless its file is elsewhere: --scene
+        scene_for(scene, model, body)
         mode = mode or status["mode"]
         if mode not in AGENTS:
             raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(sorted(AGENTS))}")
@@ -78,7 +84,7 @@ def agent(
                   deadline=float(status.get("deadline", 0.05)))  # fmt: skip
     spec = AgentSpec(swarm=swarm, connect=(at.connect,), arm=arm, clock=clock, rt_priority=rt_priority,
                      user=at.user, tls_ca=at.tls_ca, seed=status.get("seed", 0) if seed is None else seed, name=name, mode=mode,
-                     standalone=True)  # fmt: skip
+                     standalone=True, scene="" if scene == "empty" else scene)  # fmt: skip
     typer.echo(f"{name}: joining swarm {swarm!r} at {at.connect} ({arm}, {mode}); Ctrl-C to stop")
     host.run(spec)
     typer.echo(f"{name}: stopped")

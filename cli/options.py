@@ -62,6 +62,25 @@ Tip = Annotated[
 ]
 
 
+def scene_name(name: str, option: str) -> str:
+    """A scene that loads (``sim.scene.load_scene``): a built-in's name, or a scene file as an absolute path (the
+    swarm's processes may run elsewhere); a bad one is its one ``SceneError`` line."""
+    from arph.sim.scene import BUILTIN, load_scene
+
+    load_scene(name)
+    return name if name in BUILTIN else str(Path(name).resolve())
+
+
+Scene = Annotated[
+    str | None,
+    typer.Option(
+        "--scene",
+        help="The room (mobile arms): empty | room-table | room-doorway, or a scene file (.toml) [default: empty].",
+        callback=checked(scene_name),
+    ),
+]
+
+
 def seed_option(help: str) -> Any:
     """A ``--seed`` option: an int64 (``limits.check_seed``), as the bus carries it."""
     return typer.Option(help=help, callback=checked(lambda value, _: limits.check_seed(value)))

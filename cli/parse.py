@@ -45,6 +45,18 @@ def count(value: int, what: str, lo: int, hi: int) -> int:
     return value
 
 
+def start_pose(start: tuple[float, float, float] | None, body) -> tuple[float, float, float] | None:
+    """``--start X Y HEADING`` (m, m, degrees) as a pose in radians, for a mobile arm (``body``) only."""
+    if start is None:
+        return None
+    if body is None:
+        raise ValueError("--start places a mobile platform: this arm has a fixed base (--arm mobile-manus)")
+    x, y, heading = (finite(v, "--start") for v in start)
+    limits.check_goal([x, y], 2)
+    between(heading, "--start HEADING", -360, 360, " degrees")
+    return x, y, math.radians(heading)
+
+
 def input_file(path: Path, what: str, whole: bool = False) -> Path:
     """A file to read, refused in one line when it is missing, a folder or unreadable (a FIFO is not
     waited for: it is opened without blocking). ``whole``: a file read whole (a configuration, a key, a

@@ -26,6 +26,7 @@ from arph.cli.errors import fail
 from arph.cli.options import (
     Base,
     RtPriority,
+    Scene,
     Swarm,
     SwarmAddress,
     Tip,
@@ -38,6 +39,7 @@ from arph.cli.options import (
     seed_option,
 )
 from arph.sim.arm import ArmError
+from arph.sim.placement import scene_for
 from arph.sim.robots import load_robot
 
 console = Console(highlight=False, emoji=False)
@@ -83,6 +85,11 @@ def register(app: typer.Typer) -> None:
         rt_priority: RtPriority = 0,
         viz: Annotated[bool, typer.Option(help="Serve it to the Foxglove app too (arph viz, on loopback).")] = False,
         viz_port: Annotated[int, typer.Option(help="--viz: the WebSocket port.")] = 8765,
+        scene: Scene = None,
+        start: Annotated[
+            tuple[float, float, float] | None,
+            typer.Option(help="Mobile arms: the platform's start pose X Y (m) HEADING (deg) [default: the scene's, else home]."),
+        ] = None,
     ) -> None:
         """Launch the swarm (router, simulator, one process per agent) in the foreground until Ctrl-C or `arph down`."""
         try:
@@ -108,9 +115,11 @@ def register(app: typer.Typer) -> None:
                 raise ValueError("--tls-cert/--tls-key are for the embedded router's tls/ --listen endpoint")
             tls_cert, tls_key = pem_file(tls_cert, "--tls-cert"), pem_file(tls_key, "--tls-key")
             realtime.check_priority(rt_priority)
+            start = parse.start_pose(start, body)
+            scene_for(scene, model, body, start)  # a scene that does not fit this robot: nothing starts
         except (ArmError, ValueError) as exc:
             raise fail(str(exc)) from None
-        spec = SwarmSpec(arm=arm, mode=mode, rate=rate, lockstep=lockstep, swarm=swarm, listen=[listen],
+        spec = SwarmSpec(scene=scene or "", start=start,arm=arm, mode=mode, rate=rate, lockstep=lockstep, swarm=swarm, listen=[listen],
                          connect=[connect] if connect else [], seed=seed, deadline=deadline, users=users,
                          tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key, exclude=leave_out,
                          rt_priority=rt_priority)  # fmt: skip

@@ -3,7 +3,8 @@
 Per tick k it publishes the whole tick on ``state`` (every encoder reading, the end
 effector, the goal in effect: the agents' one sample per tick), then every joint's encoder
 reading on ``blackboard/<joint>`` and the end effector on ``pose/ee`` (all stamped with k
-and the goal sequence in effect), then gathers the commands ``cmd/<joint>`` that answer
+and the goal sequence in effect), for a mobile arm the base's pose on ``pose/base`` and the ultrasonic
+belt's ranges on ``sense/belt``, then gathers the commands ``cmd/<joint>`` that answer
 tick k and advances the joints.
 
 The clock (``sim/clocks.py``) decides when the next tick starts: real time at ``--rate HZ``, or
@@ -15,6 +16,10 @@ The simulator owns the goal's timeline: a goal put on ``goal`` by anyone is adop
 the next tick with a new sequence number, and the ``goal`` queryable answers with the
 goal in effect, its sequence number and the tick it started (``Goal.seq``/``since``),
 so every agent starts the episode on the same tick.
+
+A mobile arm lives in ``--scene`` (default the empty room: its floor), starting at ``--start`` or the scene's
+start pose; the world stops what would run into something and counts it (``State.collisions``), and a goal the
+gripper cannot be at clear of the scene is dropped and counted.
 
 ``--rt-priority N`` runs the process under SCHED_FIFO (``bus/realtime.py``), asked for before the
 session opens so that zenoh's threads are real-time too.
@@ -32,12 +37,15 @@ import numpy as np
 
 from arph.bus import keys, realtime
 from arph.bus.limits import MAX_TICK_SKEW, check_goal, check_orientation
-from arph.bus.messages import BaseCommand, BasePose, Blackboard, Command, EePose, Fault, Goal, State, encode
+from arph.bus.messages import BaseCommand, BasePose, Belt, Blackboard, Command, EePose, Fault, Goal, State, encode
 from arph.bus.node import Node
 from arph.bus.process import SimulatorSpec
 from arph.sim.clocks import Lockstep, RealTime
 from arph.sim.inbox import Inbox
+from arph.sim.placement import check_goal as check_clear
+from arph.sim.placement import scene_for, start_pose
 from arph.sim.robots import load_robot
+from arph.sim.scene import SceneError
 from arph.sim.world import Resume, World
 
 PENDING_GOALS = 64  # goals put within one tick that are kept (the newest); a flood of them costs no memory
@@ -73,6 +81,7 @@ class Simulator:
         self.board = [node.publisher(keys.blackboard(s, j)) for j in arm.joints]
         self.pose = node.publisher(keys.ee(s))
         self.base_pose = node.publisher(keys.base_pose(s)) if body is not None else None
+        self.belt = node.publisher(keys.belt(s)) if body is not None else None
 
     @property
     def tick(self) -> int:
@@ -98,6 +107,8 @@ class Simulator:
         try:
             p = check_goal(g.p, self.dim, self.spec.goal_bound)
             quat = check_orientation(g.quat, self.world.posable)
+            if self.world.room is not None:
+                check_clear(self.world.room, p)
         except ValueError as exc:
             self.node.drops.count(key, str(exc))
             return
@@ -148,15 +159,19 @@ class Simulator:
             since = w.goal_since
             base = () if w.base is None else tuple(w.base.tolist())
             vw = () if w.base is None else tuple(w.vw.tolist())
+            belt, clearance, collisions = w.belt(), w.clearance(), w.collisions
         now = time.time()
         # The agents' feed first; then the contract keys, each built only if someone listens.
         if self.state.listened:
             self.state.put(State, tick=k, t=now, q=enc, ee=ee, seq=g, goal=goal, since=since, base=base, vw=vw,
-                           quat=quat, goal_quat=goal_quat)  # fmt: skip
+                           quat=quat, goal_quat=goal_quat, clearance=clearance, collisions=collisions,
+                           belt=belt)  # fmt: skip
         if self.pose.listened:
-            self.pose(EePose(p=ee, tick=k, t=now, seq=g, goal=goal, quat=quat, goal_quat=goal_quat))
+            self.pose(EePose(p=ee, tick=k, t=now, seq=g, goal=goal, quat=quat, goal_quat=goal_quat, clearance=clearance))
         if self.base_pose is not None and self.base_pose.listened:
             self.base_pose(BasePose(p=base, tick=k, t=now))
+        if self.belt is not None and self.belt.listened:
+            self.belt(Belt(ranges=belt, tick=k, t=now, max_m=w.body.belt.max_m))
         for j, board in enumerate(self.board):
             if board.listened:
                 board(Blackboard(q=enc[j], tick=k, t=now, seq=g))
@@ -168,7 +183,12 @@ class Simulator:
 
 def run(spec: SimulatorSpec) -> None:
     arm, body = load_robot(spec.arm)
-    world = World(arm, spec.clock.dt, seed=spec.seed, body=body)
+    try:  # the supervisor checked it first: a file gone or changed since is one line, and no simulator
+        scene = scene_for(spec.scene or None, arm, body, spec.start)
+    except SceneError as exc:
+        raise SystemExit(f"simulator: {exc}") from None
+    base = None if body is None else start_pose(scene, body, spec.start)
+    world = World(arm, spec.clock.dt, seed=spec.seed, body=body, scene=scene, base=base)
     if spec.state:
         try:
             world.resume(Resume.checked(arm, body, json.loads(spec.state), spec.goal_bound))
@@ -208,7 +228,16 @@ def status_info(world: World, rate: RateMeter, alive: set[int]) -> dict:
         "rate_hz": round(rate.rate, 1),
         "alive": len(alive),
         "faults": json.dumps(world.fault_table()),
-    } | ({} if world.base is None else {"base": [float(x) for x in world.base], "beyond_reach_m": world.beyond_reach()})
+    } | ({} if world.base is None else {"base": [float(x) for x in world.base], "beyond_reach_m": world.beyond_reach()}
+         | room_info(world))  # fmt: skip
+
+
+def room_info(world: World) -> dict:
+    """A mobile arm's contacts and clearances (m; the platform's is nil while nothing stands near enough to tell)."""
+    base = world.base_clearance()
+    return {"collisions": world.collisions, "clearance_m": world.clearance(),
+            "base_clearance_m": base if base is not None and math.isfinite(base) else None,
+            "min_clearance_m": world.least if math.isfinite(world.least) else None}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -50,15 +50,18 @@ def posable(arm: Arm, body: MobileArm | None) -> bool:
 class World:
     """The arm's joints, their faults and the goal; with ``body`` (a mobile manipulator) also the
     base, driven by (v, w) commands under the base's speed and acceleration limits, in ``scene`` (default the
-    empty room: its floor), where the contact rule stops what would run into something (``sim/contact.py``)."""
+    empty room: its floor), where the contact rule stops what would run into something (``sim/contact.py``);
+    ``base``: where the platform starts (default its home)."""
 
     def __init__(self, arm: Arm, dt: float, q: np.ndarray | None = None, seed: int = 0, body: MobileArm | None = None,
-                 scene: Scene | None = None):  # fmt: skip
+                 scene: Scene | None = None, base: np.ndarray | None = None):  # fmt: skip
         self.arm = arm
         self.dt = dt
         self.body = body
         self._fk_one = getattr(arm.chain, "fk_one", None) if body is None else None  # planar: floats
         home_q, self.base = body.home() if body is not None else (arm.zero(), None)
+        if body is not None and base is not None:
+            self.base = np.array(base, dtype=float)
         self.vw = np.zeros(2)  # the base's (v, w) now
         self.q = home_q if q is None else arm.clip(np.asarray(q, dtype=float))
         self.faults = [JointFault() for _ in range(arm.n)]
@@ -73,6 +76,7 @@ class World:
         self.room = Room(body, scene or Scene("empty")) if body is not None else None
         self.clear = None if self.room is None else self.room.clearance(self.q, self.base)
         self.collisions = 0  # contacts stopped (a run of ticks pushing into one counts once)
+        self.least = self.least_clearance()  # the least clearance since the start (m)
         self._touching = False
         self._faulted()
 
@@ -127,6 +131,7 @@ class World:
             self.collisions += touching and not self._touching
             self._touching = touching
             self.base = base
+            self.least = min(self.least, self.least_clearance())
         self.q = q
         self.tick += 1
 
@@ -156,6 +161,10 @@ class World:
 
     def base_clearance(self) -> float | None:
         return None if self.clear is None else float(self.clear.base)
+
+    def least_clearance(self) -> float:
+        """The arm's or the platform's clearance now, whichever is less (m; inf for a fixed-base arm)."""
+        return math.inf if self.clear is None else float(min(self.clear.arm, self.clear.base))
 
     def belt(self) -> list[float]:
         """The belt's readings now (mobile arms; empty otherwise)."""
@@ -196,8 +205,9 @@ class World:
         self.tick = state.tick
         if state.base is not None and self.base is not None:
             self.base = np.array(state.base, dtype=float)
-        if self.room is not None:
+        if self.room is not None:  # a pose in contact is taken as it is: the contact rule lets it move only out of it
             self.clear = self.room.clearance(self.q, self.base)
+            self.least = self.least_clearance()
         if state.goal is not None:
             self.goal = np.array(state.goal, dtype=float)
             self.goal_quat = None if state.goal_quat is None else np.array(state.goal_quat, dtype=float)

@@ -23,8 +23,10 @@ from rich.live import Live
 from arph.cli.dashboard.render import natural_height, render
 from arph.cli.dashboard.store import DashStore
 from arph.cli.errors import fail
-from arph.cli.options import SwarmAddress, client_options
+from arph.cli.options import Scene, SwarmAddress, client_options
 from arph.cli.teleop import REDRAW_S, DriveMode
+from arph.sim.scene import Scene as Room
+from arph.sim.scene import load_scene
 
 DRIVE_ROWS = 10  # the drive panel's rows above the dashboard in drive mode
 ONCE_SETTLE_S = 0.5  # --once: bus traffic to gather after the first reply (rates, joints, heartbeats)
@@ -67,11 +69,13 @@ def _quit_key(stop: threading.Event, drive: DriveMode | None = None) -> Iterator
 
 
 def run_dashboard(
-    endpoint: str, swarm: str, refresh: float = 5.0, stop: threading.Event | None = None, security: dict | None = None
+    endpoint: str, swarm: str, refresh: float = 5.0, stop: threading.Event | None = None, security: dict | None = None,
+    scene: Room | None = None,
 ) -> None:
     """Full-screen live dashboard until q, Ctrl-C or ``stop``; waits (and retries) while no swarm answers.
 
-    ``security`` (user, password, tls_ca) is for a swarm run with access control.
+    ``security`` (user, password, tls_ca) is for a swarm run with access control; ``scene`` the room to draw
+    (default: the one the swarm names, if this host knows it).
     """
     stop = stop if stop is not None else threading.Event()
     if threading.current_thread() is threading.main_thread():
@@ -90,7 +94,7 @@ def run_dashboard(
 
     with (
         contextlib.suppress(KeyboardInterrupt),
-        DashStore(endpoint, swarm, security=security) as store,
+        DashStore(endpoint, swarm, security=security, scene=scene) as store,
         _quit_key(stop, drive),
     ):
         store.start()
@@ -107,9 +111,9 @@ def run_dashboard(
             drive.stop()
 
 
-def print_once(endpoint: str, swarm: str, security: dict | None = None) -> None:
+def print_once(endpoint: str, swarm: str, security: dict | None = None, scene: Room | None = None) -> None:
     """One snapshot on stdout; exit 1 if no swarm answers (a status call waits at most ~1.5 s)."""
-    with DashStore(endpoint, swarm, security=security) as store:
+    with DashStore(endpoint, swarm, security=security, scene=scene) as store:
         store.connect()
         if not store.poll():
             raise fail(f"no swarm answering at {endpoint} (swarm {swarm})", code=1)
@@ -127,17 +131,19 @@ def register(app: typer.Typer) -> None:
     def dash(
         once: Annotated[bool, typer.Option(help="Print one snapshot and exit (as when piped).")] = False,
         refresh: Annotated[float, typer.Option(help="Redraws per second.")] = 5.0,
+        scene: Scene = None,
         *,
         at: SwarmAddress,
     ) -> None:
-        """Watch a running swarm live: agents, joints, distance, bus rates and a top view of the arm (q quits)."""
+        """Watch a running swarm live: agents, joints, distance, bus rates, the room and a top view (q quits)."""
         try:
             if not (math.isfinite(refresh) and 0.5 <= refresh <= 60):
                 raise ValueError(f"--refresh must be between 0.5 and 60 Hz, not {refresh}")
             security = at.security()
+            room = None if scene is None else load_scene(scene)
         except ValueError as exc:
             raise fail(str(exc)) from None
         if once or not sys.stdout.isatty():
-            print_once(at.connect, at.swarm, security)
+            print_once(at.connect, at.swarm, security, room)
         else:
-            run_dashboard(at.connect, at.swarm, refresh, security=security)
+            run_dashboard(at.connect, at.swarm, refresh, security=security, scene=room)

@@ -99,7 +99,19 @@ def sane(s: Snapshot) -> Snapshot:
         rates={str(k): v for k, v in s.rates.items() if _finite(v) is not None},
         dropped={str(k): v for k, v in s.dropped.items() if isinstance(v, int) and not isinstance(v, bool)},
         base=_point(s.base, (3,)), status_age=_finite(s.status_age), alarms=tuple(map(str, s.alarms)),
+        room={str(k): v for k, v in s.room.items() if _finite(v) is not None},
+        belt=tuple(v if v is not None else math.nan for v in map(_finite, s.belt))[:64],
+        belt_max=_finite(s.belt_max) if _finite(s.belt_max) and s.belt_max > 0 else 3.0,
+        obstacles=tuple(o for o in (_outline(o) for o in s.obstacles[:256]) if o),
     )  # fmt: skip
+
+
+def _outline(points: Any) -> tuple[tuple[float, float], ...]:
+    """A closed outline of finite (x, y) points, or nothing."""
+    if not isinstance(points, tuple | list):
+        return ()
+    out = tuple(p for p in (_point(p, (2,)) for p in points[:256]) if p is not None)
+    return out if len(out) >= 2 else ()
 
 
 def sparkline(values: Sequence[float], width: int) -> str:
@@ -200,7 +212,7 @@ def _bus_panel(s: Snapshot) -> Panel:
     rate = "-" if s.rate_hz is None else f"{s.rate_hz:.1f} Hz"
     lines = [Text.assemble(("tick ", "bold"), "-" if s.tick is None else str(s.tick), ("   rate ", "bold"), rate)]
     rates = Text("bus/s", style="bold", no_wrap=True, overflow="ellipsis")
-    for fam in FAMILIES[:-1]:  # pose/base is shown with the base, when there is one
+    for fam in FAMILIES[:-2]:  # pose/base and sense are shown with the base and the room, when there are
         rates.append(f"  {fam} ").append(f"{s.rates.get(fam, 0.0):.0f}", "cyan")
     lines.append(rates)
     swarm_drops = sum(v for k, v in s.dropped.items() if k != "dash")
@@ -216,6 +228,42 @@ def _bus_panel(s: Snapshot) -> Panel:
     return Panel(Group(*lines), title="bus", title_align="left")
 
 
+def belt_bars(ranges: Sequence[float], most: float) -> Text:
+    """The belt's ranges as one bar each, right sensor first: short and red when something is near, a dot where a
+    sensor gave nothing to draw."""
+    text = Text(no_wrap=True, overflow="crop")
+    for r in ranges:
+        if not math.isfinite(r):
+            text.append("·", "dim")
+            continue
+        level = min(len(SPARKS) - 1, max(0, int(r / most * len(SPARKS))))
+        text.append(SPARKS[level], "red" if r < 0.3 else "yellow" if r < 1.0 else "green")
+    return text
+
+
+def _room_panel(s: Snapshot) -> Panel:
+    """Collisions, the arm's and the platform's clearance, and the belt (a mobile arm's)."""
+    room = s.room
+
+    def metres(key: str) -> str:
+        return "-" if key not in room else f"{room[key]:.3f} m"
+
+    hits = int(room.get("collisions", 0))
+    line = Text.assemble(("collisions ", "bold"), (str(hits) if "collisions" in room else "-", "bold red" if hits else ""),
+                         ("   clearance arm ", "bold"), metres("clearance_m"), ("  platform ", "bold"),
+                         metres("base_clearance_m"), ("  least ", "bold"), metres("min_clearance_m"))  # fmt: skip
+    line.no_wrap, line.overflow = True, "ellipsis"
+    belt = Text.assemble(("belt ", "bold"))
+    if s.belt:
+        belt.append_text(belt_bars(s.belt, s.belt_max))
+        belt.append("  " + " ".join("-" if not math.isfinite(r) else f"{r:.2f}" for r in s.belt), "dim")
+    else:
+        belt.append("-")
+    belt.append(f"  {s.rates.get('sense', 0.0):.0f}", "cyan").append("/s")
+    belt.no_wrap, belt.overflow = True, "ellipsis"
+    return Panel(Group(line, belt), title="room", title_align="left")
+
+
 def _top_panel(s: Snapshot) -> Panel:
     arm, mobile = _model(s.arm) if s.arm else (None, None)
     if arm is None or len(s.q) != arm.n:
@@ -226,8 +274,10 @@ def _top_panel(s: Snapshot) -> Panel:
         points = arm.points(q)
     else:  # world frame, centred on the arm's foot as the base drives
         points = mobile.points(q, np.array(s.base if s.base is not None else (0.0, 0.0, 0.0)))
-    view = TopView(points[:, :2], arm.reach(), s.goal, s.ee)
+    view = TopView(points[:, :2], arm.reach(), s.goal, s.ee, obstacles=s.obstacles)
     legend = Text.assemble(("+", "bold green"), " goal  ", ("■", "bold magenta"), " end effector")
+    if s.obstacles:
+        legend.append_text(Text.assemble("  ", ("□", "yellow"), " obstacles"))
     return Panel(view, title="top view", subtitle=legend)
 
 
@@ -247,7 +297,8 @@ def natural_height(snapshot: Snapshot) -> int:
     if snapshot.arm is None:
         return 5
     head = 1 + len(snapshot.alarms)
-    return head + (len(snapshot.agents) + 3) + (len(snapshot.joints) + 2) + 4 + (6 if snapshot.base is not None else 5)
+    mobile = snapshot.base is not None
+    return head + (len(snapshot.agents) + 3) + (len(snapshot.joints) + 2) + 4 + (6 if mobile else 5) + 4 * mobile
 
 
 def render(snapshot: Snapshot, width: int, height: int, hint: str = "q quits") -> RenderableType:
@@ -270,6 +321,7 @@ def render(snapshot: Snapshot, width: int, height: int, hint: str = "q quits") -
         Layout(_joints_panel(snapshot, left), size=len(snapshot.joints) + 2),
         Layout(_goal_panel(snapshot, left), size=4),
         Layout(_bus_panel(snapshot), size=6 if snapshot.base is not None else 5),
+        *([Layout(_room_panel(snapshot), size=4)] if snapshot.base is not None else []),
         Layout(Text(" ")),  # the rest of a tall terminal: the top view grows, the text does not
     )
     return layout

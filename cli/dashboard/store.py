@@ -19,9 +19,21 @@ import numpy as np
 
 from arph.bus import keys
 from arph.bus.client import SwarmError, call
-from arph.bus.messages import BasePose, Blackboard, DropCounter, EePose, Fault, Goal, Message, Status, decode_or_drop
+from arph.bus.messages import (
+    BasePose,
+    Belt,
+    Blackboard,
+    DropCounter,
+    EePose,
+    Fault,
+    Goal,
+    Message,
+    Status,
+    decode_or_drop,
+)
 from arph.bus.session import config, open_session
 from arph.sim import pose
+from arph.sim.scene import Scene, SceneError, load_scene
 
 STATUS_PERIOD_S = 0.5  # how often the store asks the supervisor for pids, states, restarts, faults
 
@@ -41,7 +53,8 @@ STALE_S = 3.0  # no status reply for this long: the swarm is gone, show "waiting
 CLOSE_S = 2.0  # at most this long for the callbacks' threads to end once the session is closed
 
 
-FAMILIES = ("blackboard", "pose/ee", "status", "goal", "fault", "pose/base")
+FAMILIES = ("blackboard", "pose/ee", "status", "goal", "fault", "pose/base", "sense")
+ROOM = ("collisions", "clearance_m", "base_clearance_m", "min_clearance_m")  # the simulator's telemetry of the room
 
 
 @dataclass(frozen=True)
@@ -80,6 +93,10 @@ class Snapshot:
     status_age: float | None = None  # s since the last status reply
     error: str = ""  # why the last status call failed
     alarms: tuple[str, ...] = ()  # what the supervisor cannot mend alone (a process that gave up)
+    room: dict[str, float] = field(default_factory=dict)  # ``ROOM`` of the simulator's telemetry, where known
+    belt: tuple[float, ...] = ()  # the ultrasonic belt's ranges (m), sensor by sensor from the right ...
+    belt_max: float = 3.0  # ... and its range with no echo
+    obstacles: tuple[tuple[tuple[float, float], ...], ...] = ()  # the scene's shapes seen from above: closed outlines
 
 
 def _floats(value: Any) -> tuple[float, ...] | None:
@@ -127,6 +144,7 @@ class DashStore:
         period: float = STATUS_PERIOD_S,
         security: dict | None = None,
         clock: Callable[[], float] = time.monotonic,
+        scene: Scene | None = None,
     ):
         self.endpoint, self.swarm, self.period, self.clock = endpoint, keys.check_name(swarm), period, clock
         self.security = dict(security or {})  # user / password / tls_ca, passed to the session and the status call
@@ -154,6 +172,10 @@ class DashStore:
         self._reply: dict | None = None
         self._reply_at = -math.inf
         self._error = ""
+        self._belt: tuple[tuple[float, ...], float, float] | None = None  # (ranges, max_m, when)
+        self._scene = scene  # given (``arph dash --scene``), else the swarm's once it says which
+        self._scene_asked = scene is not None
+        self._obstacles = outlines(scene) if scene is not None else ()
 
     def __enter__(self) -> DashStore:
         return self
@@ -181,6 +203,7 @@ class DashStore:
         self._subscribe(keys.goal(s), Goal, self._on_goal)
         self._subscribe(keys.base_pose(s), BasePose, self._on_base)
         self._subscribe(keys.fault(s), Fault, self._on_fault)
+        self._subscribe(keys.belt(s), Belt, self._on_belt)
         self._callback_threads = [t for t in threading.enumerate() if t not in before]
         return True
 
@@ -241,6 +264,13 @@ class DashStore:
                 self._goal = _floats(data.get("goal"))
             if self._ee is None or now - self._ee[2] > FRESH_S:
                 self._sample_distance(_number(data.get("distance")), now)
+            scene = data.get("scene")
+        if not self._scene_asked and isinstance(scene, str):
+            self._scene_asked = True  # once: the swarm's scene does not change while it runs
+            with contextlib.suppress(SceneError):
+                obstacles = outlines(load_scene(scene))
+                with self._lock:
+                    self._obstacles = obstacles
         return True
 
     def _subscribe(self, key: str, cls: type[Message], handler: Callable[[Any, str, float], None]) -> None:
@@ -279,6 +309,9 @@ class DashStore:
 
     def _on_base(self, msg: BasePose, key: str, now: float) -> None:
         self._base = msg.p
+
+    def _on_belt(self, msg: Belt, key: str, now: float) -> None:
+        self._belt = (msg.ranges, msg.max_m, now)
 
     def _on_fault(self, msg: Fault, key: str, now: float) -> None:
         if msg.kind == "none":
@@ -321,7 +354,18 @@ class DashStore:
                 joints=joints, q=q, faults=dict(self._faults), agents=self._agents(reply, now), rates=rates,
                 dropped=dropped, base=self._base, status_age=now - self._reply_at, error=self._error,
                 alarms=tuple(a for a in _items(reply.get("alarms")) if isinstance(a, str)),
+                room=self._room(reply), obstacles=self._obstacles,
+                **({} if self._belt is None or now - self._belt[2] > FRESH_S
+                   else {"belt": self._belt[0], "belt_max": self._belt[1]}),
             )  # fmt: skip
+
+    def _room(self, reply: dict) -> dict[str, float]:
+        """The simulator's telemetry of the room: its heartbeat on the bus, else the status reply's copy."""
+        seen = self._status.get("simulator")
+        info = seen[0].info if seen is not None else next(
+            (_map(a.get("info")) for a in _items(reply.get("agents")) if isinstance(a, dict)
+             and a.get("name") == "simulator"), {})  # fmt: skip
+        return {k: float(v) for k in ROOM if (v := _number(info.get(k))) is not None}
 
     def _joint(self, name: str, replied: float | None, now: float) -> float | None:
         """A joint's value: its blackboard if heard within FRESH_S, else what the status reply said."""
@@ -365,6 +409,23 @@ class DashStore:
             return None
         (t0, k0), (t1, k1) = self._ticks[0], self._ticks[-1]
         return (k1 - k0) / (t1 - t0)
+
+
+def outlines(scene: Scene, segments: int = 24) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """Each shape of ``scene`` seen from above: a box's four corners, a cylinder's rim as a polygon (closed)."""
+    out = []
+    for s in scene.shapes:
+        cx, cy, _ = s.center
+        if s.kind == "cylinder":
+            a = np.linspace(0, 2 * np.pi, segments + 1)
+            ring = np.stack([cx + s.radius * np.cos(a), cy + s.radius * np.sin(a)], axis=-1)
+        else:
+            hx, hy = s.size[0] / 2, s.size[1] / 2
+            local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy], [hx, hy]])
+            c, sn = math.cos(s.yaw), math.sin(s.yaw)
+            ring = local @ np.array([[c, sn], [-sn, c]]) + (cx, cy)
+        out.append(tuple((float(x), float(y)) for x, y in ring))
+    return tuple(out)
 
 
 def _angle(quat: Sequence[float], goal_quat: Sequence[float]) -> float | None:

@@ -98,11 +98,13 @@ class TopView:
         reach: float,
         goal: Sequence[float] | None = None,
         ee: Sequence[float] | None = None,
+        obstacles: Sequence[Sequence[Sequence[float]]] = (),
     ):
         self.points = [tuple(p[:2]) for p in points if _drawable(p)] if points is not None else []
         self.reach = reach if math.isfinite(reach) and reach > 0 else 1.0
         self.goal = tuple(goal[:2]) if goal is not None and _drawable(goal) else None
         self.ee = tuple(ee[:2]) if ee is not None and _drawable(ee) else None
+        self.obstacles = [[tuple(p[:2]) for p in o if _drawable(p)] for o in obstacles]
 
     def __rich_console__(self, console: Console, options: ConsoleOptions) -> RenderResult:
         width = max(1, options.max_width)
@@ -110,8 +112,8 @@ class TopView:
         yield from self.draw(width, height)
 
     def draw(self, width: int, height: int) -> list[Text]:
-        layers = [BrailleCanvas(width, height) for _ in range(4)]
-        workspace, arm, goal, ee = layers
+        layers = [BrailleCanvas(width, height) for _ in range(5)]
+        workspace, room, arm, goal, ee = layers
         w, h = layers[0].dots
         scale = (min(w, h) - 4) / (2.0 * self.reach)
         origin = self.points[0] if self.points else (0.0, 0.0)
@@ -124,6 +126,11 @@ class TopView:
         for i in range(steps):
             a = 2 * math.pi * i / steps
             workspace.set(*dot((origin[0] + self.reach * math.cos(a), origin[1] + self.reach * math.sin(a))))
+        for outline in self.obstacles:  # in dots, clipped to the canvas: a wall beyond the view draws nothing
+            ends = [(w / 2 + (p[0] - origin[0]) * scale, h / 2 - (p[1] - origin[1]) * scale) for p in outline]
+            for a, b in zip(ends, ends[1:], strict=False):
+                if (seg := clip(a, b, w - 1, h - 1)) is not None:
+                    room.line(*seg)
         pts = [dot(p) for p in self.points]
         for (x0, y0), (x1, y1) in zip(pts, pts[1:], strict=False):
             arm.line(x0, y0, x1, y1)
@@ -140,4 +147,25 @@ class TopView:
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
                     ee.set(ex + dx, ey + dy)
-        return compose([(workspace, "grey35"), (arm, "bold white"), (goal, "bold green"), (ee, "bold magenta")])
+        return compose([(workspace, "grey35"), (room, "yellow"), (arm, "bold white"), (goal, "bold green"),
+                        (ee, "bold magenta")])  # fmt: skip
+
+
+def clip(a: Sequence[float], b: Sequence[float], right: float, bottom: float) -> tuple[int, int, int, int] | None:
+    """The part of segment ``a``-``b`` within [0, right] x [0, bottom] (Liang-Barsky), in whole dots; None if none."""
+    (x0, y0), (x1, y1) = a, b
+    dx, dy = x1 - x0, y1 - y0
+    lo, hi = 0.0, 1.0
+    for p, q in ((-dx, x0), (dx, right - x0), (-dy, y0), (dy, bottom - y0)):
+        if p == 0:
+            if q < 0:
+                return None
+            continue
+        t = q / p
+        if p < 0:
+            lo = max(lo, t)
+        else:
+            hi = min(hi, t)
+        if lo > hi:
+            return None
+    return round(x0 + lo * dx), round(y0 + lo * dy), round(x0 + hi * dx), round(y0 + hi * dy)
