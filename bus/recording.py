@@ -201,7 +201,7 @@ def _describe(recorder: Recorder, endpoint: str, security: dict, stop: threading
             if stop.wait(0.5):
                 return
             continue
-        info = {k: data.get(k) for k in ("swarm", "arm", "mode", "clock", "joints", "rate_hz")}
+        info = {k: data.get(k) for k in ("swarm", "arm", "mode", "clock", "joints", "rate_hz", "scene")}
         recorder.queue.put(("metadata", "arph.swarm", info))
         return
 

@@ -5,7 +5,9 @@ Every tick the swarm publishes on ``state`` becomes, on the SDK's own schemas: `
 (``foxglove.FrameTransforms``: the base in the world, every joint frame and the gripper in the base),
 ``/joint_states`` (``foxglove.JointStates``) and ``/arph/tick`` (JSON: the distance, tick, goal, gripper:
 plottable); ``/scene`` (``foxglove.SceneUpdate``: links as cylinders, joints as spheres, a broken joint red, a
-frozen agent's grey, the goal, the gripper's path) follows at a lower rate.  Messages of one tick share one
+frozen agent's grey, the goal, the gripper's path; a mobile arm's room: the scene's boxes and cylinders, the belt's
+ranges as rays from the platform, the platform red and the count shown while a contact is being stopped) follows at
+a lower rate.  Messages of one tick share one
 log time.  Nothing is computed while no client listens.  docs/viz.md says how to connect.
 """
 
@@ -34,6 +36,7 @@ from arph.cli.options import SwarmAddress, client_options
 from arph.cli.viz_scene import BASE, WORLD, Pose, Robot, segment
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_robot
+from arph.sim.scene import Scene, SceneError, load_scene
 
 console = Console(highlight=False, emoji=False)
 MAX_TF_HZ = 240.0  # transforms of every tick up to this rate (a lockstep swarm may tick faster)
@@ -44,11 +47,13 @@ PATH_STEP_M = 0.002  # ... each this far from the one before
 LINK_M, JOINT_M, GOAL_M = 0.04, 0.06, 0.04  # diameters
 COLOURS = {"ok": (0.25, 0.55, 0.95, 1.0), "broken": (0.9, 0.1, 0.1, 1.0), "frozen": (0.5, 0.5, 0.5, 1.0),
            "fault": (1.0, 0.6, 0.1, 1.0), "link": (0.8, 0.8, 0.85, 1.0), "goal": (0.1, 0.85, 0.3, 0.8),
-           "path": (1.0, 0.8, 0.1, 1.0), "base": (0.3, 0.3, 0.35, 1.0)}  # fmt: skip
+           "path": (1.0, 0.8, 0.1, 1.0), "base": (0.3, 0.3, 0.35, 1.0), "obstacle": (0.65, 0.5, 0.35, 0.6),
+           "contact": (0.95, 0.1, 0.1, 1.0), "belt": (0.2, 0.9, 0.9, 0.8), "near": (1.0, 0.3, 0.1, 0.9)}  # fmt: skip
+NEAR_M = 0.3  # a belt ray this short is drawn as a warning
 TF, JOINTS, SCENE, TICK = "/tf", "/joint_states", "/scene", "/arph/tick"
 TICK_SCHEMA = {"title": "arph.Tick", "type": "object", "properties": {"tick": {"type": "integer"}, "t": {"type": "number"},
                "distance_m": {"type": "number"}, "goal": {"type": "array"}, "ee": {"type": "array"},
-               "base": {"type": "array"}}}  # fmt: skip
+               "base": {"type": "array"}, "clearance_m": {"type": "number"}, "collisions": {"type": "integer"}}}  # fmt: skip
 
 
 class Viewer:
@@ -61,6 +66,8 @@ class Viewer:
         self.path: deque[np.ndarray] = deque(maxlen=PATH_POINTS)
         self.looks: dict[str, str] = {}  # joint -> broken | frozen | fault (from the status reply)
         self.last_scene = -math.inf
+        self.room: Scene | None = None  # the swarm's scene, drawn with a mobile arm
+        self.collisions = 0  # the count at the last scene drawn: a higher one is a contact being stopped
 
     @classmethod
     def live(cls, fg: Any, context: Any, robot: Robot) -> Viewer:
@@ -100,8 +107,9 @@ class Viewer:
                                                                   for n, v in zip(names, s.q, strict=False)]),
                         log_time=stamp)  # fmt: skip
         distance = float(np.linalg.norm(np.subtract(s.ee, s.goal))) if len(s.goal) == len(s.ee) else None
+        room = {} if s.clearance is None else {"clearance_m": s.clearance, "collisions": s.collisions}
         self.tick.log({"tick": s.tick, "t": s.t, "distance_m": distance, "goal": list(s.goal), "ee": list(s.ee),
-                       "base": list(s.base)}, log_time=stamp)  # fmt: skip
+                       "base": list(s.base)} | room, log_time=stamp)  # fmt: skip
         if now - self.last_scene >= 1.0 / SCENE_HZ:
             self.last_scene = now
             self.scene.log(self._scene(s, ts), log_time=stamp)
@@ -135,9 +143,19 @@ class Viewer:
         arm = m.SceneEntity(timestamp=ts, frame_id=BASE, id="arm", spheres=joints, cylinders=links)
         entities = [arm]
         if robot.body is not None:
-            deck = m.CubePrimitive(pose=self._pose((0.0, 0.0, robot.mount[2] / 2)),
-                                   size=m.Vector3(x=0.6, y=0.5, z=max(robot.mount[2], 0.02)), color=self._colour("base"))
-            entities.append(m.SceneEntity(timestamp=ts, frame_id=BASE, id="base", cubes=[deck]))  # fmt: skip
+            fp = robot.body.footprint
+            touching = s.collisions > self.collisions or (s.clearance is not None and s.clearance <= 0)
+            self.collisions = s.collisions
+            deck = m.CubePrimitive(pose=self._pose(((fp.front + fp.rear) / 2, 0.0, fp.height / 2)),
+                                   size=m.Vector3(x=fp.front - fp.rear, y=2 * fp.half_width, z=fp.height),
+                                   color=self._colour("contact" if touching else "base"))  # fmt: skip
+            texts = [m.TextPrimitive(pose=self._pose((0.0, 0.0, fp.height + 0.3)), billboard=True, font_size=14,
+                                     scale_invariant=True, color=self._colour("contact"),
+                                     text=f"collisions {s.collisions}")] if s.collisions else []  # fmt: skip
+            entities.append(m.SceneEntity(timestamp=ts, frame_id=BASE, id="base", cubes=[deck], texts=texts,
+                                          lines=self._belt(s.belt)))  # fmt: skip
+            if self.room is not None:
+                entities.append(self._room(self.room, ts))
         world = []
         if len(s.goal) == len(s.ee):
             goal = (*s.goal, 0.0) if len(s.goal) == 2 else s.goal
@@ -148,6 +166,45 @@ class Viewer:
                                                             for p in self.path], color=self._colour("path"))
             world.append(m.SceneEntity(timestamp=ts, frame_id=WORLD, id="path", lines=[line]))  # fmt: skip
         return m.SceneUpdate(entities=entities + world)
+
+
+    def _belt(self, ranges: tuple[float, ...]) -> list[Any]:
+        """The belt's ranges as rays from its sensors along their looks, in the platform's frame."""
+        belt, m = self.robot.body.belt, self.m
+        if len(ranges) != belt.count:
+            return []
+        lines = []
+        for (x, y), a, r in zip(belt.origins(), belt.angles(), ranges, strict=True):
+            ends = [m.Point3(x=float(x), y=float(y), z=belt.height),
+                    m.Point3(x=float(x + r * math.cos(a)), y=float(y + r * math.sin(a)), z=belt.height)]
+            lines.append(m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=0.01, points=ends,
+                                         color=self._colour("near" if r < NEAR_M else "belt")))  # fmt: skip
+        return lines
+
+    def _room(self, scene: Scene, ts: Any) -> Any:
+        """The scene's shapes in the world: boxes (walls too) as cubes turned about z, cylinders standing."""
+        m, cubes, cylinders = self.m, [], []
+        for shape in scene.shapes:
+            turn = (0.0, 0.0, math.sin(shape.yaw / 2), math.cos(shape.yaw / 2))
+            if shape.kind == "cylinder":
+                d = 2 * shape.radius
+                cylinders.append(m.CylinderPrimitive(pose=self._pose(shape.center), size=m.Vector3(x=d, y=d, z=shape.size[2]),
+                                                     bottom_scale=1.0, top_scale=1.0, color=self._colour("obstacle")))
+            else:
+                x, y, z = shape.size
+                cubes.append(m.CubePrimitive(pose=self._pose(shape.center, turn), size=m.Vector3(x=x, y=y, z=z),
+                                             color=self._colour("obstacle")))  # fmt: skip
+        return m.SceneEntity(timestamp=ts, frame_id=WORLD, id="room", cubes=cubes, cylinders=cylinders)
+
+
+def room_of(name: Any) -> Scene | None:
+    """The scene a swarm names (its status or a recording's metadata), if this host can load it."""
+    if not isinstance(name, str) or name in ("", "empty"):
+        return None
+    try:
+        return load_scene(name)
+    except SceneError:
+        return None
 
 
 class McapChannel:
@@ -175,18 +232,21 @@ class McapView:
 
     def __init__(self) -> None:
         self.robot: Robot | None = None
+        self.room: Scene | None = None
         self.viewer: Viewer | None = None
         self.last_ns = -(2**63)
 
     def describe(self, info: dict) -> None:
         with contextlib.suppress(ArmError):
             self.robot = Robot(*load_robot(str(info.get("arm"))))
+        self.room = room_of(info.get("scene"))
 
     def state(self, log: Any, s: State, log_ns: int) -> None:
         if self.viewer is None and self.robot is not None:
             import foxglove
 
             self.viewer = Viewer(foxglove, self.robot, *(McapChannel(log, t) for t in (TF, JOINTS, SCENE, TICK)))
+            self.viewer.room = self.room
         if self.viewer is not None and log_ns - self.last_ns >= 1e9 / MAX_TF_HZ:  # as many as a live view's
             self.last_ns = log_ns
             self.viewer.publish(s, log_ns / 1e9, stamp=log_ns)
@@ -233,6 +293,7 @@ def serve(at: SwarmAddress, host: str, port: int, stop: threading.Event, ready=p
         raise fail(str(exc), code=1) from None
     viewer = Viewer.live(foxglove, context, Robot(arm, body))
     viewer.looks = looks_of(status)
+    viewer.room = room_of(status.get("scene"))
     with client:
         feed = StateFeed(client.session, at.swarm)
         ready(f"serving swarm {at.swarm} ({status.get('arm')}) to Foxglove at ws://{host}:{server.port}")

@@ -1,0 +1,114 @@
+"""``arph bench room --swarm``: a scene's episodes in a live lockstep swarm of the mobile MANUS, one swarm an episode
+(a swarm starts at one pose: ``arph up --start``), from random start poses in the scene's start area to its goals.
+
+Each episode starts ``arph up --arm mobile-manus --lockstep --scene NAME --start X Y HEADING`` (``LocalSwarm``),
+locks the broken joints, sets the goal and follows the simulator's ``state`` until the gripper is within 1 mm of it
+or the episode's time is up.  It reports what the simulator saw: its collisions (``State.collisions``), the least
+clearance of the arm or the platform since the swarm started (its status telemetry), and the simulated seconds from
+the goal to the reach (ticks of ``LOCKSTEP_DT``).  The result has the shape of the batch's (``benchmarks/room.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from arph.bench.launcher import LocalSwarm
+from arph.bus.feed import StateFeed
+from arph.bus.process import LOCKSTEP_DT
+from arph.sim.contact import Room
+from arph.sim.placement import scene_for
+from arph.sim.robots import load_robot
+
+ROBOT = "mobile-manus"
+REACHED_M = 1e-3
+START_CLEAR_M = 0.05  # a random start leaves the platform at least this clear of everything (the arm at home: clear)
+EPISODE_S = 120.0  # wall-clock seconds an episode's goal is waited for
+
+
+def random_starts(room: Room, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(count, 3) base poses (x, y, heading rad) in the scene's start area, any heading, clear of everything."""
+    area = room.scene.start_area
+    if area is None:
+        start = room.scene.start if room.scene.start is not None else room.body.home()[1]
+        return np.tile(np.asarray(start, dtype=float), (count, 1))
+    (x0, x1), (y0, y1) = area
+    q = room.body.home()[0]
+    out: list[np.ndarray] = []
+    for _ in range(100):  # rejection sampling: a start area is mostly clear
+        poses = np.stack([rng.uniform(x0, x1, 4 * count), rng.uniform(y0, y1, 4 * count),
+                          rng.uniform(-math.pi, math.pi, 4 * count)], axis=-1)  # fmt: skip
+        clear = room.clearance(np.broadcast_to(q, (len(poses), len(q))), poses)
+        out.extend(poses[(clear.base > START_CLEAR_M) & (clear.arm > 0)])
+        if len(out) >= count:
+            return np.array(out[:count])
+    raise ValueError(f"scene {room.scene.name}: no start pose clear by {START_CLEAR_M} m found in its start area")
+
+
+def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed: int, timeout: float = EPISODE_S,
+                       log: Callable[[str], None] | None = None) -> dict:  # fmt: skip
+    """The scene's episodes in a live swarm: ``broken`` joint name -> locked angle in degrees (as ``--broken J=DEG``);
+    the JSON of ``arph bench room`` (``{"scene", "summary", "episodes"}``; a start is x, y, heading in radians)."""
+    arm, body = load_robot(ROBOT)
+    room = Room(body, scene_for(scene, arm, body))
+    if not room.scene.goals:
+        raise ValueError(f"scene {room.scene.name} has no goals to reach")
+    for name in broken:
+        arm.index(name)
+    rng = np.random.default_rng(seed)
+    starts = random_starts(room, episodes, rng)
+    goals = [room.scene.goals[i] for i in rng.integers(0, len(room.scene.goals), episodes)]
+    rows = []
+    for i, (start, goal) in enumerate(zip(starts, goals, strict=True)):
+        rows.append(episode(scene, start, goal, broken, seed + i, timeout))
+        if log is not None:
+            r = rows[-1]
+            log(f"episode {i + 1}/{episodes}: {'reached' if r['reached'] else 'not reached'}, "
+                f"{r['collisions']} collisions, least clearance {r['min_clearance_m']} m, {r['seconds']:.1f} s")  # fmt: skip
+    return {"scene": room.scene.name, "summary": summary(rows), "episodes": rows}
+
+
+def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict[str, float], seed: int,
+            timeout: float) -> dict:  # fmt: skip
+    """One episode in a swarm of its own."""
+    x, y, heading = (float(v) for v in start)
+    args = ["--arm", ROBOT, "--lockstep", "--scene", scene, "--seed", str(seed),
+            "--start", repr(x), repr(y), repr(math.degrees(heading))]  # fmt: skip
+    with LocalSwarm(*args) as swarm:
+        if broken:
+            swarm.lock({name: math.radians(deg) for name, deg in broken.items()})
+        feed = StateFeed(swarm.client().session, swarm.name)
+        try:
+            swarm.call("goal", p=list(goal))
+            reached, state = False, None
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not reached:
+                feed.wait(feed.count, 0.2)
+                state, _ = feed.latest()
+                reached = state is not None and tuple(state.goal) == tuple(goal) and _distance(state, goal) < REACHED_M
+            status = swarm.status()
+        finally:
+            feed.close()
+    sim = swarm.agent(status, "simulator")["info"]
+    least = sim.get("min_clearance_m")
+    since = state.since if state is not None and state.seq else 0
+    return {
+        "start": [x, y, heading], "goal": list(goal), "reached": reached,
+        "collisions": int(state.collisions if state is not None else sim.get("collisions", 0)),
+        "min_clearance_m": float(least) if least is not None else None,
+        "seconds": (state.tick - since) * LOCKSTEP_DT if state is not None else 0.0,
+    }  # fmt: skip
+
+
+def summary(rows: list[dict]) -> dict:
+    return {"episodes": len(rows), "reached": sum(r["reached"] for r in rows),
+            "collisions": sum(r["collisions"] for r in rows),
+            "min_clearance_m": min((r["min_clearance_m"] for r in rows if r["min_clearance_m"] is not None),
+                                   default=None)}  # fmt: skip
+
+
+def _distance(state, goal) -> float:
+    return float(np.linalg.norm(np.subtract(state.ee, goal))) if len(state.ee) == len(goal) else math.inf
