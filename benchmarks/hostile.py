@@ -220,10 +220,14 @@ class HostileSwarm(RuleBasedStateMachine):
                 vw=vectors,
                 quat=vectors,
                 goal_quat=vectors,
+                clearance=st.none() | finite,
+                collisions=ints,
+                belt=vectors,
             ),  # fmt: skip
             "pose/ee": lambda: _shaped(p=vectors, tick=ticks, t=finite, seq=ints, goal=vectors, quat=vectors,
-                                       goal_quat=vectors),  # fmt: skip
+                                       goal_quat=vectors, clearance=st.none() | finite),  # fmt: skip
             "pose/base": lambda: _shaped(p=vectors, tick=ticks, t=finite),
+            "sense/belt": lambda: _shaped(ranges=vectors, tick=ticks, t=finite, max_m=finite),
             "blackboard": lambda: _shaped(q=finite, tick=ticks, t=finite, seq=ints),
         }
         return _payload(shapes[family]())
@@ -232,7 +236,7 @@ class HostileSwarm(RuleBasedStateMachine):
         """A heartbeat in ``name``'s name, often with its real pid and session id."""
         telemetry = st.dictionaries(
             st.sampled_from(["q", "ee", "goal", "goal_seq", "base", "distance", "rate_hz", "beyond_reach_m", "dq",
-                             "step", "mode", "faults", "x" * 200]),
+                             "step", "mode", "faults", "collisions", "clearance_m", "min_clearance_m", "x" * 200]),
             st.one_of(vectors, finite, ints, st.text(max_size=300), st.none(), st.booleans()), max_size=12,
         )  # fmt: skip
         pid = st.one_of(st.just(Live("pid", name)), ints)
@@ -245,10 +249,10 @@ class HostileSwarm(RuleBasedStateMachine):
         )  # fmt: skip
 
     def _key(self, data: st.DataObject) -> tuple[str, str, str]:
-        family = data.draw(st.sampled_from(["goal", "cmd", "fault", "state", "pose/ee", "pose/base", "blackboard",
-                                            "status"]), label="family")  # fmt: skip
+        family = data.draw(st.sampled_from(["goal", "cmd", "fault", "state", "pose/ee", "pose/base", "sense/belt",
+                                            "blackboard", "status"]), label="family")  # fmt: skip
         name = data.draw(self._name(), label="name")
-        single = family in ("goal", "state", "pose/ee", "pose/base")
+        single = family in ("goal", "state", "pose/ee", "pose/base", "sense/belt")
         return family, name, self.target.key(family if single else f"{family}/{name}")
 
     # --- the rules -------------------------------------------------------------------------------------------------

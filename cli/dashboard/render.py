@@ -236,7 +236,7 @@ def belt_bars(ranges: Sequence[float], most: float) -> Text:
         if not math.isfinite(r):
             text.append("·", "dim")
             continue
-        level = min(len(SPARKS) - 1, max(0, int(r / most * len(SPARKS))))
+        level = min(len(SPARKS) - 1, int(min(max(r / most, 0.0), 1.0) * len(SPARKS)))
         text.append(SPARKS[level], "red" if r < 0.3 else "yellow" if r < 1.0 else "green")
     return text
 
