@@ -88,8 +88,9 @@ class Room:
         """The tick's motion from (q0, base0), whose clearance is ``now``, to (q1, base1) under the contact rule:
         the joints and the base taken, what was stopped, and the clearance where the robot is then."""
         local = self.arm_local(q1)
-        plat = self.base_clearance(base1)
-        carried = self.arm_clearance(q0, base1, now.local)  # the arm as it was, where the base takes it
+        still = base1 is base0 or np.array_equal(base1, base0)  # the same pose: the same clearances, not computed again
+        plat = now.base if still else self.base_clearance(base1)
+        carried = now.arm if still else self.arm_clearance(q0, base1, now.local)  # the arm as it was, where the base takes it
         base_hit = (plat < np.minimum(now.base, 0.0)) | (carried < np.minimum(now.arm, 0.0))
         base = np.where(base_hit[..., None], base0, base1)
         plat = np.where(base_hit, now.base, plat)

@@ -168,10 +168,10 @@ def _box_distance(p: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: np.ndarra
     """(..., S) signed distance of points (..., 3) to boxes."""
     d = p[..., None, :] - c  # (..., S, 3)
     cos, sin = np.cos(yaw), np.sin(yaw)
-    local = np.stack([cos * d[..., 0] + sin * d[..., 1], -sin * d[..., 0] + cos * d[..., 1], d[..., 2]], axis=-1)
-    q = np.abs(local) - half
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
-    return outside + np.minimum(q.max(axis=-1), 0.0)
+    dx, dy = d[..., 0], d[..., 1]
+    qx, qy, qz = np.abs(cos * dx + sin * dy) - half[:, 0], np.abs(cos * dy - sin * dx) - half[:, 1], np.abs(d[..., 2]) - half[:, 2]
+    ox, oy, oz = np.maximum(qx, 0.0), np.maximum(qy, 0.0), np.maximum(qz, 0.0)  # the norm of the outside part, term by term
+    return np.sqrt(ox * ox + oy * oy + oz * oz) + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
 
 
 def _cylinder_distance(p: np.ndarray, c: np.ndarray, r: np.ndarray, hh: np.ndarray) -> np.ndarray:

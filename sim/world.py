@@ -18,7 +18,7 @@ import numpy as np
 from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal, check_orientation
 from arph.sim import pose
 from arph.sim.arm import Arm
-from arph.sim.belt import ranges
+from arph.sim.belt import ranges, true_ranges
 from arph.sim.contact import Room
 from arph.sim.joints import advance
 from arph.sim.mobile import MobileArm
@@ -73,6 +73,7 @@ class World:
         self.tick = 0
         self._rng = np.random.default_rng(seed)
         self._belt_rng = np.random.default_rng([seed, 1])  # its own stream: reading the belt changes no fault's noise
+        self._belt_at: tuple[np.ndarray, np.ndarray] | None = None  # the base pose the belt last saw, its true ranges
         self.room = Room(body, scene or Scene("empty")) if body is not None else None
         self.clear = None if self.room is None else self.room.clearance(self.q, self.base)
         self.collisions = 0  # contacts stopped (a run of ticks pushing into one counts once)
@@ -170,7 +171,9 @@ class World:
         """The belt's readings now (mobile arms; empty otherwise)."""
         if self.room is None:
             return []
-        return ranges(self.body.belt, self.room.scene, self.base, self._belt_rng)[0].tolist()
+        if self._belt_at is None or not np.array_equal(self._belt_at[0], self.base):  # a still base sees the same
+            self._belt_at = (self.base.copy(), true_ranges(self.body.belt, self.room.scene, self.base))
+        return ranges(self.body.belt, self.room.scene, self.base, self._belt_rng, self._belt_at[1])[0].tolist()
 
     def goal_orientation(self) -> list[float]:
         """A pose goal's orientation as a list (empty for a position goal)."""

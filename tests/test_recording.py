@@ -89,7 +89,7 @@ def test_written_as_foxglove_json(recording):
     ee_schema, ee_channel, ee_msg = first["arph/s1/pose/ee"]
     assert ee_channel.message_encoding == "json" and ee_schema.encoding == "jsonschema"
     assert json.loads(ee_schema.data)["title"] == "arph.EePose"
-    assert json.loads(ee_msg.data) == {"p": [0.6, 0.0], "tick": 0, "t": T0, "seq": 1, "goal": [], "quat": [], "goal_quat": []}
+    assert json.loads(ee_msg.data) == {"p": [0.6, 0.0], "tick": 0, "t": T0, "seq": 1, "goal": [], "quat": [], "goal_quat": [], "clearance": None}
     assert ee_msg.publish_time == int(T0 * 1e9)  # the sender's t ...
     assert ee_msg.log_time != ee_msg.publish_time  # ... the recorder's receipt time
     raw_schema, raw_channel, raw_msg = first["arph/s1/pose/ee" + RAW]
