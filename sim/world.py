@@ -18,7 +18,7 @@ import numpy as np
 from arph.bus.limits import GOAL_BOUND_M, MAX_NOISE_DEG, check_goal, check_orientation
 from arph.sim import pose
 from arph.sim.arm import Arm
-from arph.sim.belt import ranges
+from arph.sim.belt import ranges, true_ranges
 from arph.sim.contact import Room
 from arph.sim.joints import advance
 from arph.sim.mobile import MobileArm
@@ -50,15 +50,18 @@ def posable(arm: Arm, body: MobileArm | None) -> bool:
 class World:
     """The arm's joints, their faults and the goal; with ``body`` (a mobile manipulator) also the
     base, driven by (v, w) commands under the base's speed and acceleration limits, in ``scene`` (default the
-    empty room: its floor), where the contact rule stops what would run into something (``sim/contact.py``)."""
+    empty room: its floor), where the contact rule stops what would run into something (``sim/contact.py``);
+    ``base``: where the platform starts (default its home)."""
 
     def __init__(self, arm: Arm, dt: float, q: np.ndarray | None = None, seed: int = 0, body: MobileArm | None = None,
-                 scene: Scene | None = None):  # fmt: skip
+                 scene: Scene | None = None, base: np.ndarray | None = None):  # fmt: skip
         self.arm = arm
         self.dt = dt
         self.body = body
         self._fk_one = getattr(arm.chain, "fk_one", None) if body is None else None  # planar: floats
         home_q, self.base = body.home() if body is not None else (arm.zero(), None)
+        if body is not None and base is not None:
+            self.base = np.array(base, dtype=float)
         self.vw = np.zeros(2)  # the base's (v, w) now
         self.q = home_q if q is None else arm.clip(np.asarray(q, dtype=float))
         self.faults = [JointFault() for _ in range(arm.n)]
@@ -70,9 +73,11 @@ class World:
         self.tick = 0
         self._rng = np.random.default_rng(seed)
         self._belt_rng = np.random.default_rng([seed, 1])  # its own stream: reading the belt changes no fault's noise
+        self._belt_at: tuple[np.ndarray, np.ndarray] | None = None  # the base pose the belt last saw, its true ranges
         self.room = Room(body, scene or Scene("empty")) if body is not None else None
         self.clear = None if self.room is None else self.room.clearance(self.q, self.base)
         self.collisions = 0  # contacts stopped (a run of ticks pushing into one counts once)
+        self.least = self.least_clearance()  # the least clearance since the start (m)
         self._touching = False
         self._faulted()
 
@@ -127,6 +132,7 @@ class World:
             self.collisions += touching and not self._touching
             self._touching = touching
             self.base = base
+            self.least = min(self.least, self.least_clearance())
         self.q = q
         self.tick += 1
 
@@ -157,11 +163,17 @@ class World:
     def base_clearance(self) -> float | None:
         return None if self.clear is None else float(self.clear.base)
 
+    def least_clearance(self) -> float:
+        """The arm's or the platform's clearance now, whichever is less (m; inf for a fixed-base arm)."""
+        return math.inf if self.clear is None else float(min(self.clear.arm, self.clear.base))
+
     def belt(self) -> list[float]:
         """The belt's readings now (mobile arms; empty otherwise)."""
         if self.room is None:
             return []
-        return ranges(self.body.belt, self.room.scene, self.base, self._belt_rng)[0].tolist()
+        if self._belt_at is None or not np.array_equal(self._belt_at[0], self.base):  # a still base sees the same
+            self._belt_at = (self.base.copy(), true_ranges(self.body.belt, self.room.scene, self.base))
+        return ranges(self.body.belt, self.room.scene, self.base, self._belt_rng, self._belt_at[1])[0].tolist()
 
     def goal_orientation(self) -> list[float]:
         """A pose goal's orientation as a list (empty for a position goal)."""
@@ -196,8 +208,9 @@ class World:
         self.tick = state.tick
         if state.base is not None and self.base is not None:
             self.base = np.array(state.base, dtype=float)
-        if self.room is not None:
+        if self.room is not None:  # a pose in contact is taken as it is: the contact rule lets it move only out of it
             self.clear = self.room.clearance(self.q, self.base)
+            self.least = self.least_clearance()
         if state.goal is not None:
             self.goal = np.array(state.goal, dtype=float)
             self.goal_quat = None if state.goal_quat is None else np.array(state.goal_quat, dtype=float)
