@@ -21,7 +21,6 @@ liveliness token; SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 from __future__ import annotations
 
 import functools
-import inspect
 import math
 import signal
 import threading
@@ -123,18 +122,16 @@ class PositionOrPose:
 def policy_for(arm: Arm, body: MobileArm | None, name: str, mode: str, dt: float, params: MsmaParams,
                room: Room | None = None):  # fmt: skip
     """The policy of agent ``name``: a joint's MSMA agent (its scalar twin where it has one), or the base's; a
-    joint agent is told ``room`` (the scene it keeps the arm clear of) where it takes one."""
+    joint agent is told ``room`` (the scene it keeps the arm clear of)."""
     if name == keys.BASE:
         if body is None:
             raise ArmError(f"{arm.name} has no mobile base: no agent {name!r}")
         return BatchOfOne(BaseAgent(body, dt))
-    told = {"room": room} if room is not None and "room" in inspect.signature(agent_for).parameters else {}
-    agent = agent_for(arm, arm.index(name), mode, dt, params, body, **told)
+    agent = agent_for(arm, arm.index(name), mode, dt, params, body, room)
     if not ScalarModelAgent.covers(agent):
         return BatchOfOne(agent)
     if arm.dim == 3:
-        return PositionOrPose(Scalar(agent), BatchOfOne(agent_for(arm, arm.index(name), mode, dt, params, body,
-                                                                  **told)))  # fmt: skip
+        return PositionOrPose(Scalar(agent), BatchOfOne(agent_for(arm, arm.index(name), mode, dt, params, body, room)))
     return Scalar(agent)
 
 

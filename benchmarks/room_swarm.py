@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from arph.bench.launcher import LocalSwarm
+from arph.bench.room import start_poses
 from arph.bus.feed import StateFeed
 from arph.bus.process import LOCKSTEP_DT
 from arph.sim.contact import Room
@@ -25,27 +26,7 @@ from arph.sim.robots import load_robot
 
 ROBOT = "mobile-manus"
 REACHED_M = 1e-3
-START_CLEAR_M = 0.05  # a random start leaves the platform at least this clear of everything (the arm at home: clear)
 EPISODE_S = 120.0  # wall-clock seconds an episode's goal is waited for
-
-
-def random_starts(room: Room, count: int, rng: np.random.Generator) -> np.ndarray:
-    """(count, 3) base poses (x, y, heading rad) in the scene's start area, any heading, clear of everything."""
-    area = room.scene.start_area
-    if area is None:
-        start = room.scene.start if room.scene.start is not None else room.body.home()[1]
-        return np.tile(np.asarray(start, dtype=float), (count, 1))
-    (x0, x1), (y0, y1) = area
-    q = room.body.home()[0]
-    out: list[np.ndarray] = []
-    for _ in range(100):  # rejection sampling: a start area is mostly clear
-        poses = np.stack([rng.uniform(x0, x1, 4 * count), rng.uniform(y0, y1, 4 * count),
-                          rng.uniform(-math.pi, math.pi, 4 * count)], axis=-1)  # fmt: skip
-        clear = room.clearance(np.broadcast_to(q, (len(poses), len(q))), poses)
-        out.extend(poses[(clear.base > START_CLEAR_M) & (clear.arm > 0)])
-        if len(out) >= count:
-            return np.array(out[:count])
-    raise ValueError(f"scene {room.scene.name}: no start pose clear by {START_CLEAR_M} m found in its start area")
 
 
 def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed: int, timeout: float = EPISODE_S,
@@ -58,9 +39,11 @@ def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed
         raise ValueError(f"scene {room.scene.name} has no goals to reach")
     for name in broken:
         arm.index(name)
-    rng = np.random.default_rng(seed)
-    starts = random_starts(room, episodes, rng)
-    goals = [room.scene.goals[i] for i in rng.integers(0, len(room.scene.goals), episodes)]
+    home = body.home()[0]
+    for name, deg in broken.items():
+        home[arm.index(name)] = math.radians(deg)
+    starts = start_poses(body, room, episodes, np.random.default_rng(seed), arm.clip(home))
+    goals = [room.scene.goals[i % len(room.scene.goals)] for i in range(episodes)]
     rows = []
     for i, (start, goal) in enumerate(zip(starts, goals, strict=True)):
         rows.append(episode(scene, start, goal, broken, seed + i, timeout))

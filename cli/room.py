@@ -16,7 +16,7 @@ from arph.agents.policy import MODES
 from arph.bench.room import MAX_SECONDS, run_room
 from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib
-from arph.cli.options import checked, output_option, seed_option, write_output
+from arph.cli.options import output_option, seed_option, write_output
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_mobile
 from arph.sim.scene import BUILTIN, SceneError, load_scene
@@ -70,8 +70,8 @@ def room(
         from arph.bench.room_swarm import run_swarm_episodes
 
         try:
-            data = run_swarm_episodes(scene, episodes, {body.joints[j]: a for j, a in locked.items()}, seed)
-        except (RuntimeError, TimeoutError) as exc:  # the swarm would not start, or died
+            data = run_swarm_episodes(scene, episodes, names, seed, log=console.print)
+        except (RuntimeError, TimeoutError, ValueError) as exc:  # the swarm would not start, or died
             raise fail(str(exc), code=1) from None
     else:
         try:

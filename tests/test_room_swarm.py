@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 from rich.console import Console
 from typer.testing import CliRunner
 
-from arph.bench.room_swarm import random_starts, summary
+from arph.bench.room import START_CLEAR_M, start_poses
+from arph.bench.room_swarm import summary
 from arph.bus.process import AgentSpec, SimulatorSpec
 from arph.cli.app import full
 from arph.cli.dashboard.render import natural_height, render
@@ -148,11 +149,11 @@ def test_the_world_starts_at_a_given_pose_and_keeps_its_least_clearance():
 
 def test_random_starts_are_in_the_start_area_and_clear():
     room = Room(BODY, load_scene("room-table"))
-    starts = random_starts(room, 50, np.random.default_rng(1))
+    starts = start_poses(BODY, room, 50, np.random.default_rng(1), BODY.home()[0])
     (x0, x1), (y0, y1) = room.scene.start_area
     assert starts.shape == (50, 3) and np.all((starts[:, 0] >= x0) & (starts[:, 0] <= x1) & (starts[:, 1] >= y0))
     clear = room.clearance(np.broadcast_to(BODY.home()[0], (50, ARM.n)), starts)
-    assert np.all(clear.base > 0.05) and np.all(clear.arm > 0)
+    assert np.all(clear.base >= START_CLEAR_M) and np.all(clear.arm > 0)
     rows = [{"reached": True, "collisions": 0, "min_clearance_m": 0.2}, {"reached": False, "collisions": 2,
             "min_clearance_m": None}]  # fmt: skip
     assert summary(rows) == {"episodes": 2, "reached": 1, "collisions": 2, "min_clearance_m": 0.2}
