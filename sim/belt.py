@@ -10,6 +10,7 @@ closer than ``min_m`` (the transducer's ring-down) read ``min_m``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,25 +43,41 @@ class BeltGeometry:
 def true_ranges(belt: BeltGeometry, scene, base: np.ndarray) -> np.ndarray:
     """(B, S) the nearest surface within each sensor's cone (inf: none), for base poses (B, 3)."""
     base = np.asarray(base, dtype=float).reshape(-1, 3)
-    spread = np.radians(belt.cone_deg) * (np.linspace(-0.5, 0.5, belt.rays) if belt.rays > 1 else np.zeros(1))
-    look = base[:, 2, None, None] + belt.angles()[None, :, None] + spread  # (B, S, R)
-    d = np.stack([np.cos(look), np.sin(look)], axis=-1)
+    boxes, circles = _heard(scene, belt.height)
+    best = np.full((len(base), belt.count, belt.rays), np.inf)
+    if not len(boxes[0]) and not len(circles[0]):
+        return best.min(axis=-1)
+    look = base[:, 2, None, None] + _looks(belt)  # (B, S, R)
+    dx, dy = np.cos(look), np.sin(look)
     local = belt.origins()
-    c, s = np.cos(base[:, 2])[:, None], np.sin(base[:, 2])[:, None]
-    o = np.stack(
-        [c * local[:, 0] - s * local[:, 1] + base[:, 0:1], s * local[:, 0] + c * local[:, 1] + base[:, 1:2]], -1
-    )
-    o = np.broadcast_to(o[:, :, None, :], d.shape)  # (B, S, R, 2)
-    best = np.full(d.shape[:-1], np.inf)
-    centres, half, yaw = scene.boxes
-    seen = (centres[:, 2] - half[:, 2] <= belt.height) & (belt.height <= centres[:, 2] + half[:, 2])
-    if seen.any():
-        best = np.minimum(best, _ray_boxes(o, d, centres[seen, :2], half[seen, :2], yaw[seen]))
-    centres, r, hh = scene.cylinders
-    seen = (centres[:, 2] - hh <= belt.height) & (belt.height <= centres[:, 2] + hh)
-    if seen.any():
-        best = np.minimum(best, _ray_circles(o, d, centres[seen, :2], r[seen]))
+    c, s = np.cos(base[:, 2:3]), np.sin(base[:, 2:3])
+    ox = (c * local[:, 0] - s * local[:, 1] + base[:, 0:1])[..., None]  # (B, S, 1): every ray of a sensor from it
+    oy = (s * local[:, 0] + c * local[:, 1] + base[:, 1:2])[..., None]
+    if len(boxes[0]):
+        best = np.minimum(best, _ray_boxes(ox, oy, dx, dy, *boxes))
+    if len(circles[0]):
+        best = np.minimum(best, _ray_circles(ox, oy, dx, dy, *circles))
     return best.min(axis=-1)
+
+
+@functools.cache
+def _looks(belt: BeltGeometry) -> np.ndarray:
+    """(S, R) each ray's look off the heading: its sensor's, spread over the cone."""
+    spread = np.radians(belt.cone_deg) * (np.linspace(-0.5, 0.5, belt.rays) if belt.rays > 1 else np.zeros(1))
+    return belt.angles()[:, None] + spread
+
+
+def _heard(scene, height: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The boxes (centres, half sizes on the floor, cos and sin of their turn) and the circles (centres, radii) of
+    what stands at the sensors' ``height``, kept with the scene."""
+    key = ("heard", height)
+    if key not in scene._arrays:
+        centres, half, yaw = scene.boxes
+        at = (centres[:, 2] - half[:, 2] <= height) & (height <= centres[:, 2] + half[:, 2])
+        cyl, r, hh = scene.cylinders
+        up = (cyl[:, 2] - hh <= height) & (height <= cyl[:, 2] + hh)
+        scene._arrays[key] = ((centres[at, :2], half[at, :2], np.cos(yaw[at]), np.sin(yaw[at])), (cyl[up, :2], r[up]))
+    return scene._arrays[key]
 
 
 def ranges(belt: BeltGeometry, scene, base: np.ndarray, rng: np.random.Generator, true: np.ndarray | None = None):
@@ -72,27 +89,26 @@ def ranges(belt: BeltGeometry, scene, base: np.ndarray, rng: np.random.Generator
     return np.where(echo, np.clip(noisy, belt.min_m, belt.max_m), belt.max_m)
 
 
-def _ray_boxes(o: np.ndarray, d: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """(...,) the nearest hit of rays (..., 2) on turned rectangles (slab method); 0 from inside; inf for none."""
-    cos, sin = np.cos(yaw), np.sin(yaw)
-    rel = o[..., None, :] - c  # (..., K, 2)
-    lo = np.stack([cos * rel[..., 0] + sin * rel[..., 1], -sin * rel[..., 0] + cos * rel[..., 1]], -1)
-    ld = np.stack([cos * d[..., None, 0] + sin * d[..., None, 1], -sin * d[..., None, 0] + cos * d[..., None, 1]], -1)
-    ld = np.where(np.abs(ld) < 1e-12, 1e-12, ld)
-    t1, t2 = (-half - lo) / ld, (half - lo) / ld
-    near = np.minimum(t1, t2).max(axis=-1)
-    far = np.maximum(t1, t2).min(axis=-1)
-    hit = far >= np.maximum(near, 0.0)
-    return np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=-1)
+def _ray_boxes(ox, oy, dx, dy, c: np.ndarray, half: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """(...,) the nearest hit of rays from (ox, oy) along (dx, dy) on turned rectangles (slab method); 0 from
+    inside; inf for none.  Each coordinate on its own: one array per axis, no stacking."""
+    rx, ry = ox[..., None] - c[:, 0], oy[..., None] - c[:, 1]  # (..., K)
+    lx, ly = cos * rx + sin * ry, -sin * rx + cos * ry
+    ux, uy = cos * dx[..., None] + sin * dy[..., None], -sin * dx[..., None] + cos * dy[..., None]
+    ux = np.where(np.abs(ux) < 1e-12, 1e-12, ux)
+    uy = np.where(np.abs(uy) < 1e-12, 1e-12, uy)
+    ax, bx = (-half[:, 0] - lx) / ux, (half[:, 0] - lx) / ux
+    ay, by = (-half[:, 1] - ly) / uy, (half[:, 1] - ly) / uy
+    near = np.maximum(np.minimum(ax, bx), np.minimum(ay, by))
+    far = np.minimum(np.maximum(ax, bx), np.maximum(ay, by))
+    return np.where(far >= np.maximum(near, 0.0), np.maximum(near, 0.0), np.inf).min(axis=-1)
 
 
-def _ray_circles(o: np.ndarray, d: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """(...,) the nearest hit of rays (..., 2) on circles; 0 from inside; inf for none."""
-    oc = o[..., None, :] - c
-    b = (oc * d[..., None, :]).sum(axis=-1)
-    cc = (oc * oc).sum(axis=-1) - r * r
+def _ray_circles(ox, oy, dx, dy, c: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(...,) the nearest hit of rays from (ox, oy) along (dx, dy) on circles; 0 from inside; inf for none."""
+    rx, ry = ox[..., None] - c[:, 0], oy[..., None] - c[:, 1]
+    b = rx * dx[..., None] + ry * dy[..., None]
+    cc = rx * rx + ry * ry - r * r
     disc = b * b - cc
-    root = np.sqrt(np.maximum(disc, 0.0))
-    t = np.where(cc <= 0, 0.0, -b - root)
-    hit = (disc >= 0) & ((cc <= 0) | (t >= 0))
-    return np.where(hit, t, np.inf).min(axis=-1)
+    t = np.where(cc <= 0, 0.0, -b - np.sqrt(np.maximum(disc, 0.0)))
+    return np.where((disc >= 0) & ((cc <= 0) | (t >= 0)), t, np.inf).min(axis=-1)

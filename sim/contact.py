@@ -10,6 +10,10 @@ Contact: a tick's motion that would bring the platform or the arm deeper into co
 where it was (the base's motion first, then the arm's, so a platform against a wall does not freeze the arm),
 and counted (``Contact``): the simulator's step is one tick, so the robot stops within one tick's motion of
 the contact.  A motion out of contact is never stopped.
+
+Clearances read at most ``HORIZON_M``.  For one robot (the simulator's) ``focus`` keeps only the shapes that can be
+within the horizon of it while it stays within ``SLACK_M / 2`` of where the shapes were chosen: the same figures as
+the whole scene gives, at the cost of the few shapes near it.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from arph.sim.mobile import MobileArm, to_world
 from arph.sim.scene import Scene
 
 SAMPLE_M = 0.03  # samples along a link at most this far apart (a capsule's surface between them is clear too)
+HORIZON_M = 0.5  # clearances are measured up to this: beyond it they read it (nothing near), as a proximity sensor's
+SLACK_M = 0.5  # one robot is judged against the shapes within its reach and the horizon of where it stood, and this
 
 
 @dataclass
@@ -41,6 +47,7 @@ class Room:
 
     def __init__(self, body: MobileArm, scene: Scene):
         self.body, self.scene = body, scene
+        self._near, self._near_belt, self._focus = scene, scene, None
         fp = body.footprint
         pts = body.arm.points(body.arm.zero())  # segment lengths are the same in every configuration
         seg = [(k, f) for k in range(1, len(pts) - 1)
@@ -53,6 +60,23 @@ class Room:
                       np.array([(fp.front - fp.rear) / 2, fp.half_width, fp.deck / 2]))  # fmt: skip
         self._outline = np.concatenate([fp.outline(), np.zeros((len(fp.outline()), 1))], axis=-1)
         self._corners = scene.corners_2d(fp.height)
+        reach = np.linalg.norm(body.mount[:2]) + body.arm.reach() + fp.link_radius  # the farthest a link gets
+        self._extent = max(reach, float(np.linalg.norm(self._outline[:, :2], axis=-1).max())) + HORIZON_M + SLACK_M
+        self._belt_extent = float(np.linalg.norm(body.belt.origins(), axis=-1).max()) + body.belt.max_m + SLACK_M
+
+    def focus(self, base: np.ndarray) -> None:
+        """For one robot at ``base``: judge it against the shapes near it alone (the module's docstring)."""
+        if self._focus is not None and np.hypot(*(base[:2] - self._focus)) <= SLACK_M / 2:
+            return
+        self._focus = np.array(base[:2], dtype=float)
+        self._near = self.scene.near(self._focus, self._extent)
+        self._near_belt = self.scene.near(self._focus, self._belt_extent)
+        self._corners = self._near.corners_2d(self.body.footprint.height)
+
+    @property
+    def belt_scene(self) -> Scene:
+        """What the belt of the focused robot can hear (the whole scene until ``focus``)."""
+        return self._near_belt
 
     def arm_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(samples along the moving links (..., K, 3) in the platform frame, their clearance of the platform itself
@@ -70,14 +94,15 @@ class Room:
         """(...,) metres between the arm's links and everything else (negative: in contact); ``local``: ``arm_local(q)``."""
         local, own = self.arm_local(q) if local is None else local
         world = to_world(local, np.asarray(base)[..., None, :])
-        return np.minimum(self.scene.distance(world), own).min(axis=-1) - self.body.footprint.link_radius
+        d = np.minimum(self._near.distance(world), own).min(axis=-1) - self.body.footprint.link_radius
+        return np.minimum(d, HORIZON_M)
 
     def base_clearance(self, base: np.ndarray) -> np.ndarray:
         """(...,) metres between the platform's outline and what it can run into (negative: in contact)."""
         base = np.asarray(base, dtype=float)
         fp = self.body.footprint
         outline = to_world(self._outline, base[..., None, :])
-        d = self.scene.distance_2d(outline[..., :2], fp.height).min(axis=-1)
+        d = np.minimum(self._near.distance_2d(outline[..., :2], fp.height).min(axis=-1), HORIZON_M)
         if len(self._corners):
             d = np.minimum(d, fp.inside(_to_platform(self._corners, base)).min(axis=-1))
         return d

@@ -110,6 +110,16 @@ class Scene:
             )
         return self._arrays["cylinders"]
 
+    def near(self, xy: np.ndarray, radius: float) -> Scene:
+        """The shapes that come within ``radius`` of the floor point ``xy`` (their bounding circles do)."""
+        key = ("bounds",)
+        if key not in self._arrays:
+            self._arrays[key] = (np.array([s.center[:2] for s in self.shapes], dtype=float).reshape(-1, 2),
+                                 np.array([s.radius or math.hypot(s.size[0], s.size[1]) / 2 for s in self.shapes]))  # fmt: skip
+        centres, bounds = self._arrays[key]
+        close = np.linalg.norm(centres - xy, axis=-1) - bounds <= radius
+        return self if close.all() else Scene(self.name, tuple(s for s, c in zip(self.shapes, close, strict=True) if c))
+
     def distance(self, points: np.ndarray, floor: bool = True) -> np.ndarray:
         """Signed distance (m) of ``points`` (..., 3) to the nearest shape (and the floor): (...)."""
         p = np.asarray(points, dtype=float)

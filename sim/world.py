@@ -125,6 +125,7 @@ class World:
             v, w = self.body.limit(v, w, self.vw[0], self.vw[1], self.dt)
             self.vw = np.array([v, w], dtype=float)
             base = self.body.drive(self.base, np.float64(v), np.float64(w), self.dt)
+            self.room.focus(self.base)
             q, base, contact, self.clear = self.room.step(self.clear, self.q, self.base, q, base)
             if contact.base:
                 self.vw = np.zeros(2)  # stopped against it
@@ -172,8 +173,9 @@ class World:
         if self.room is None:
             return []
         if self._belt_at is None or not np.array_equal(self._belt_at[0], self.base):  # a still base sees the same
-            self._belt_at = (self.base.copy(), true_ranges(self.body.belt, self.room.scene, self.base))
-        return ranges(self.body.belt, self.room.scene, self.base, self._belt_rng, self._belt_at[1])[0].tolist()
+            self.room.focus(self.base)
+            self._belt_at = (self.base.copy(), true_ranges(self.body.belt, self.room.belt_scene, self.base))
+        return ranges(self.body.belt, self.room.belt_scene, self.base, self._belt_rng, self._belt_at[1])[0].tolist()
 
     def goal_orientation(self) -> list[float]:
         """A pose goal's orientation as a list (empty for a position goal)."""
