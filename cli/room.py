@@ -19,7 +19,8 @@ from arph.cli.errors import fail, needs_matplotlib
 from arph.cli.options import checked, output_option, seed_option, write_output
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_mobile
-from arph.sim.scene import BUILTIN, SceneError, load_scene
+from arph.sim.placement import scene_for
+from arph.sim.scene import BUILTIN, SceneError
 
 console = Console(emoji=False)
 MAX_EPISODES = 10_000
@@ -54,7 +55,7 @@ def room(
         needs_matplotlib("arph bench room --plot")
     try:
         body = load_mobile("mobile-manus")
-        place = load_scene(scene)
+        place = scene_for(scene, body.arm, body)
         if not place.goals or place.start_area is None:
             raise ValueError(f"scene {place.name} needs goals ([[goal]]) and a start area ([start] x, y) for episodes")
         locked = body.arm.locks(broken or [])

@@ -66,7 +66,7 @@ NOWHERE = ["--connect", "tcp/127.0.0.1:9"]  # nothing listens: a command that go
 
 
 @pytest.mark.parametrize("command", [["up", "--arm", "mobile-manus", "--headless"], ["agent", "joint1", *NOWHERE],
-                                     ["dash", "--once", *NOWHERE]])  # fmt: skip
+                                     ["dash", "--once", *NOWHERE], ["bench", "room", "--episodes", "1"]])  # fmt: skip
 def test_a_bad_scene_is_one_line_naming_the_shape_on_every_command(bad_scenes, command):
     for path, message in bad_scenes.items():
         if command[0] != "up" and path.endswith(("start.toml", "graze.toml")):

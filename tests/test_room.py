@@ -1,0 +1,178 @@
+"""The room's pure core: the belt reads what stands in its cones, the contact rule stops what would run into
+something (and nothing else), the base's keep-clear judges a motion by where the platform can still stop, the
+go-round rule starts only when the platform is held back, and ``arph bench room`` keeps its JSON contract."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from arph.agents.base import BaseAgent
+from arph.agents.clearway import Clearway
+from arph.agents.go_round import GoRound
+from arph.agents.policy import Observation
+from arph.bench.room import run_room
+from arph.cli.app import full
+from arph.sim.belt import BeltGeometry, ranges, true_ranges
+from arph.sim.contact import HORIZON_M, Room
+from arph.sim.robots import load_robot
+from arph.sim.scene import Scene, Shape, load_scene
+
+ARM, BODY = load_robot("mobile-manus")
+WALL = Scene("wall", (Shape("wall", "north", (0.0, 2.0, 1.0), (10.0, 0.1, 2.0)),))  # its face at y = 1.95
+
+
+def test_a_sensor_facing_a_wall_reads_its_distance_and_one_facing_away_nothing():
+    belt = BeltGeometry()
+    facing = np.array([0.0, 0.0, math.pi / 2])  # heading +y: the middle sensors face the wall
+    true = true_ranges(belt, WALL, facing)[0]
+    ahead = 1.95 - belt.x  # from the front edge
+    middle = np.abs(belt.angles()) < 0.3
+    assert np.all(true[middle] >= ahead - 1e-9) and np.all(true[middle] <= ahead / math.cos(math.radians(15)) + 0.3)
+    away = true_ranges(belt, WALL, np.array([0.0, 0.0, -math.pi / 2]))[0]
+    assert np.all(np.isinf(away))
+
+
+def test_the_belt_reads_noise_dropouts_and_its_limits_as_a_real_one():
+    belt = BeltGeometry()
+    rng = np.random.default_rng(5)
+    base = np.tile([0.0, 0.0, math.pi / 2], (4000, 1))
+    read = ranges(belt, WALL, base, rng)
+    true = true_ranges(belt, WALL, base)
+    heard = np.isfinite(true)
+    assert np.all((read >= belt.min_m) & (read <= belt.max_m))
+    assert np.all(read[~heard] == belt.max_m)  # nothing in range: no echo
+    dropped = np.mean(read[heard] == belt.max_m)
+    assert 0.5 * belt.dropout < dropped < 2 * belt.dropout
+    err = (read - true)[heard & (read < belt.max_m)]
+    assert abs(err.mean()) < 0.005 and 0.005 < err.std() < 0.05
+
+
+def test_the_contact_rule_stops_the_platform_at_a_wall_and_lets_it_leave():
+    room = Room(BODY, WALL)
+    q = BODY.home()[0]
+    base = np.array([0.0, 1.2, math.pi / 2])
+    now = room.clearance(q, base)
+    stopped = 0
+    for _ in range(400):  # drive into the wall at 3 mm a tick
+        ahead = BODY.drive(base, np.float64(0.3), np.float64(0.0), 0.01)
+        q1, base1, contact, now = room.step(now, q, base, q, ahead)
+        stopped += bool(contact.base)
+        base = base1
+        assert now.base >= 0 and now.arm >= 0  # never in contact
+    assert stopped > 0 and now.base < 0.005
+    turned = BODY.drive(base, np.float64(0.0), np.float64(-0.5), 0.01)  # turning away frees the front corner
+    back = BODY.drive(base, np.float64(-0.3), np.float64(0.0), 0.01)
+    assert not room.step(now, q, base, q, back)[2].base
+    assert room.base_clearance(turned) >= 0 or room.step(now, q, base, q, turned)[2].base
+
+
+def test_the_arm_is_stopped_at_the_floor_and_clearances_read_at_most_the_horizon():
+    room = Room(BODY, Scene("empty"))
+    q, base = np.zeros(ARM.n), np.zeros(3)  # the arm stretched forward, level with the shoulder
+    now = room.clearance(q, base)
+    assert now.base == HORIZON_M and 0 < now.arm <= HORIZON_M
+    down = q.copy()
+    hits = 0
+    for _ in range(400):  # the shoulder lowers the arm, beyond the platform's front, toward the floor
+        down[1] -= 0.005
+        q1, _, contact, now = room.step(now, q, base, down.copy(), base)
+        hits += bool(contact.arm)
+        q = q1
+        down = q.copy()
+    assert hits > 0 and now.arm >= 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-3, 3), st.floats(-3, 3), st.floats(-math.pi, math.pi), st.integers(0, 2**32 - 1))
+def test_a_focused_room_gives_the_whole_scenes_clearances(x, y, heading, seed):
+    """One robot judged against the shapes near it alone reads what the whole scene gives."""
+    scene = load_scene("room-table")
+    base = np.array([x + 3, y + 2.5, heading])
+    q = np.random.default_rng(seed).uniform(ARM.lower, ARM.upper)
+    whole, focused = Room(BODY, scene), Room(BODY, scene)
+    focused.focus(base)
+    a, b = whole.clearance(q, base), focused.clearance(q, base)
+    assert a.arm == pytest.approx(b.arm, abs=1e-12) and a.base == pytest.approx(b.base, abs=1e-12)
+
+
+def test_a_motion_toward_an_echo_is_not_clear_and_one_away_is():
+    way = Clearway(BODY, 0.01)
+    base = np.array([[0.0, 1.2, math.pi / 2]])
+    belt = true_ranges(BODY.belt, WALL, base)
+    way.see(np.where(np.isfinite(belt), belt, BODY.belt.max_m), base)
+    echoes = way.nearest(base)
+    v = np.array([[0.3, 0.0]])
+    w = np.zeros((1, 2))
+    toward, still = way.clearance(base, v, w, echoes)[0]
+    assert toward < still  # braking from 0.3 m/s still carries the platform nearer
+
+
+def test_the_base_never_drives_into_what_its_belt_hears():
+    """A goal beyond a wall: the platform drives toward it and stops clear of the wall, by the belt alone."""
+    agent = BaseAgent(BODY, 0.01)
+    agent.reset(1)
+    room = Room(BODY, WALL)
+    q, base = BODY.home()
+    base = np.array([0.0, 0.0, math.pi / 2])
+    now = room.clearance(q, base)
+    vw = np.zeros(2)
+    rng = np.random.default_rng(0)
+    for tick in range(1500):
+        belt = ranges(BODY.belt, WALL, base, rng)
+        obs = Observation(goal=np.array([[0.0, 4.0, 0.8]]), episode=np.zeros(1, int), tick=np.array([tick]), q=q[None],
+                          ee=BODY.fk(q, base)[None], base=base[None], vw=vw[None], belt=belt)  # fmt: skip
+        v, w = BODY.limit(*agent.act(obs)[0], *vw, 0.01)
+        q, base1, contact, now = room.step(now, q, base, q, BODY.drive(base, np.float64(v), np.float64(w), 0.01))
+        assert not contact.base
+        base, vw = base1, np.array([v, w])
+    assert base[1] > 0.5 and now.base > 0  # it went toward the goal, and stopped clear
+
+
+def test_going_round_starts_only_when_held_back_without_progress():
+    rule = GoRound(BODY)
+    belt = np.full((1, BODY.belt.count), 3.0)
+    args = dict(bearing=np.zeros(1), dist=np.full(1, 3.0), wanted=np.full(1, 0.3), approach=np.ones(1, bool))
+    for _ in range(rule.params.patience + 5):  # driving freely: never
+        going, *_ = rule.step(belt, gap=np.full(1, 2.0), admitted=np.full(1, 0.3), **args)
+        assert not going.any()
+    gap = 2.0
+    for _ in range(rule.params.patience - 1):  # held back, but the arm gets nearer: the arm's turn goes on
+        gap -= 0.01
+        going, *_ = rule.step(belt, gap=np.full(1, gap), admitted=np.zeros(1), **args)
+        assert not going.any()
+    for _ in range(rule.params.patience + 1):  # held back, no progress: it goes round
+        going, *_ = rule.step(belt, gap=np.full(1, gap), admitted=np.zeros(1), **args)
+    assert going.all()
+
+
+def test_bench_room_keeps_its_json_contract(tmp_path):
+    out = tmp_path / "room.json"
+    result = CliRunner().invoke(full(), ["bench", "room", "--scene", "room-table", "--episodes", "2", "--max-seconds", "2",
+                                         "--json", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert data["scene"] == "room-table" and set(data["summary"]) >= {
+        "episodes",
+        "reached",
+        "collisions",
+        "min_clearance_m",
+    }
+    assert data["summary"]["episodes"] == 2 and len(data["episodes"]) == 2
+    for row in data["episodes"]:
+        assert set(row) >= {"start", "goal", "reached", "collisions", "min_clearance_m", "seconds"}
+        assert len(row["start"]) == 3 and list(row["goal"]) in [list(g) for g in load_scene("room-table").goals]
+
+
+def test_a_batch_episode_stops_at_contact_and_counts_it():
+    """Whatever the agents do, nothing in the batch goes into contact; what the rule stopped is counted."""
+    r = run_room(BODY, load_scene("room-doorway"), 3, seed=2, max_seconds=3)
+    assert np.all(r.min_clearance_arm >= 0) and np.all(r.min_clearance_base >= 0)
+    assert r.collisions.dtype.kind == "i" and np.all(r.collisions >= 0)
+    assert np.all(r.path_m >= 0) and r.trail.shape[0] == 3
