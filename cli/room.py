@@ -18,8 +18,8 @@ from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib
 from arph.cli.options import checked, output_option, seed_option, write_output
 from arph.sim.arm import ArmError
-from arph.sim.robots import load_mobile
 from arph.sim.placement import scene_for
+from arph.sim.robots import load_mobile
 from arph.sim.scene import BUILTIN, SceneError
 
 console = Console(emoji=False)
