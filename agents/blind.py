@@ -1,13 +1,16 @@
 """The blind joint agent: MSMA with external localisation only (the rule, ``agents/msma.py``).
 
 It sees the measured end effector (its pose, for a pose goal) and the goal, nothing of the arm: it probes its own joint, keeps what
-brought the end effector closer, returns from what did not, and explores by sweeping its range."""
+brought the end effector closer, returns from what did not, and explores by sweeping its range.  In a room it also sees how clear
+of everything the arm is, as the simulator measures it (``Observation.clearance``), and nothing else of the room: a probe that
+brought the arm within the margin, or deeper within it, failed, as one that took the gripper away from the goal did, and a sweep
+that brought it there steps back and ends (``agents/clearance.py``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from arph.agents import chance
+from arph.agents import chance, clearance
 from arph.agents.msma import JointAgent, MsmaParams
 from arph.agents.policy import Observation
 from arph.sim import pose
@@ -46,6 +49,8 @@ class BlindJointAgent(JointAgent):
     def act(self, obs: Observation) -> np.ndarray:
         p = self.params
         d = pose.distance(obs.ee, obs.goal) if pose.is_pose(obs.goal) else np.linalg.norm(obs.ee - obs.goal, axis=-1)
+        if obs.clearance is not None:
+            d = clearance.judged(d, obs.clearance, p.clear_m)
         record = d < self.best
         self.best = np.minimum(self.best, d)
         judged = np.isfinite(self.accepted) & (self.offset != 0)
@@ -84,6 +89,8 @@ class BlindJointAgent(JointAgent):
         sweeping = self.sweep > 0
         toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
         move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
+        if obs.clearance is not None:
+            move = self._step_back(clearance.within(d) & ~start & sweeping, toward, move)
         self.sweep = np.maximum(self.sweep - 1, 0)
         ended = sweeping & (self.sweep == 0)
         # After a sweep: start afresh from wherever the arm now is.
@@ -96,3 +103,12 @@ class BlindJointAgent(JointAgent):
         self.offset = np.where(hold | sweeping, 0.0, self.offset)
         self.accepted = np.where(hold | sweeping, np.inf, self.accepted)
         return move
+
+    def _step_back(self, breach: np.ndarray, toward: np.ndarray, move: np.ndarray) -> np.ndarray:
+        """Where a sweep's last step (toward its stop while more than ``back`` ticks were left, then back) brought the
+        arm within the margin: this tick undoes it and is the sweep's last."""
+        if not breach.any():
+            return move
+        last = np.where(self.sweep >= self.back, toward, -toward)
+        self.sweep = np.where(breach, 1, self.sweep)
+        return np.where(breach, -last * self.max_step, move)

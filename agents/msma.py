@@ -61,6 +61,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.agents import chance
+from arph.agents.ahead import Foresight
+from arph.agents.clearance import KeepClear, within
 from arph.agents.policy import Observation, StateArrays
 from arph.sim import pose
 from arph.sim.arm import Arm, clip
@@ -90,6 +92,7 @@ class MsmaParams:
     crawl: int = 10  # a crawl without collapse is given this many times the patience
     max_explorations: int = 100
     closing: float = 0.01  # blind mode: a descent below this share of the distance it began at is closing in
+    clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
     seed: int = 0
 
 
@@ -152,7 +155,7 @@ class JointAgent(StateArrays):
         return chance.uniform(self.params.seed, self.joint, self._mine(obs.episode), self._mine(obs.tick), draw)
 
 
-class ModelJointAgent(JointAgent):
+class ModelJointAgent(Foresight, JointAgent):
     """Reads the blackboard, tries its own joint at +-step with the forward model.
 
     On a fixed base one forward kinematics and one rotation a trial give every trial (``_distances``).
@@ -168,6 +171,10 @@ class ModelJointAgent(JointAgent):
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
         "follows",
     )  # fmt: skip
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.keep_clear = None if self.room is None else KeepClear(self.room, self.params.clear_m)
 
     def reset(self, batch: int) -> None:
         shape = (batch, len(self.joint)) if self.group else batch
@@ -193,13 +200,17 @@ class ModelJointAgent(JointAgent):
         too, where they differ: a moving goal): changing my joint alone swings the chain beyond it about
         my joint, so each trial is one rotation of the end effector (``Hinges``), not a forward
         kinematics of its own; the numbers of each agent's trials are its own alone (elementwise), as
-        the group promises.  On a mobile base, a forward kinematics through the base per trial."""
+        the group promises.  On a mobile base, a forward kinematics through the base per trial and, in a room, each
+        judged by its clearance too (``agents/clearance.py``), all of them in one measure."""
         if self.body is not None:
             goal = self._mine(obs.goal)
             trial = np.repeat(ahead[None], len(values), axis=0)
             for t, v in zip(trial, values, strict=True):
                 t[:, self.joint] = v
-            return [distance(self.body.fk(obs.q, base), goal), *distance(self.body.fk(trial, base), goal)]
+            d = [distance(self.body.fk(obs.q, base), goal), *distance(self.body.fk(trial, base), goal)]
+            if self.keep_clear is None:
+                return d
+            return self.keep_clear.judge(obs.goal, np.concatenate([obs.q[None], trial]), base, d)
         chain, at = self.arm.chain, self.columns
         if pose.is_pose(obs.goal):
             return self._pose_distances(obs, ahead, values)
@@ -230,52 +241,6 @@ class ModelJointAgent(JointAgent):
         angle = pose.turned_angle([[self._mine(m[:, i, j]) for j in range(3)] for i in range(3)], hinges.axis[..., at], delta)
         return [self._mine(now), *pose.weighed(position, angle)]
 
-    def _base_ahead(self, obs: Observation) -> np.ndarray | None:
-        """Where the base will be next tick (mobile arms only): the agent judges its own step against
-        that, not against a base that stands still.  Exact when the base's command for this tick is
-        known (``Observation.base_cmd``); else the base is expected to keep its last motion."""
-        if obs.base is None:
-            return None
-        ahead = obs.base if self.base_prev.shape != obs.base.shape else 2 * obs.base - self.base_prev
-        self.base_prev = obs.base.copy()
-        if obs.base_cmd is not None:
-            ahead = self.body.drive(obs.base, obs.base_cmd[:, 0], obs.base_cmd[:, 1], self.dt)
-        return ahead
-
-    def _others_ahead(self, obs: Observation, moved: np.ndarray, tracking: bool | None = None) -> np.ndarray:
-        """The blackboard next tick if every joint keeps its last motion, while the goal moves:
-        the others are tracking too, and my step is judged against where they are going
-        (against where they stand, I would also take on the part of the goal's motion they
-        carry).  Read from the blackboard's history only; a joint that does not move (held,
-        or broken) is simply expected to stay.  Where a joint's command for this tick is shown to
-        me (``Observation.dq_cmd``, the joints that decide before me), it is expected to make that
-        step, scaled by how far it has been seen to carry out its commands (``_follows``)."""
-        q = obs.q
-        prev = q if self.q_prev.shape != q.shape else self.q_prev
-        self.q_prev = q.copy()
-        if tracking is None:  # ``moved.any()``, when the caller has not worked it out already
-            tracking = bool(moved.any())
-        ahead = np.where(moved[:, None], 2 * q - prev, q) if tracking else q
-        if obs.dq_cmd is None:
-            return ahead
-        follows = self._follows(obs.dq_last, q - prev)
-        return np.where(np.isfinite(obs.dq_cmd), q + follows * np.nan_to_num(obs.dq_cmd), ahead)
-
-    def _follows(self, last: np.ndarray | None, moved: np.ndarray) -> np.ndarray:
-        """(B, n) the share of its command each joint is expected to carry out: what it did (``moved`` on
-        the blackboard) of the step it commanded last tick (``Observation.dq_last``), smoothed; 1 until
-        seen.  A broken joint, or one at its limit, comes to 0, and its command is then no sign of where it
-        goes (nobody is told of faults: this is what the blackboard shows)."""
-        if self.follows.shape != moved.shape:
-            self.follows = np.ones(moved.shape)
-        if last is None:
-            return self.follows
-        shown = np.isfinite(last) & (last != 0)
-        done = clip(moved / np.where(shown, last, 1.0), 0.0, 1.0)
-        a = self.params.follow
-        self.follows = np.where(shown, (1 - a) * self.follows + a * done, self.follows)
-        return self.follows
-
     def act(self, obs: Observation) -> np.ndarray:
         if obs.dq_cmd is not None:  # a sequential team may ask again (``again``): keep my state as it is now
             self._before = [getattr(self, name) for name in self._fields]
@@ -300,10 +265,10 @@ class ModelJointAgent(JointAgent):
         moved_ep = self._goal_moved(obs)
         moved = self._mine(moved_ep)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
-        center, up, down, d0, d_plus, d_minus, d_center = self._trials(obs, qj, moved, moved_ep, tracking)
+        center, up, down, d0, d_plus, d_minus, d_center, d_explore = self._trials(obs, qj, moved, moved_ep, tracking)
         move, better, side = self._choose(obs, qj, center, up, down, d_plus, d_minus, d_center)
         self._rprop(center, side, better, moved, tracking)
-        move, exploring = self._explore(obs, qj, d0, moved, move)
+        move, exploring = self._explore(obs, qj, d0, moved, move, d_explore)
         move = self._fall_back(qj, d0, exploring, move)
         hold = (d0 <= self.params.hold_m) & ~moved if tracking else d0 <= self.params.hold_m
         move = np.where(hold, 0.0, move)
@@ -312,19 +277,24 @@ class ModelJointAgent(JointAgent):
 
     def _trials(self, obs: Observation, qj, moved, moved_ep, tracking: bool) -> tuple[np.ndarray, ...]:
         """The distances where I am, a step either side of where keeping going puts me (the centre), and
-        at the centre itself where the goal moved; the best distance seen and my joint value there."""
+        at the centre itself where the goal moved; the best distance seen and my joint value there.  In a room, an
+        exploration's next step too (``_explore``; None if nobody explores)."""
         lo, hi = self.lo, self.hi
         base = self._base_ahead(obs)
         center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
         up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
         ahead = self._others_ahead(obs, moved_ep, tracking)
-        d0, d_plus, d_minus, *d_moved = self._distances(
-            obs, ahead, [up, down, center] if tracking else [up, down], base
-        )
+        values = [up, down, center] if tracking else [up, down]
+        roaming = self.keep_clear is not None and (self.target == self.target).any()
+        if roaming:
+            ms = self.max_step
+            values.append(np.where(self.target == self.target, qj + clip(self.target - qj, -ms, ms), center))
+        d0, d_plus, d_minus, *d_moved = self._distances(obs, ahead, values, base)
+        d_explore = d_moved.pop() if roaming else None
         self.best_q = np.where(d0 < self.best, qj, self.best_q)
         self.best = np.minimum(self.best, d0)
         d_center = np.where(moved, d_moved[0], d0) if tracking else d0
-        return center, up, down, d0, d_plus, d_minus, d_center
+        return center, up, down, d0, d_plus, d_minus, d_center, d_explore
 
     def _choose(self, obs: Observation, qj, center, up, down, d_plus, d_minus, d_center) -> tuple[np.ndarray, ...]:
         """My move: to the better side where it beats the centre, else part way to the vertex."""
@@ -366,10 +336,12 @@ class ModelJointAgent(JointAgent):
         self.step = clip(self.step * factor, p.min_step, self.max_step)
         self.last = direction
 
-    def _explore(self, obs: Observation, qj, d0, moved, move) -> tuple[np.ndarray, np.ndarray]:
+    def _explore(self, obs: Observation, qj, d0, moved, move, d_explore=None) -> tuple[np.ndarray, np.ndarray]:
         """Stuck (the stuck watch): head for a random value of my range, then take up the rule there.
         Each ``if`` only skips work that would change nothing (most ticks nobody starts or explores):
-        numpy's cost per call is most of a tick at small B."""
+        numpy's cost per call is most of a tick at small B.  In a room, an exploration whose next step
+        (``d_explore``) would bring the arm within the margin ends there, and a new one takes its first
+        step once that has been judged with the next tick's trials."""
         p, ms, lo, hi = self.params, self.max_step, self.lo, self.hi
         drives = [x for x in (obs.base_cmd, obs.vw) if x is not None]  # what the base is commanded, and does
         carried = self._mine(np.any(np.concatenate(drives, axis=-1) != 0, axis=-1)) if drives else False
@@ -379,6 +351,12 @@ class ModelJointAgent(JointAgent):
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
             self.explored = self.explored + start
         exploring = self.target == self.target  # not nan
+        if d_explore is not None:
+            blocked = exploring & ~start & within(d_explore)
+            self.target = np.where(blocked, np.nan, self.target)
+            self.mark = np.where(blocked, np.inf, self.mark)
+        if self.keep_clear is not None:
+            exploring = (self.target == self.target) & ~start
         if exploring.any():
             away = self.target - qj
             arrived = np.abs(away) <= ms  # False where not exploring (nan)

@@ -47,6 +47,8 @@ class Episodes:
     path_m: np.ndarray
     distance: np.ndarray  # at the end
     wall_s: float = 0.0
+    arm_collisions: np.ndarray | None = None  # the contacts of ``collisions`` that stopped the arm's motion ...
+    base_collisions: np.ndarray | None = None  # ... and the platform's (its arm carried into something counts here)
 
     def as_json(self, scene: str) -> dict:
         least = np.minimum(self.min_clearance_arm, self.min_clearance_base)
@@ -68,6 +70,8 @@ class Episodes:
             "episodes": len(self.reached),
             "reached": int(self.reached.sum()),
             "collisions": int(self.collisions.sum()),
+            "arm_collisions": None if self.arm_collisions is None else int(self.arm_collisions.sum()),
+            "base_collisions": None if self.base_collisions is None else int(self.base_collisions.sum()),
             "min_clearance_m": round(float(least.min()), 4) if len(least) else None,
             "min_arm_clearance_m": round(float(self.min_clearance_arm.min()), 4) if len(least) else None,
             "min_base_clearance_m": round(float(self.min_clearance_base.min()), 4) if len(least) else None,
@@ -97,8 +101,11 @@ def start_poses(body: MobileArm, room: Room, n: int, rng: np.random.Generator, q
 
 def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model", locked: dict[int, float] | None = None,
              seed: int = 0, tolerance: float = 1e-3, max_seconds: float = MAX_SECONDS, dt: float = DT,
-             base_params: BaseParams | None = None) -> Episodes:  # fmt: skip
-    """``episodes`` episodes in ``scene`` (the module's docstring); ``locked`` {joint index: angle (rad)}."""
+             base_params: BaseParams | None = None, starts: np.ndarray | None = None,
+             fixed_base: bool = False) -> Episodes:  # fmt: skip
+    """``episodes`` episodes in ``scene`` (the module's docstring); ``locked`` {joint index: angle (rad)}.  ``starts``
+    (episodes, 3): the platform's start poses instead of drawn ones; ``fixed_base``: the platform stands still (the
+    base agent is not asked), to measure the arm alone."""
     started = time.perf_counter()
     if not scene.goals:
         raise ValueError(f"scene {scene.name} has no goals ([[goal]])")
@@ -110,7 +117,7 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
         home[j] = angle
     home = arm.clip(home)
     b = episodes
-    start = start_poses(body, room, b, rng, home)
+    start = start_poses(body, room, b, rng, home) if starts is None else np.asarray(starts, dtype=float).reshape(b, 3)
     goals = np.array(scene.goals, dtype=float)[np.arange(b) % len(scene.goals)]
     lock_mask = np.zeros((b, arm.n), dtype=bool)
     lock_at = np.tile(home, (b, 1))
@@ -129,6 +136,8 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
     seconds = np.full(b, np.nan)
     collisions = np.zeros(b, dtype=int)
     touching = np.zeros(b, dtype=bool)
+    arm_hits, base_hits = np.zeros(b, dtype=int), np.zeros(b, dtype=int)
+    touching_arm, touching_base = np.zeros(b, dtype=bool), np.zeros(b, dtype=bool)
     least_arm, least_base = clear.arm.copy(), clear.base.copy()
     path = np.zeros(b)
     final = np.zeros(b)
@@ -142,8 +151,9 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
             final[active[done]] = d[done]
             keep = ~done
             rows = np.flatnonzero(keep)
-            active, episode, goal, q, base, vw, lock_mask, lock_at, touching = (
-                x.take(rows, axis=0) for x in (active, episode, goal, q, base, vw, lock_mask, lock_at, touching))  # fmt: skip
+            active, episode, goal, q, base, vw, lock_mask, lock_at, touching, touching_arm, touching_base = (
+                x.take(rows, axis=0) for x in (active, episode, goal, q, base, vw, lock_mask, lock_at, touching,
+                                               touching_arm, touching_base))  # fmt: skip
             clear = type(clear)(clear.arm[rows], clear.base[rows], tuple(x[rows] for x in clear.local))
             ee = ee[rows]
             team.keep(keep)
@@ -155,7 +165,7 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
         ticks = np.full(len(active), tick)
         seen = Observation(goal=goal, episode=episode, tick=ticks, ee=ee, q=q, base=base, vw=vw, belt=belt,
                            clearance=clear.arm)  # fmt: skip
-        cmd = base_agent.act(seen)
+        cmd = np.zeros((len(active), 2)) if fixed_base else base_agent.act(seen)
         v, w = body.limit(cmd[:, 0], cmd[:, 1], vw[:, 0], vw[:, 1], dt)
         joints = Observation(goal=goal, episode=episode, tick=ticks, ee=ee, q=q if mode == "model" else None, base=base,
                              vw=vw, base_cmd=np.stack([v, w], -1), belt=belt, clearance=clear.arm)  # fmt: skip
@@ -168,7 +178,10 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
         hit = contact.any
         collisions[active] += hit & ~touching
         touching = hit
+        arm_hits[active] += contact.arm & ~touching_arm
+        base_hits[active] += contact.base & ~touching_base
+        touching_arm, touching_base = contact.arm, contact.base
         least_arm[active] = np.minimum(least_arm[active], clear.arm)
         least_base[active] = np.minimum(least_base[active], clear.base)
     return Episodes(start, goals, reached, seconds, collisions, least_arm, least_base, path, final,
-                    time.perf_counter() - started)  # fmt: skip
+                    time.perf_counter() - started, arm_hits, base_hits)  # fmt: skip
