@@ -46,18 +46,30 @@ def within(score: np.ndarray) -> np.ndarray:
 
 
 class KeepClear:
-    """A model agent's view of the room it is told: its trials' clearances, stacked into one measure a tick."""
+    """A model agent's view of the room it is told: its trials' clearances, stacked into one measure a tick, and none
+    at all while the arm is too far from everything for any trial to come within the margin and its band."""
 
     def __init__(self, room, margin: float):
         self.room, self.margin = room, margin
+        pts = room.body.arm.points(room.body.arm.zero())
+        self.length = float(np.linalg.norm(np.diff(pts, axis=0), axis=-1).sum())  # no sample is farther from a joint
+        self.radius = float(np.linalg.norm(room.body.mount)) + self.length  # ... or from the platform's origin
 
     def reserve(self, goal: np.ndarray) -> np.ndarray:
         """Half the clearance a gripper has on ``goal`` (..., 3): what the margin gives way to there."""
         return 0.5 * np.maximum(self.room.scene.distance(goal[..., :3]) - self.room.body.footprint.link_radius, 0.0)
 
-    def judge(self, goal: np.ndarray, configs: np.ndarray, base: np.ndarray, d: list[np.ndarray]) -> list[np.ndarray]:
+    def judge(self, obs, configs: np.ndarray, base: np.ndarray, d: list[np.ndarray]) -> list[np.ndarray]:
         """``d`` (one (B,) distance a configuration of ``configs`` (V, B, n)) as each is judged, the platform at
-        ``base`` (B, 3): one clearance measure over all of them."""
+        ``base`` (B, 3): one clearance measure over all of them, skipped where the clearance seen (``obs``) less
+        how far any trial moves any point of the arm leaves more than the margin and its band everywhere."""
+        if obs.clearance is not None and obs.base is not None:
+            turned = np.abs(configs - obs.q).sum(axis=-1).max(axis=0)
+            carried = np.linalg.norm(base[:, :2] - obs.base[:, :2], axis=-1) + self.radius * np.abs(
+                base[:, 2] - obs.base[:, 2]
+            )
+            if np.all(obs.clearance - self.length * turned - carried > 2 * self.margin):
+                return d
         clear = self.room.arm_clearance(configs, base)
-        reserve = self.reserve(goal)
+        reserve = self.reserve(obs.goal)
         return [judged(x, c, self.margin, reserve) for x, c in zip(d, clear, strict=True)]

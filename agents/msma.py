@@ -210,7 +210,7 @@ class ModelJointAgent(Foresight, JointAgent):
             d = [distance(self.body.fk(obs.q, base), goal), *distance(self.body.fk(trial, base), goal)]
             if self.keep_clear is None:
                 return d
-            return self.keep_clear.judge(obs.goal, np.concatenate([obs.q[None], trial]), base, d)
+            return self.keep_clear.judge(obs, np.concatenate([obs.q[None], trial]), base, d)
         chain, at = self.arm.chain, self.columns
         if pose.is_pose(obs.goal):
             return self._pose_distances(obs, ahead, values)
