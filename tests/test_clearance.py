@@ -7,7 +7,7 @@ import pytest
 import arph.bench.room as room_bench
 from arph.agents.blind import BlindJointAgent
 from arph.agents.clearance import WITHIN_M, KeepClear, judged, within
-from arph.agents.msma import MsmaParams
+from arph.agents.msma import ModelJointAgent, MsmaParams
 from arph.agents.policy import Observation
 from arph.agents.team import msma_team
 from arph.bench.room_arm import arm_table, run_arm_table
@@ -146,3 +146,34 @@ def test_the_arm_reaches_over_the_tables_edge_without_touching_anything(mode, lo
     assert result.reached.all(), result.distance
     assert result.arm_collisions.sum() == 0 and result.min_clearance_arm.min() >= 0.0
     assert result.base_collisions.sum() == 0
+
+
+def test_an_exploration_whose_next_step_would_bring_the_arm_within_the_margin_ends():
+    """Postures just outside the margin and a joint exploring toward it: its agent ends the exploration and takes the
+    rule's step, which keeps the margin; an exploration whose step stays clear goes on."""
+    scene = arm_table(BODY, 1)
+    room, base = Room(BODY, scene), np.array([scene.start])
+    ended = went_on = 0
+    postures = ARM.clip(BODY.home()[0] + RNG.uniform(-1.5, 1.5, (8000, ARM.n)) * [1, 1, 1, 0, 0, 0])
+    near = room.arm_clearance(postures, base)
+    close = (near > MARGIN) & (near < MARGIN + 0.005)
+    for q, c in zip(postures[close][:200, None], near[close][:200], strict=True):
+        j = int(RNG.integers(0, 3))
+        agent = ModelJointAgent(ARM, j, 0.01, MsmaParams(), body=BODY, room=room)
+        agent.reset(1)
+        toward = RNG.choice([-1.0, 1.0])
+        agent.target = np.array([ARM.clip(q[0] + toward * 1.0 * np.eye(ARM.n)[j])[j]])
+        step = q.copy()
+        step[0, j] += np.clip(agent.target[0] - q[0, j], -agent.max_step, agent.max_step)
+        obs = Observation(goal=np.array([scene.goals[0]]), episode=np.zeros(1, int), tick=np.ones(1, int), q=q, base=base,
+                          base_cmd=np.zeros((1, 2)), vw=np.zeros((1, 2)), clearance=np.array([c]))  # fmt: skip
+        move = agent.act(obs)
+        moved = q.copy()
+        moved[0, j] += move[0]
+        if room.arm_clearance(step, base)[0] < MARGIN:
+            ended += 1
+            assert np.isnan(agent.target[0]) and room.arm_clearance(moved, base)[0] >= MARGIN
+        else:
+            went_on += 1
+            assert agent.target[0] == agent.target[0] and move[0] == pytest.approx(step[0, j] - q[0, j], abs=1e-12)
+    assert ended > 3 and went_on > 3
