@@ -100,7 +100,7 @@ class BaseAgent(StateArrays):
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
         self.body, self.dt, self.params = body, dt, params
         self.way = Clearway(body, dt, params.clear)
-        self.round = GoRound(body, params.round)
+        self.round = GoRound(body, dt, params.round)
         if params.posture_deg is not None:
             self._posture_geometry(params.posture_deg)
         self.reset(0)
@@ -278,10 +278,12 @@ class BaseAgent(StateArrays):
         w = np.where(still, self.w - np.clip(self.w, -dw, dw), w)
         return v, w
 
-    def _candidates(self) -> tuple[np.ndarray, np.ndarray]:
-        """(B, C) the (v, w) the platform can take next tick: the ladder of changes from its own last command."""
+    def _candidates(self, least: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(B, C) the (v, w) the platform can take next tick: the ladder of changes from its own last command, never
+        slower than ``least`` (0: never backwards)."""
         lim, dt = self.body.limits, self.dt
-        v = np.clip(self.v[:, None] + STEPS2[:, 0] * lim.max_dv * dt, 0.0, lim.max_v)  # never backwards
+        least = np.reshape(least, (-1, 1)) if np.ndim(least) else least
+        v = np.clip(self.v[:, None] + STEPS2[:, 0] * lim.max_dv * dt, least, lim.max_v)
         w = np.clip(self.w[:, None] + STEPS2[:, 1] * lim.max_dw * dt, -lim.max_w, lim.max_w)
         return v, w
 
@@ -301,11 +303,27 @@ class BaseAgent(StateArrays):
         to_goal = obs.goal[:, :2] - obs.base[:, :2]
         bearing = (np.arctan2(to_goal[:, 1], to_goal[:, 0]) - obs.base[:, 2] + np.pi) % (2 * np.pi) - np.pi
         dist = np.linalg.norm(obs.goal[:, :2] - column, axis=-1)
-        going, rv, rw = self.round.step(obs.belt, bearing, dist, gap, wanted, admitted, approach)
+        face = self.way.facing(obs.base, echoes)
+        going, rv, rw = self.round.step(obs.belt, bearing, dist, gap, wanted, admitted, approach, face)
         v, w = np.where(going, rv, v), np.where(going, rw, w)
+        if (v < 0).any():  # squaring up, backing the little it may
+            cv, cw = self._candidates(np.minimum(v, 0.0))
+            too_close = self._too_close(obs, cv, cw, echoes)
         near = ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
         choice = _ranked([(too_close, 0.0), (near, 0.0)])
-        return np.where(approach, cv[rows, choice], v), np.where(approach, cw[rows, choice], w)
+        cv, cw = cv[rows, choice], cw[rows, choice]
+        # Wedged (it wants to move, and only standing still keeps clear: a corner against what it would turn from):
+        # back up a little, over the ground it came over, turning as it wanted (``go_round``'s budget).
+        wedged = approach & (np.abs(cv) < 1e-3) & (np.abs(cw) < 1e-3) & ((np.abs(v) > 1e-3) | (np.abs(w) > 1e-3))
+        back = self.round.back(wedged)
+        if back.any():
+            bv, bw = self._candidates(np.where(back, -self.params.round.back_v, 0.0))
+            far = self._too_close(obs, bv, bw, echoes)
+            near = ((bv + self.params.round.back_v) / lim.max_v) ** 2 + ((bw - w[:, None]) / lim.max_w) ** 2
+            pick = _ranked([(far, 0.0), (near, 0.0)])
+            cv, cw = np.where(back, bv[rows, pick], cv), np.where(back, bw[rows, pick], cw)
+        self.round.moved(np.minimum(cv, 0.0))
+        return np.where(approach, cv, v), np.where(approach, cw, w)
 
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
@@ -360,7 +378,7 @@ class BaseAgent(StateArrays):
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
         wanted = v  # what the approach wants ...
-        # ... within the platform's limits (never backwards)
+        # ... within the platform's limits (never backwards: only squaring up to what holds it back, ``go_round``)
         v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
         if echoes is not None and approach.any():

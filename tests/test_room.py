@@ -136,7 +136,7 @@ def test_the_base_never_drives_into_what_its_belt_hears():
 
 
 def test_going_round_starts_only_when_held_back_without_progress():
-    rule = GoRound(BODY)
+    rule = GoRound(BODY, 0.01)
     belt = np.full((1, BODY.belt.count), 3.0)
     args = dict(bearing=np.zeros(1), dist=np.full(1, 3.0), wanted=np.full(1, 0.3), approach=np.ones(1, bool))
     for _ in range(rule.params.patience + 5):  # driving freely: never
