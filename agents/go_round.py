@@ -35,6 +35,7 @@ class RoundParams:
     free_m: float = 1.2  # the way toward the goal is free where the sensor facing it reads beyond this (or the goal)
     leave_m: float = 0.1  # ... and the goal is this much nearer than where the platform was stopped
     speed: float = 0.6  # share of the top speed going round
+    stay_m: float = 0.15  # held back with the gripper this near the goal, the platform stays: the arm finishes
     reach_m: float = 1.0  # held back with the goal this near the arm's foot: square up to the obstacle first ...
     back_v: float = 0.05  # ... backing up at this speed (m/s) where it has no room to turn ...
     square_ticks: int = 800  # ... for at most this many ticks
@@ -93,7 +94,7 @@ class GoRound(StateArrays):
         self.held = np.where(held_back, np.where(progress, 1, self.held + 1), 0)
         ahead = belt[:, self._front].min(axis=1)
         in_way = approach & (self.side == 0) & (ahead < p.front_m) & (dist - ahead > p.beyond_m)
-        start = (self.held >= p.patience) | in_way
+        start = ((self.held >= p.patience) & (gap > p.stay_m)) | in_way  # the gripper near the goal: the arm's to finish
         # Held back with the goal within the arm's reach beyond the obstacle (a table's edge): first face the
         # obstacle squarely, so the platform's front, not a corner, meets it and the arm's foot comes nearest.
         square = start & ~in_way & (dist < p.reach_m) & ~self.squared
