@@ -22,7 +22,7 @@ from arph.bench.compare import ratio_of
 from arph.bench.launcher import LocalSwarm, wait_for
 from arph.bus import keys, realtime
 from arph.bus.messages import Goal, encode
-from arph.bus.raw import REPLY, TICK, raw_config
+from arph.bus.raw import FASTEST, REPLY, TICK, Shape, raw_config
 from arph.bus.session import config, free_port, open_session
 from arph.sim.robots import load_robot
 
@@ -213,7 +213,9 @@ def measure_swarm(
 ) -> dict:
     """One swarm of ``arm`` (name or file, ``subject`` loaded) under one clock: loop figures, CPU% and RSS
     (with ``rt_priority``: ``arph up --rt-priority``)."""
-    with LocalSwarm("--arm", arm, "--mode", "model", *clock, *realtime.argv(rt_priority), timeout=START_TIMEOUT_S) as swarm:
+    with LocalSwarm(
+        "--arm", arm, "--mode", "model", *clock, *realtime.argv(rt_priority), timeout=START_TIMEOUT_S
+    ) as swarm:
         endpoint, name = swarm.endpoint, swarm.name
         session = open_session(config("client", connect=[endpoint]))
         # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
@@ -239,31 +241,41 @@ def measure_swarm(
     return figures
 
 
-def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = None, rt_priority: int = 0) -> dict:
-    """1 "simulator" + one process per name in lockstep ping-pong through a router in this process
-    (with ``rate``: ticks at that fixed rate, every agent answering each, for the jitter floor; with
-    ``rt_priority``: every one of them under SCHED_FIFO, as ``arph up --rt-priority`` runs its own)."""
+def measure_raw(
+    names: tuple[str, ...], seconds: float, rate: float | None = None, rt_priority: int = 0, shape: Shape = FASTEST
+) -> dict:
+    """1 "simulator" + one process per name in lockstep ping-pong, built as ``shape`` says (its router in this
+    process, in the simulator's or in its own), watched through that router (with ``rate``: ticks at that
+    fixed rate, every agent answering each, for the jitter floor; with ``rt_priority``: every one of them
+    under SCHED_FIFO, as ``arph up --rt-priority`` runs its own)."""
     endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
-    router = open_session(raw_config("router", endpoint))
-    observer = open_session(raw_config("client", endpoint))  # watches through the router, as it watches arph
-    rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
     base = [sys.executable, "-m", "arph.bus.raw"]
-    where = ["--connect", endpoint, "--prefix", prefix, *realtime.argv(rt_priority)]
-    argvs = {"simulator": [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
-                           *(["--rate", str(rate)] if rate else [])]}  # fmt: skip
+    where = ["--connect", endpoint, "--prefix", prefix, *realtime.argv(rt_priority), *shape.argv()]
+    argvs = {"router": [*base, "router", "--connect", endpoint]} if shape.router == "own" else {}
+    argvs["simulator"] = [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
+                          *(["--rate", str(rate)] if rate else [])]  # fmt: skip
     argvs |= {name: [*base, "pingpong-agent", *where, "--index", str(i)] for i, name in enumerate(names)}
+    router = open_session(raw_config("router", endpoint)) if shape.router == "observer" else None
     procs: dict[str, subprocess.Popen] = {}
+    observer = rec = None
+    host = {"own": "router", "sim": "simulator"}.get(shape.router)  # the process whose router the others need
     try:
-        for who, argv in argvs.items():
+        for who in sorted(argvs, key=lambda who: who != host):
             procs[who] = subprocess.Popen(
-                argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                argvs[who], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
             )
+            if who == host:  # the rest connect once its router listens
+                observer = wait_for(lambda: _open_or_none(endpoint), START_TIMEOUT_S, f"the raw {host}'s router")
+        if observer is None:
+            observer = open_session(raw_config("client", endpoint))  # watches through the router, as it watches arph
+        rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
         wait_for(lambda: any(k > 0 for k, _, _ in rec.ticks), START_TIMEOUT_S,  # tick 1: every agent answered tick 0
                  "the raw ping-pong's first tick", alive=lambda: procs["simulator"].poll() is not None and "its simulator exited")  # fmt: skip
         pids = {who: psutil.Process(p.pid) for who, p in procs.items()}
         ticks, replies, usage = _window(rec, lambda: Usage(pids), seconds, None)
     finally:
-        rec.close()
+        if rec is not None:
+            rec.close()
         for p in procs.values():
             if p.poll() is None:
                 p.terminate()
@@ -273,12 +285,23 @@ def measure_raw(names: tuple[str, ...], seconds: float, rate: float | None = Non
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-        observer.close()
-        router.close()
+        if observer is not None:
+            observer.close()
+        if router is not None:
+            router.close()
     figures = loop_figures(ticks, replies, len(names), 1.0 / rate if rate else None)
     figures["processes"] = usage
     figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
+    figures["shape"] = shape.label
     return figures
+
+
+def _open_or_none(endpoint: str) -> Any:
+    """A client session to ``endpoint`` once something listens there (None before)."""
+    try:
+        return open_session(raw_config("client", endpoint))
+    except Exception:
+        return None
 
 
 def realtime_bus_threads(priority: int) -> None:
