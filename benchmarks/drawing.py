@@ -76,3 +76,26 @@ def finish(ax: Axes, title: str, xlabel: str, ylabel: str, legend: str = "best",
         ax.set_aspect("equal", adjustable="box")
     ax.grid(alpha=0.3)
     ax.legend(loc=legend, fontsize=8)
+
+
+def scale_plot(points: list[dict], path: Path) -> Path:
+    """``arph bench scale``'s figure: ticks/s and CPU per agent-tick against joints (lockstep), answered ticks
+    and CPU per agent-tick against swarms on one router, arph's modes beside the bare baseline."""
+    fig, axes = new_figure(2, 2, width=5.5, height=3.8)
+    panels = (("joints", "ticks_per_s", "ticks/s (lockstep)", "bare_ticks_per_s"),
+              ("joints", "cpu_us_per_agent_tick", "CPU µs per agent-tick", "bare_cpu_us_per_agent_tick"),
+              ("swarms", "answered", "ticks every agent answered", "bare_answered"),
+              ("swarms", "cpu_us_per_agent_tick", "CPU µs per agent-tick", "bare_cpu_us_per_agent_tick"))  # fmt: skip
+    for ax, (sweep, key, label, bare) in zip(axes.flat, panels, strict=True):
+        mine = [p for p in points if p["sweep"] == sweep]
+        for mode in dict.fromkeys(p["mode"] for p in mine):
+            xs = [p for p in mine if p["mode"] == mode]
+            ax.plot([p["n"] for p in xs], [p[key] for p in xs], "o-", label=f"arph {mode}")
+            ax.plot([p["n"] for p in xs], [p[bare] for p in xs], "x--", color="grey", label=f"bare zenoh ({mode} run)")
+        if mine:
+            ax.set_xscale("log", base=2)
+        what = "joints (planar chain)" if sweep == "joints" else "planar5 swarms on one router, 100 Hz"
+        finish(ax, label, what, label, legend="best")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path

@@ -64,8 +64,16 @@ class LocalSwarm:
         self.close()
 
     def start(self) -> LocalSwarm:
+        return self.launch().ready()
+
+    def launch(self) -> LocalSwarm:
+        """Start ``arph up`` without waiting for it: several swarms start at once, then ``ready`` each."""
         out = None if self.log else subprocess.DEVNULL
         self.proc = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL, stdout=out, stderr=out)
+        return self
+
+    def ready(self) -> LocalSwarm:
+        """Wait until every process it started runs (a start that failed leaves no swarm behind)."""
         try:
             self.wait_until(lambda s: all(a["state"] == "running" for a in s["agents"] if a.get("managed", True)),
                             self.timeout, "every process it started running")  # fmt: skip
@@ -118,7 +126,7 @@ class LocalSwarm:
     def reach(self, goal, timeout: float = 90.0, tolerance: float = 1e-3, angle_tolerance_deg: float = 1.0) -> dict:
         """Set ``goal`` and wait until the end effector is within ``tolerance`` of it (a pose goal, 7 numbers:
         and within ``angle_tolerance_deg`` of its orientation)."""
-        p, quat = [float(v) for v in goal[:3 if len(goal) == 7 else len(goal)]], [float(v) for v in goal[3:7]]
+        p, quat = [float(v) for v in goal[: 3 if len(goal) == 7 else len(goal)]], [float(v) for v in goal[3:7]]
         self.call("goal", p=p, **({"quat": quat} if len(goal) == 7 else {}))
 
         def there(s: dict) -> bool:

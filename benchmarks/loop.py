@@ -6,6 +6,7 @@ ticks/s, sense->act latency, period jitter, CPU% and RSS per process; and the sa
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import subprocess
 import sys
 import time
@@ -140,13 +141,14 @@ def loop_figures(ticks: list, replies: list, agents: int, period: float | None =
 
     Latency of tick k: from the tick's publish time to the receipt of the last of the ``agents``
     answers to k (only ticks every agent answered count; ``complete`` says what fraction did).
+    ``late``: the fraction of ticks not answered by every agent within ``period`` (a deadline miss).
     Jitter: receipt intervals of consecutive ticks minus the nominal ``period``; the simulator's own
     jitter (``sim_jitter_*``): the same of the publish times the ticks carry (consecutive tick numbers only),
     which leaves out the bus and the observer.
     """
     out = {"ticks": len(ticks), "ticks_per_s": 0.0, "complete": 0.0, "latency_median_us": None,
            "latency_p99_us": None, "jitter_median_us": None, "jitter_p99_us": None, "sim_jitter_median_us": None,
-           "sim_jitter_p99_us": None}  # fmt: skip
+           "sim_jitter_p99_us": None, "late": None}  # fmt: skip
     if len(ticks) < 2:
         return out
     ticks = sorted(ticks, key=lambda x: x[2])
@@ -162,7 +164,8 @@ def loop_figures(ticks: list, replies: list, agents: int, period: float | None =
     )
     out["complete"] = round(len(latency) / len(published), 4)
     out["latency_median_us"], out["latency_p99_us"] = _us(latency, 50), _us(latency, 99)
-    if period:
+    if period:  # late: not answered by every agent within the period (deadline misses)
+        out["late"] = round(1 - float(np.sum(latency <= period)) / len(published), 4)
         jitter = np.abs(np.diff(received) - period)
         out["jitter_median_us"], out["jitter_p99_us"] = _us(jitter, 50), _us(jitter, 99)
         k_pub, t_pub = np.array(sorted(published.items())).T.reshape(2, -1)
@@ -194,73 +197,116 @@ class Usage:
         return out
 
 
-def _window(rec: Recorder, usage_of: Callable[[], Usage], seconds: float, every: Callable[[], None] | None) -> tuple:
-    """Warm up, then record ``seconds``, calling ``every`` each GOAL_PERIOD_S; what was seen and the usage."""
+def _window(
+    recs: list[Recorder], usage_of: Callable[[], Usage], seconds: float, every: Callable[[], None] | None
+) -> tuple:
+    """Warm up, then record ``seconds``, calling ``every`` each GOAL_PERIOD_S; what each recorder saw, and the usage."""
     time.sleep(WARMUP_S)
-    rec.clear()
+    for rec in recs:
+        rec.clear()
     usage = usage_of()
     end = time.monotonic() + seconds
     while (left := end - time.monotonic()) > 0:
         if every is not None:
             every()
         time.sleep(min(GOAL_PERIOD_S, left))
-    ticks, replies = rec.snapshot()
-    return ticks, replies, usage.read()
+    return [rec.snapshot() for rec in recs], usage.read()
 
 
-def measure_swarm(
-    arm: str, subject: LoopSubject, clock: list[str], seconds: float, period: float | None, rt_priority: int = 0
-) -> dict:
-    """One swarm of ``arm`` (name or file, ``subject`` loaded) under one clock: loop figures, CPU% and RSS
-    (with ``rt_priority``: ``arph up --rt-priority``)."""
-    with LocalSwarm(
-        "--arm", arm, "--mode", "model", *clock, *realtime.argv(rt_priority), timeout=START_TIMEOUT_S
-    ) as swarm:
-        endpoint, name = swarm.endpoint, swarm.name
-        session = open_session(config("client", connect=[endpoint]))
-        # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
-        # pose/ee instead would make the simulator build and publish a sample that only the observer wants
-        rec = Recorder(session, keys.state(name), keys.cmd(name), _read_arph_tick, _read_arph_reply)
-        goals = [Goal(p=list(g)) for g in subject.goals]
-        turn = [0]
-
-        def next_goal() -> None:  # put straight on the goal key, as any client may: no session per goal
-            session.put(keys.goal(name), encode(goals[turn[0] % 2]))
-            turn[0] += 1
-
-        try:
-            next_goal()
-            procs = swarm.processes()
-            ticks, replies, usage = _window(rec, lambda: Usage(procs), seconds, next_goal)
-        finally:
-            rec.close()
-            session.close()
-    figures = loop_figures(ticks, replies, len(subject.agents), period)
+def combined(runs: list[tuple[list, list]], agents: int, period: float | None, usage: dict[str, dict]) -> dict:
+    """The loop figures of one or more loops measured at once (on one router): per swarm, their mean, and the
+    usage of every process (``i:name``, i counting the loops from 0, when there are several)."""
+    each = [loop_figures(ticks, replies, agents, period) for ticks, replies in runs]
+    figures = dict(each[0])
+    if len(each) > 1:
+        for key, value in figures.items():
+            values = [f[key] for f in each if f[key] is not None]
+            figures[key] = round(float(np.mean(values)), 4) if values and isinstance(value, float) else value
+        figures["each"] = each
     figures["processes"] = usage
     figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
     return figures
 
 
-def measure_raw(
-    names: tuple[str, ...], seconds: float, rate: float | None = None, rt_priority: int = 0, shape: Shape = FASTEST
+def measure_swarm(
+    arm: str,
+    subject: LoopSubject,
+    clock: list[str],
+    seconds: float,
+    period: float | None,
+    rt_priority: int = 0,
+    mode: str = "model",
+    swarms: int = 1,
 ) -> dict:
-    """1 "simulator" + one process per name in lockstep ping-pong, built as ``shape`` says (its router in this
-    process, in the simulator's or in its own), watched through that router (with ``rate``: ticks at that
-    fixed rate, every agent answering each, for the jitter floor; with ``rt_priority``: every one of them
-    under SCHED_FIFO, as ``arph up --rt-priority`` runs its own)."""
-    endpoint, prefix = f"tcp/127.0.0.1:{free_port()}", f"raw/{uuid.uuid4().hex[:8]}"
+    """``swarms`` swarms of ``arm`` (name or file, ``subject`` loaded) on one router (the first one's) under one
+    clock: loop figures, CPU% and RSS (with ``rt_priority``: ``arph up --rt-priority``)."""
+    argv = ("--arm", arm, "--mode", mode, *clock, *realtime.argv(rt_priority))
+    with contextlib.ExitStack() as stack:
+        first = stack.enter_context(LocalSwarm(*argv, timeout=START_TIMEOUT_S))
+        endpoint = first.endpoint
+        more = [
+            LocalSwarm(*argv, "--connect", endpoint, endpoint=endpoint, timeout=START_TIMEOUT_S)
+            for _ in range(swarms - 1)
+        ]
+        for swarm in more:  # started at once, each taken down whatever happens
+            stack.callback(swarm.close)
+            swarm.launch()
+        group = [first, *(swarm.ready() for swarm in more)]
+        session = open_session(config("client", connect=[endpoint]))
+        stack.callback(session.close)
+        # the tick as the agents receive it (``state``), as the raw observer hears the raw agents' tick: watching
+        # pose/ee instead would make the simulator build and publish a sample that only the observer wants
+        recs = [
+            Recorder(session, keys.state(s.name), keys.cmd(s.name), _read_arph_tick, _read_arph_reply) for s in group
+        ]
+        for rec in recs:
+            stack.callback(rec.close)
+        goals = [encode(Goal(p=list(g))) for g in subject.goals]
+        turn = [0]
+
+        def next_goal() -> None:  # put straight on the goal key, as any client may: no session per goal
+            for s in group:
+                session.put(keys.goal(s.name), goals[turn[0] % 2])
+            turn[0] += 1
+
+        next_goal()
+        procs = {
+            f"{i}:{who}" if swarms > 1 else who: p for i, s in enumerate(group) for who, p in s.processes().items()
+        }
+        runs, usage = _window(recs, lambda: Usage(procs), seconds, next_goal)
+    return combined(runs, len(subject.agents), period, usage)
+
+
+def measure_raw(
+    names: tuple[str, ...],
+    seconds: float,
+    rate: float | None = None,
+    rt_priority: int = 0,
+    shape: Shape = FASTEST,
+    swarms: int = 1,
+) -> dict:
+    """``swarms`` times 1 "simulator" + one process per name in ping-pong on one router, built as ``shape``
+    says (the router in this process, in the first simulator's or in its own), watched through that router
+    (with ``rate``: ticks at that fixed rate, every agent answering each, for the jitter floor; with
+    ``rt_priority``: every one of them under SCHED_FIFO, as ``arph up --rt-priority`` runs its own)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    prefixes = [f"raw/{uuid.uuid4().hex[:8]}" for _ in range(swarms)]
     base = [sys.executable, "-m", "arph.bus.raw"]
-    where = ["--connect", endpoint, "--prefix", prefix, *realtime.argv(rt_priority), *shape.argv()]
     argvs = {"router": [*base, "router", "--connect", endpoint]} if shape.router == "own" else {}
-    argvs["simulator"] = [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds", str(seconds + 5),
-                          *(["--rate", str(rate)] if rate else [])]  # fmt: skip
-    argvs |= {name: [*base, "pingpong-agent", *where, "--index", str(i)] for i, name in enumerate(names)}
+    for i, prefix in enumerate(prefixes):
+        # the first simulator hosts the router (shape "sim"); the others are its clients, as the agents are
+        mine = shape if i == 0 or shape.router != "sim" else dataclasses.replace(shape, router="own")
+        where = ["--connect", endpoint, "--prefix", prefix, *realtime.argv(rt_priority), *mine.argv()]
+        at = f"{i}:" if swarms > 1 else ""
+        argvs[f"{at}simulator"] = [*base, "pingpong-sim", *where, "--agents", str(len(names)), "--seconds",
+                                   str(seconds + 5), *(["--rate", str(rate)] if rate else [])]  # fmt: skip
+        argvs |= {f"{at}{name}": [*base, "pingpong-agent", *where, "--index", str(j)] for j, name in enumerate(names)}
     router = open_session(raw_config("router", endpoint)) if shape.router == "observer" else None
     procs: dict[str, subprocess.Popen] = {}
-    observer = rec = None
-    host = {"own": "router", "sim": "simulator"}.get(shape.router)  # the process whose router the others need
+    observer, recs = None, []
+    host = {"own": "router", "sim": "0:simulator" if swarms > 1 else "simulator"}.get(shape.router)
     try:
-        for who in sorted(argvs, key=lambda who: who != host):
+        for who in sorted(argvs, key=lambda who: who != host):  # the router's process first
             procs[who] = subprocess.Popen(
                 argvs[who], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
             )
@@ -268,13 +314,15 @@ def measure_raw(
                 observer = wait_for(lambda: _open_or_none(endpoint), START_TIMEOUT_S, f"the raw {host}'s router")
         if observer is None:
             observer = open_session(raw_config("client", endpoint))  # watches through the router, as it watches arph
-        rec = Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply)
-        wait_for(lambda: any(k > 0 for k, _, _ in rec.ticks), START_TIMEOUT_S,  # tick 1: every agent answered tick 0
-                 "the raw ping-pong's first tick", alive=lambda: procs["simulator"].poll() is not None and "its simulator exited")  # fmt: skip
+        for prefix in prefixes:
+            recs.append(Recorder(observer, f"{prefix}/tick", f"{prefix}/reply/*", _read_raw_tick, _read_raw_reply))
+        sims = [p for who, p in procs.items() if who.endswith("simulator")]
+        wait_for(lambda: all(any(k > 0 for k, _, _ in rec.ticks) for rec in recs), START_TIMEOUT_S,  # every agent answered tick 0
+                 "the raw ping-pong's first tick", alive=lambda: any(p.poll() is not None for p in sims) and "a simulator exited")  # fmt: skip
         pids = {who: psutil.Process(p.pid) for who, p in procs.items()}
-        ticks, replies, usage = _window(rec, lambda: Usage(pids), seconds, None)
+        runs, usage = _window(recs, lambda: Usage(pids), seconds, None)
     finally:
-        if rec is not None:
+        for rec in recs:
             rec.close()
         for p in procs.values():
             if p.poll() is None:
@@ -289,9 +337,7 @@ def measure_raw(
             observer.close()
         if router is not None:
             router.close()
-    figures = loop_figures(ticks, replies, len(names), 1.0 / rate if rate else None)
-    figures["processes"] = usage
-    figures["cpu_percent_total"] = round(sum(u["cpu_percent"] or 0 for u in usage.values()), 1)
+    figures = combined(runs, len(names), 1.0 / rate if rate else None, usage)
     figures["shape"] = shape.label
     return figures
 

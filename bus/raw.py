@@ -95,6 +95,7 @@ class _Ticker:
         self.answered = [-1] * agents
         self.lock = threading.Condition()
         self.k, self.first, self.started, self.done = 0, 0, None, False
+        self.paced = False  # at a fixed rate: the answers are counted, the clock alone moves the tick
 
     def put(self, k: int) -> None:
         self.pub.put(TICK.pack(k, time.time()))
@@ -105,7 +106,7 @@ class _Ticker:
             if k <= self.answered[i]:
                 return False
             self.answered[i] = k
-            if k != self.k or min(self.answered) < k or self.done:
+            if self.paced or k != self.k or min(self.answered) < k or self.done:
                 return False
             now = time.perf_counter()
             if self.started is None:
@@ -201,6 +202,8 @@ def _lockstep(ticker: _Ticker, stop: threading.Event, deadline: float, ring, pub
 
 def _pace(ticker: _Ticker, stop: threading.Event, rate: float, rt: bool) -> None:
     """A tick every 1/rate s, whoever answered."""
+    with ticker.lock:
+        ticker.paced = True
     ticker.started, ticker.first = time.perf_counter(), ticker.k
     next_at = ticker.started
     while not stop.is_set() and time.perf_counter() - ticker.started < ticker.seconds:

@@ -68,7 +68,10 @@ def coverage(
         ),
     ] = None,
     swarm: Annotated[
-        bool, typer.Option(help=f"Then set --sample of the goals in turn in a real {RATE_HZ:g} Hz swarm: seconds to reach each.")
+        bool,
+        typer.Option(
+            help=f"Then set --sample of the goals in turn in a real {RATE_HZ:g} Hz swarm: seconds to reach each."
+        ),
     ] = False,
     sample: Annotated[int, typer.Option(help="How many goals --swarm sets.")] = 50,
     swarm_timeout: Annotated[float, typer.Option(help="Seconds a goal of --swarm is waited for.")] = 60.0,
@@ -96,7 +99,9 @@ def coverage(
         if goals is not None:
             targets, source = parse.goals_file(model, goals), f"{goals}"
             if poses != pose.is_pose(targets):
-                raise ValueError(f"{goals}: {'no' if poses else 'an'} orientation in its header, {'with' if poses else 'without'} --pose")
+                raise ValueError(
+                    f"{goals}: {'no' if poses else 'an'} orientation in its header, {'with' if poses else 'without'} --pose"
+                )
         elif random or poses:
             count = random or DEFAULT_POSES
             targets = random_reachable_goals(model, locked, count, seed, poses=poses)
@@ -215,3 +220,55 @@ def _json(arm: str, mode: str, method: str, tolerance: float, broken: dict, resu
         "ticks": result.ticks.tolist(),
         "summary": result.summary(),
     }
+
+
+@app.command()
+def scale(
+    quick: Annotated[bool, typer.Option(help="A few small points with short windows (a test run).")] = False,
+    json_out: Annotated[Path | None, output_option("--json", help="Write every point as JSON here.")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Write the figure (scale.png) into this directory.", callback=checked(parse.output_dir)),
+    ] = None,
+) -> None:
+    """How cost grows: ticks/s, answered ticks and CPU per agent-tick against joints, swarms and mode, each
+    point beside bare zenoh of the same shape."""
+    from arph.bench.scale import FULL, QUICK, QUICK_SECONDS, SECONDS, run_scale  # zenoh: only for this command
+
+    if out is not None:
+        needs_matplotlib("arph bench scale --out")
+    points = []
+    try:
+        for p in run_scale(QUICK if quick else FULL, QUICK_SECONDS if quick else SECONDS, console.print):
+            points.append(p)
+    except (RuntimeError, TimeoutError) as exc:  # a swarm would not start, or died
+        raise fail(str(exc), code=1) from None
+    console.print(_scale_table(points))
+    if json_out is not None:
+        write_output(json_out, json.dumps({"points": points}, indent=1))
+        console.print(f"wrote {escape(str(json_out))}")
+    if out is not None:
+        from arph.bench.drawing import scale_plot
+
+        try:
+            console.print(f"wrote {escape(str(scale_plot(points, out / 'scale.png')))}")
+        except OSError as exc:
+            raise fail(f"cannot write into {out}: {exc.strerror or exc}", code=1) from None
+
+
+def _scale_table(points: list[dict]) -> Table:
+    table = Table(title="scale (joints: lockstep; swarms on one router: 100 Hz): ratio = arph/bare ticks/s, "
+                  "bare zenoh of the same shape measured right after; µs/at = CPU µs per agent-tick, every process")  # fmt: skip
+    for col in ("point", "ticks/s", "bare", "ratio", "answ%", "late%", "µs/at", "bare", "RSS MB"):
+        table.add_column(col, justify="right", no_wrap=col == "point")
+    for p in points:
+        table.add_row(
+            f"{p['n']} {p['sweep']} {p['mode']}", f"{p['ticks_per_s']:.0f}", f"{p['bare_ticks_per_s']:.0f}",
+            _fmt(p["ratio"], "{:.2f}"), f"{100 * p['answered']:.1f}", _fmt(p["late"] and 100 * p["late"], "{:.1f}"),
+            _fmt(p["cpu_us_per_agent_tick"]), _fmt(p["bare_cpu_us_per_agent_tick"]), _fmt(p["rss_mb_per_agent"], "{:.1f}"),
+        )  # fmt: skip
+    return table
+
+
+def _fmt(x: float | None, fmt: str = "{:.0f}") -> str:
+    return "-" if x is None else fmt.format(x)
