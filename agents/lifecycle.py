@@ -142,6 +142,14 @@ class Watch:
         self.restart_at = now
         self._go(State.RESTARTING, now)
 
+    def silent(self, now: float) -> bool:
+        """Alive and without a heartbeat for ``heartbeat_s``: the only case in which ``due`` asks whether the OS
+        reports the process stopped (a question that reads /proc, so the caller asks it only then)."""
+        if self.state not in (State.RUNNING, State.HUNG, State.FROZEN, State.STARTING):
+            return False
+        last = self.last_heartbeat if self.last_heartbeat is not None else self.started_at
+        return now - last >= self.policy.heartbeat_s
+
     def due(self, now: float, stopped: bool = False) -> str | None:
         """What to do now: ``"start"`` (restart time reached), ``"kill"`` (hung too long), or None.
         ``stopped`` says whether the OS reports the process as stopped (SIGSTOP by anyone)."""

@@ -173,7 +173,7 @@ class Supervisor:
                     self.log(f"{child.name} pid {child.pid} exited ({how}{', restart asked' * child.restart_asked})")
                     child.watch.exited(now, code, by_operator=child.restart_asked)
                     self._next_resume(child)
-                action = child.watch.due(now, stopped=child.stopped())
+                action = child.watch.due(now, stopped=child.watch.silent(now) and child.stopped())
                 if action == "kill":
                     self.log(f"{child.name} hung (no heartbeat for {child.watch.policy.hang_restart_s:g} s): killing")
                     child.killed = True

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 import subprocess
 import sys
 import time
@@ -174,21 +175,43 @@ def loop_figures(ticks: list, replies: list, agents: int, period: float | None =
     return out
 
 
+def cpu_ns(pid: int) -> int | None:
+    """The CPU time of every live thread of ``pid`` in ns, from the scheduler's own account
+    (``/proc/PID/task/*/schedstat``): psutil's figure counts clock ticks of 10 ms, coarser than what an
+    agent spends in a window of seconds.  None where there is no schedstat."""
+    total = 0
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return None
+    for task in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{task}/schedstat") as f:
+                total += int(f.read().split()[0])
+        except (OSError, ValueError, IndexError):
+            continue  # a thread that ended in between
+    return total
+
+
 class Usage:
     """CPU% (over a window) and RSS of a set of processes, by name."""
 
     def __init__(self, procs: dict[str, psutil.Process]):
         self.procs = procs
+        self.since = time.monotonic()
+        self.start = {name: cpu_ns(p.pid) for name, p in procs.items()}
         for p in procs.values():
             with contextlib.suppress(psutil.Error):
                 p.cpu_percent(None)  # the first call only starts the window
 
     def read(self) -> dict[str, dict]:
-        out = {}
+        out, elapsed = {}, time.monotonic() - self.since
         for name, p in self.procs.items():
             try:
+                start, now = self.start[name], cpu_ns(p.pid)
+                busy = (now - start) / elapsed / 1e7 if start is not None and now is not None else p.cpu_percent(None)
                 out[name] = {
-                    "cpu_percent": round(p.cpu_percent(None), 1),
+                    "cpu_percent": round(busy, 2),
                     "rss_mb": round(p.memory_info().rss / 2**20, 1),
                     "fifo": realtime.is_fifo(p.pid),  # did --rt-priority take?
                 }

@@ -21,8 +21,6 @@ import contextlib
 import json
 import os
 import re
-import secrets
-import tempfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -123,6 +121,8 @@ def load_users(path: str | os.PathLike) -> list[User]:
 
 def internal_user(users: list[User]) -> User:
     """The user the swarm's own processes authenticate as: fresh name and password for this run."""
+    import secrets  # here, not at the top: the agents import this module for their credentials, not OpenSSL
+
     taken = {u.name for u in users}
     while (name := f"arph-run-{secrets.token_hex(4)}") in taken:
         pass
@@ -180,6 +180,8 @@ def access_control(swarm: str, users: list[User]) -> dict[str, Any]:
 @contextlib.contextmanager
 def dictionary_file(users: list[User]) -> Iterator[str]:
     """A ``user:password`` file for the router (mode 0600), removed when the block ends."""
+    import tempfile  # here, as secrets: only a router writes one
+
     fd, path = tempfile.mkstemp(prefix="arph-users-", suffix=".txt")  # mkstemp creates it 0600
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -270,6 +272,8 @@ def main(argv: list[str] | None = None) -> None:
             p.error("--swarm-user needs --dictionary: its password is written only there")
         if not _USER.fullmatch(args.swarm_user) or args.swarm_user in {u.name for u in users}:
             p.error(f"--swarm-user {args.swarm_user!r} must be a new name of letters, digits, '.', '_', '@' or '-'")
+        import secrets
+
         users.append(User(args.swarm_user, secrets.token_urlsafe(24), SWARM_ROLE))
     if args.dictionary:
         fd = os.open(args.dictionary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)

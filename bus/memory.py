@@ -10,7 +10,6 @@ the same run, seed 42; README "Memory").  Elsewhere than glibc both calls do not
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import time
 
 M_ARENA_MAX = -8  # glibc's mallopt parameter
@@ -19,9 +18,10 @@ TRIM_PERIOD_S = 5.0
 
 
 def _glibc() -> ctypes.CDLL | None:
-    name = ctypes.util.find_library("c")
+    """The C library this process runs on (the symbols it already has: ``ctypes.util.find_library`` would load
+    subprocess, tempfile and shutil into every arph process to look for it)."""
     try:
-        libc = ctypes.CDLL(name) if name else None
+        libc = ctypes.CDLL(None)
     except OSError:
         return None
     return libc if libc is not None and hasattr(libc, "gnu_get_libc_version") else None

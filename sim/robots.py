@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import tomllib
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -29,9 +28,13 @@ from arph.sim.model_files import (
     read_model,
 )  # fmt: skip
 
+# The built-in arms' files, found beside this module: importlib.resources would load tempfile and shutil into
+# every process that reads an arm.
+MODELS = Path(__file__).with_name("models")
+
 
 def builtin_arms() -> list[str]:
-    folder = resources.files("arph.sim") / "models"
+    folder = MODELS
     return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -76,7 +79,7 @@ def load_arm(name: str) -> Arm:
         return arm_from_toml(read_model(path), path.stem, source=str(path))
     if name not in builtin_arms():
         raise ArmError(f"unknown arm {name!r}; valid: {', '.join(builtin_arms())}")
-    text = (resources.files("arph.sim") / "models" / f"{name}.toml").read_text()
+    text = (MODELS / f"{name}.toml").read_text()
     return arm_from_toml(text, name)
 
 
@@ -102,14 +105,14 @@ def is_mobile(name: str) -> bool:
 
 
 def _data(name: str) -> dict:
-    return tomllib.loads((resources.files("arph.sim") / "models" / f"{name}.toml").read_text())
+    return tomllib.loads((MODELS / f"{name}.toml").read_text())
 
 
 def load_mobile(name: str) -> MobileArm:
     if not is_mobile(name):
         mobiles = [a for a in builtin_arms() if is_mobile(a)]
         raise ArmError(f"{name!r} is not a mobile manipulator; valid: {', '.join(mobiles)}")
-    return mobile_from_toml((resources.files("arph.sim") / "models" / f"{name}.toml").read_text(), name)
+    return mobile_from_toml((MODELS / f"{name}.toml").read_text(), name)
 
 
 def mobile_from_toml(text: str, name: str, source: str | None = None) -> MobileArm:

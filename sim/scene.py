@@ -38,7 +38,6 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -189,7 +188,7 @@ def load_scene(name: str | None) -> Scene:
     if name is None or name == "empty":
         return Scene("empty")
     if name in BUILTIN:
-        text = (resources.files("arph.sim") / "scenes" / f"{name}.toml").read_text()
+        text = (Path(__file__).with_name("scenes") / f"{name}.toml").read_text()
         return scene_from_toml(text, name)
     path = Path(name)
     if path.suffix != ".toml":
