@@ -20,7 +20,6 @@ liveliness token; SIGTERM/SIGINT, or the death of its parent, end it cleanly.
 
 from __future__ import annotations
 
-import functools
 import math
 import signal
 import threading
@@ -218,6 +217,11 @@ def run(spec: AgentSpec) -> None:
         wait_s = min(BASE_WAIT_LOCKSTEP_S, BASE_WAIT * spec.clock.deadline) if spec.clock.lockstep else BASE_WAIT * dt
         watch = TurnWatch(node, body, arm.index(spec.name), dt, wait_s) if judges else None
 
+        said = [0.0]  # the step answered last, for the next heartbeat's telemetry
+
+        def report() -> dict:  # made once: a tick builds no closure for a heartbeat that is due ten times a second
+            return telemetry(episode, spec.mode, said[0])
+
         def answer_one(m: State | EePose) -> None:
             busy[0] = time.monotonic()
             whole = not blind  # a State's fields (else an EePose's)
@@ -241,7 +245,8 @@ def run(spec: AgentSpec) -> None:
                     dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0, vw=m.vw) or 0.0
                     send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
             last[0], last[1] = m.tick, time.monotonic()
-            node.heartbeat(m.tick, "running", functools.partial(telemetry, episode, spec.mode, dq))
+            said[0] = dq
+            node.heartbeat(m.tick, "running", report)
             busy[0] = 0.0
 
         def answer() -> None:

@@ -85,7 +85,11 @@ class ScalarModelAgent:
 
     @staticmethod
     def _distance(ee: Sequence[float], goal: Sequence[float]) -> float:
-        # kinematics.distance for one point: the squares summed in order, then the root
+        # kinematics.distance for one point: the squares summed in order, then the root (a plane's two squares
+        # added as 0.0 + a + b is, without the loop: this runs four times a tick)
+        if len(goal) == 2:
+            dx, dy = ee[0] - goal[0], ee[1] - goal[1]
+            return math.sqrt(dx * dx + dy * dy)
         total = 0.0
         for e, g in zip(ee, goal, strict=True):
             total += (e - g) * (e - g)
@@ -113,9 +117,9 @@ class ScalarModelAgent:
         step = self.step
         up, down = min(center + step, hi), max(center - step, lo)
         ahead_j = others[j]
-        values = (up, down, center) if moved else (up, down)
-        d_plus, d_minus, *d_moved = (self._distance(turned(v - ahead_j), goal) for v in values)
-        d_center = d_moved[0] if moved else d0
+        distance = self._distance
+        d_plus, d_minus = distance(turned(up - ahead_j), goal), distance(turned(down - ahead_j), goal)
+        d_center = distance(turned(center - ahead_j), goal) if moved else d0
         # choose (_choose): the better side, else part way to the vertex
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center

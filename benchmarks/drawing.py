@@ -93,7 +93,9 @@ def scale_plot(points: list[dict], path: Path) -> Path:
             ax.plot([p["n"] for p in xs], [p[key] for p in xs], "o-", label=f"arph {mode}")
             ax.plot([p["n"] for p in xs], [p[bare] for p in xs], "x--", color="grey", label=f"bare zenoh ({mode} run)")
         if mine:
+            ns = sorted({p["n"] for p in mine})
             ax.set_xscale("log", base=2)
+            ax.set_xticks(ns, [str(n) for n in ns])
         what = "joints (planar chain)" if sweep == "joints" else "planar5 swarms on one router, 100 Hz"
         finish(ax, label, what, label, legend="best")
     path.parent.mkdir(parents=True, exist_ok=True)

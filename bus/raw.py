@@ -211,8 +211,8 @@ def _pace(ticker: _Ticker, stop: threading.Event, rate: float, rt: bool) -> None
         ticker.put(ticker.k)
         next_at += 1.0 / rate
         pause = next_at - time.perf_counter()
-        if pause > 0:
-            stop.wait(pause)
+        if pause > 0:  # a short pause is a plain sleep: Event.wait's timed wait costs more CPU
+            time.sleep(pause) if pause <= 0.05 else stop.wait(pause)
         else:
             next_at = time.perf_counter()
             if rt:

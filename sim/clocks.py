@@ -39,6 +39,19 @@ class Ticking(Protocol):
     def recovered(self, tick: int) -> set[int]: ...
 
 
+SLEEP_S = 0.05  # real time: a pause up to this long is a plain sleep, a longer one a wait that a stop ends
+
+
+def rest(stop: threading.Event, pause: float) -> None:
+    """Pause between two ticks.  ``Event.wait`` with a timeout builds a lock and a condition each call, about
+    as much CPU as a tick's own publish at 100 Hz; a plain sleep costs a system call.  A stop is then seen at
+    the next tick, at most SLEEP_S late."""
+    if pause <= SLEEP_S:
+        time.sleep(pause)
+    else:
+        stop.wait(pause)
+
+
 class RealTime:
     def __init__(self, sim: Ticking, dt: float, rt: bool):
         self.sim, self.dt, self.rt = sim, dt, rt
@@ -51,7 +64,7 @@ class RealTime:
             period_start += self.dt
             pause = period_start - time.monotonic()
             if pause > 0:
-                sim.stop.wait(pause)
+                rest(sim.stop, pause)
             else:
                 period_start = time.monotonic()  # overrun: do not try to catch up
                 if self.rt:
