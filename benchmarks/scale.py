@@ -11,7 +11,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from arph.bench.loop import LoopSubject, measure_raw, measure_swarm
+from arph.bench import loop
+from arph.bench.loop import LoopSubject
 
 RATE_HZ = 100.0  # the swarms sweep's clock: the swarm's own default rate
 REACH_M = 1.0  # every generated chain is as long as planar5, so the loop's goals are reachable by each
@@ -89,8 +90,9 @@ def measure_point(p: Point, arm: str, seconds: float) -> dict:
     subject = LoopSubject.of(arm)
     period = None if p.sweep == "joints" else 1.0 / RATE_HZ
     clock = ["--lockstep"] if period is None else ["--rate", str(RATE_HZ)]
-    arph = measure_swarm(arm, subject, clock, seconds, period, mode=p.mode, swarms=p.swarms)
-    bare = measure_raw(subject.agents, seconds, None if period is None else RATE_HZ, swarms=p.swarms)
+    # through the module, so that a test's stand-ins for the loop's measurements stand in here too
+    arph = loop.measure_swarm(arm, subject, clock, seconds, period, mode=p.mode, swarms=p.swarms)
+    bare = loop.measure_raw(subject.agents, seconds, None if period is None else RATE_HZ, swarms=p.swarms)
     return point_figures(p, arph, bare)
 
 
