@@ -96,7 +96,7 @@ def arm_spec(arm: str, base: str | None, tip: str | None, resolve: bool = False)
     """``--arm`` with ``--base``/``--tip`` as one spec (``robots.chain_spec``); ``resolve``: a model file by its
     absolute path, so processes started elsewhere (and a restarted one) find it."""
     file, ends = split_spec(arm)
-    if resolve and _is_file(file):
+    if resolve and Path(file).suffix.lower() in (".toml", ".urdf") and _is_file(file):  # a model file, not a name
         file = str(Path(file).resolve())
     ends.update({key: link for key, link in (("base", base), ("tip", tip)) if link is not None})
     return chain_spec(file, ends.get("base"), ends.get("tip"))
