@@ -60,7 +60,9 @@ class Clearway(StateArrays):
         oy = s * self._origins[:, 0] + c * self._origins[:, 1] + base[:, 1:2]
         look = base[:, 2:3] + self._arc  # (B, S * ARC): each echo on its cone's arc
         r = np.repeat(belt, ARC, axis=1)
-        pts = np.stack([np.repeat(ox, ARC, axis=1) + r * np.cos(look), np.repeat(oy, ARC, axis=1) + r * np.sin(look)], -1)
+        pts = np.stack(
+            [np.repeat(ox, ARC, axis=1) + r * np.cos(look), np.repeat(oy, ARC, axis=1) + r * np.sin(look)], -1
+        )
         self.echoes[:, 0] = np.where(heard[..., None], pts, np.nan)
         slot = 1 + (self.ticks // self.params.every) % self.params.memory
         keep = (self.ticks % self.params.every) == 0

@@ -88,13 +88,17 @@ class GoRound(StateArrays):
         p, lim = self.params, self.body.limits
         if len(self.side) != len(belt):
             self.reset(len(belt))
-        held_back = approach & (wanted > 0.05 * lim.max_v) & (admitted < 0.25 * wanted) & (self.side == 0) & ~self.square
+        held_back = (
+            approach & (wanted > 0.05 * lim.max_v) & (admitted < 0.25 * wanted) & (self.side == 0) & ~self.square
+        )
         progress = gap < self.least - p.progress_m
         self.least = np.where(held_back, np.where(progress | (self.held == 0), gap, self.least), np.inf)
         self.held = np.where(held_back, np.where(progress, 1, self.held + 1), 0)
         ahead = belt[:, self._front].min(axis=1)
         in_way = approach & (self.side == 0) & (ahead < p.front_m) & (dist - ahead > p.beyond_m)
-        start = ((self.held >= p.patience) & (gap > p.stay_m)) | in_way  # the gripper near the goal: the arm's to finish
+        start = (
+            (self.held >= p.patience) & (gap > p.stay_m)
+        ) | in_way  # the gripper near the goal: the arm's to finish
         # Held back with the goal within the arm's reach beyond the obstacle (a table's edge): first face the
         # obstacle squarely, so the platform's front, not a corner, meets it and the arm's foot comes nearest.
         square = start & ~in_way & (dist < p.reach_m) & ~self.squared
