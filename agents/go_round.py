@@ -34,20 +34,21 @@ class RoundParams:
     lost_m: float = 1.0  # the side reads beyond this: the obstacle's end, turn round it
     free_m: float = 1.2  # the way toward the goal is free where the sensor facing it reads beyond this (or the goal)
     leave_m: float = 0.1  # ... and the goal is this much nearer than where the platform was stopped
-    speed: float = 0.6  # share of the top speed going round
+    speed: float = 0.6  # share of the top speed going round ...
+    follow_ticks: int = 1500  # ... for at most this many ticks: then the approach has its turn again
     stay_m: float = 0.15  # held back with the gripper this near the goal, the platform stays: the arm finishes
     reach_m: float = 1.0  # held back with the goal this near the arm's foot: square up to the obstacle first ...
     back_v: float = 0.05  # ... backing up at this speed (m/s) where it has no room to turn ...
     square_ticks: int = 800  # ... for at most this many ticks
     back_v: float = 0.05  # wedged (no room to turn): back up at this speed (m/s) ...
-    back_m: float = 0.5  # ... at most this far an approach (over ground it just came over)
+    back_m: float = 0.3  # ... at most this far an approach (over ground it just came over)
 
 
 class GoRound(StateArrays):
     """Per episode: ticks held back, the least gripper distance since, the side going round (0: not), the distance
     to the goal where it was stopped."""
 
-    _fields = ("held", "least", "side", "hit", "square", "squared", "backed", "squaring")
+    _fields = ("held", "least", "side", "hit", "square", "squared", "backed", "squaring", "following")
 
     def __init__(self, body: MobileArm, dt: float, params: RoundParams = RoundParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -68,6 +69,7 @@ class GoRound(StateArrays):
         self.squared = np.zeros(batch, dtype=bool)  # ... done once this approach: held back again, it goes round
         self.backed = np.zeros(batch)  # metres backed up squaring, this approach
         self.squaring = np.zeros(batch, dtype=int)  # ticks squaring up
+        self.following = np.zeros(batch, dtype=int)  # ticks going round
 
     def back(self, wedged: np.ndarray) -> np.ndarray:
         """Where a wedged platform may back up: within its budget of ``back_m`` an approach."""
@@ -96,16 +98,14 @@ class GoRound(StateArrays):
         self.held = np.where(held_back, np.where(progress, 1, self.held + 1), 0)
         ahead = belt[:, self._front].min(axis=1)
         in_way = approach & (self.side == 0) & (ahead < p.front_m) & (dist - ahead > p.beyond_m)
-        start = (
-            (self.held >= p.patience) & (gap > p.stay_m)
-        ) | in_way  # the gripper near the goal: the arm's to finish
+        start = (self.held >= p.patience) | in_way
         # Held back with the goal within the arm's reach beyond the obstacle (a table's edge): first face the
         # obstacle squarely, so the platform's front, not a corner, meets it and the arm's foot comes nearest.
         square = start & ~in_way & (dist < p.reach_m) & ~self.squared
         self.square = (self.square | square) & approach & ~(start & ~square)
         self.squared = (self.squared | square) & approach
         self.squaring = np.where(self.square, self.squaring + 1, 0)
-        start &= ~square
+        start &= ~square & (gap > p.stay_m)  # the gripper near the goal: the platform stays, the arm's to finish
         right, left = belt[:, self._right].min(axis=1), belt[:, self._left].min(axis=1)
         # away from the nearer side's obstacle; with none beside, toward the goal's side
         sided = np.minimum(left, right) < p.lost_m
@@ -121,7 +121,8 @@ class GoRound(StateArrays):
         free = (
             (np.abs(bearing) < np.radians(70)) & (toward > np.minimum(dist, p.free_m)) & (dist < self.hit - p.leave_m)
         )
-        self.side = np.where(free | ~approach, 0.0, self.side)
+        self.following = np.where(self.side != 0, self.following + 1, 0)
+        self.side = np.where(free | ~approach | (self.following > p.follow_ticks), 0.0, self.side)  # or give it up
         going = self.side != 0
 
         if face is None:  # the nearest surface's way, as the belt reads it
