@@ -28,13 +28,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from arph.bench import compare, loop
+from arph.bench import compare, loop, room_swarm
 from arph.bench.harness import run_batch
+from arph.bench.room import run_room
 from arph.bench.track import run_track
 from arph.bus import recording as bus_recording
 from arph.bus.messages import Blackboard, EePose, encode
 from arph.bus.session import config, free_port, open_session, reason
 from arph.cli import bench, paper, recording, router, track
+from arph.cli import room as room_cli
 from arph.cli import swarm as swarm_cli
 from arph.cli.app import full
 from arph.cli.errors import fail
@@ -166,6 +168,9 @@ def stand_ins(tmp_path_factory):
         mp.setattr(track, "run_goals", no_swarm)
         mp.setattr(bench, "run_coverage_swarm", no_swarm)
         mp.setattr(paper, "_regenerate", lambda out, sizes: None)
+        mp.setattr(room_cli, "run_room", lambda body, scene, episodes, **kw: run_room(
+            body, scene, min(episodes, 2), **(kw | {"max_seconds": min(kw.get("max_seconds", 0.05), 0.05)})))  # fmt: skip
+        mp.setattr(room_swarm, "run_swarm_episodes", no_swarm)
         yield specs
 
 
