@@ -1,12 +1,13 @@
 """A lockstep mobile-manus swarm in ``room-table``, as real processes: it publishes the belt and the clearances, a goal
-inside the table is refused in one line, a platform driven into the north wall (a goal beyond it) is stopped at
-contact and the contact counted, any payload on ``sense/belt`` is dropped and counted, and the dashboard draws the
+inside the table is refused in one line, a platform driven into the north wall (by a careless client on
+``cmd/base``, its base agent frozen: the agent itself keeps clear) is stopped at contact and the contact counted, any payload on ``sense/belt`` is dropped and counted, and the dashboard draws the
 room."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 import time
 
 import msgpack
@@ -16,7 +17,7 @@ from arph.bench.hostile import identity
 from arph.bus import keys
 from arph.bus.client import SwarmError
 from arph.bus.feed import StateFeed
-from arph.bus.messages import Belt, decode
+from arph.bus.messages import BaseCommand, Belt, decode, encode
 from arph.cli.dashboard.store import DashStore
 
 from .conftest import Swarm
@@ -62,17 +63,42 @@ def test_a_goal_inside_the_table_is_refused_in_one_line(room):
     assert out.returncode == 1 and out.stderr.count("\n") == 1 and "inside box 'table'" in out.stderr
 
 
+def _drive_at_the_wall(room, stop: threading.Event) -> None:
+    """A careless client on ``cmd/base``: forward at 0.3 m/s, answering every tick the simulator publishes (the base
+    agent, which keeps clear, is frozen meanwhile)."""
+    session = room.client().session
+    feed = StateFeed(session, room.name)
+    try:
+        seen = 0
+        while not stop.is_set():
+            seen = feed.wait(seen, 0.5)
+            state, _ = feed.latest()
+            if state is not None:
+                session.put(keys.cmd(room.name, keys.BASE), encode(BaseCommand(vw=(0.3, 0.0), tick=state.tick)))
+    finally:
+        feed.close()
+
+
 def test_a_platform_driven_into_a_wall_is_stopped_and_counted_and_junk_on_the_belt_is_dropped(room):
     before = identity(room.status())
     with DashStore(room.endpoint, room.name) as store:
         store.start()
         store.answered.wait(5)
-        room.call("goal", p=[3.0, 6.5, 0.6])  # beyond the north wall: the base drives at it
+        room.call("goal", p=[3.0, 6.5, 0.6])  # beyond the north wall
         for payload in (b"\xff", msgpack.packb({"v": 2, "ranges": [float("nan")], "tick": 1, "t": 0.0}),
                         msgpack.packb({"v": 2, "ranges": [], "tick": 1, "t": 0.0}), b"x" * 70000):  # fmt: skip
             room.client().session.put(keys.belt(room.name), payload)
-        status = room.wait_until(lambda s: room.agent(s, "simulator")["info"].get("collisions", 0) >= 1, 30,
-                                 "a contact with the north wall")  # fmt: skip
+        room.call("freeze", agent="base")
+        stop = threading.Event()
+        driver = threading.Thread(target=_drive_at_the_wall, args=(room, stop), daemon=True)
+        driver.start()
+        try:
+            status = room.wait_until(lambda s: room.agent(s, "simulator")["info"].get("collisions", 0) >= 1, 30,
+                                     "a contact with the north wall")  # fmt: skip
+        finally:
+            stop.set()
+            driver.join(5)
+            room.call("thaw", agent="base")
         info = room.agent(status, "simulator")["info"]
         assert info["base_clearance_m"] >= -1e-9 and info["min_clearance_m"] >= -1e-9
         assert status["base"][1] < 5.0 - 0.05 - 0.45 + 0.01  # its front edge at the wall's face, not through it
