@@ -24,8 +24,7 @@ TURNS = 5
 
 def _world(name: str, arm, body) -> World:
     scene = load_scene(name)
-    w = World(arm, 0.01, body=body, scene=scene, base=None if scene.start is None else np.array(scene.start))
-    return w
+    return World(arm, 0.01, body=body, scene=scene, base=None if scene.start is None else np.array(scene.start))
 
 
 def measure() -> dict[str, dict[str, float]]:

@@ -23,7 +23,7 @@ from arph.bench.coverage_swarm import summary as swarm_summary
 from arph.bench.harness import DT, BatchResult, run_batch
 from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib
-from arph.cli.options import Base, Tip, arm_option, checked, output_option, seed_option, write_output
+from arph.cli.options import Base, Tip, arm_option, output_dir_option, output_option, seed_option, write_output
 from arph.sim import pose
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_arm
@@ -61,11 +61,7 @@ def coverage(
     max_ticks: Annotated[int, typer.Option(help="Give up on a goal after this many ticks.")] = 60000,
     seed: Annotated[int, seed_option("Seed for the agents' random choices and random goals.")] = 0,
     plot: Annotated[
-        Path | None,
-        typer.Option(
-            help="Write a histogram of the ticks to reach (ticks.png) into this directory.",
-            callback=checked(parse.output_dir),
-        ),
+        Path | None, output_dir_option(help="Write a histogram of the ticks to reach (ticks.png) into this directory.")
     ] = None,
     swarm: Annotated[
         bool,
@@ -226,10 +222,7 @@ def _json(arm: str, mode: str, method: str, tolerance: float, broken: dict, resu
 def scale(
     quick: Annotated[bool, typer.Option(help="A few small points with short windows (a test run).")] = False,
     json_out: Annotated[Path | None, output_option("--json", help="Write every point as JSON here.")] = None,
-    out: Annotated[
-        Path | None,
-        typer.Option(help="Write the figure (scale.png) into this directory.", callback=checked(parse.output_dir)),
-    ] = None,
+    out: Annotated[Path | None, output_dir_option(help="Write the figure (scale.png) into this directory.")] = None,
 ) -> None:
     """How cost grows: ticks/s, answered ticks and CPU per agent-tick against joints, swarms and mode, each
     point beside bare zenoh of the same shape."""

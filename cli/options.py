@@ -91,6 +91,11 @@ def output_option(*decls: str, help: str) -> Any:
     return typer.Option(*decls, help=help, callback=checked(parse.output_file))
 
 
+def output_dir_option(*decls: str, help: str) -> Any:
+    """An option naming a folder files are written into when the work is done: refused before it starts if it cannot be."""
+    return typer.Option(*decls, help=help, callback=checked(parse.output_dir))
+
+
 def write_output(path: Path, text: str) -> None:
     """Write a result to the file an ``output_option`` named: a failure now (a full disk, ``/dev/full``)
     is one error line and exit 1."""

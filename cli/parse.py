@@ -52,7 +52,8 @@ def start_pose(start: tuple[float, float, float] | None, body) -> tuple[float, f
     if body is None:
         raise ValueError("--start places a mobile platform: this arm has a fixed base (--arm mobile-manus)")
     x, y, heading = (finite(v, "--start") for v in start)
-    limits.check_goal([x, y], 2)
+    if not math.hypot(x, y) <= limits.GOAL_BOUND_M:
+        raise ValueError(f"--start {math.hypot(x, y):.3g} m from the origin is beyond the {limits.GOAL_BOUND_M:g} m bound")
     between(heading, "--start HEADING", -360, 360, " degrees")
     return x, y, math.radians(heading)
 

@@ -16,7 +16,7 @@ from arph.agents.policy import MODES
 from arph.bench.room import MAX_SECONDS, run_room
 from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib
-from arph.cli.options import checked, output_option, seed_option, write_output
+from arph.cli.options import output_dir_option, output_option, seed_option, write_output
 from arph.sim.arm import ArmError
 from arph.sim.placement import scene_for
 from arph.sim.robots import load_mobile
@@ -46,8 +46,7 @@ def room(
     seed: Annotated[int, seed_option("Seed of the start poses, the belt's noise and the agents' choices.")] = 0,
     json_out: Annotated[Path | None, output_option("--json", help="Write every episode and the summary here.")] = None,
     plot: Annotated[
-        Path | None,
-        typer.Option(help="Write the top view of the paths (room.png) into this directory.", callback=checked(parse.output_dir)),
+        Path | None, output_dir_option(help="Write the top view of the paths (room.png) into this directory.")
     ] = None,
 ) -> None:
     """Drive the mobile manipulator to the objects of a room: reached within 1 mm, collisions, clearance, time."""

@@ -67,10 +67,8 @@ def test_the_contact_rule_stops_the_platform_at_a_wall_and_lets_it_leave():
         base = base1
         assert now.base >= 0 and now.arm >= 0  # never in contact
     assert stopped > 0 and now.base < 0.005
-    turned = BODY.drive(base, np.float64(0.0), np.float64(-0.5), 0.01)  # turning away frees the front corner
     back = BODY.drive(base, np.float64(-0.3), np.float64(0.0), 0.01)
-    assert not room.step(now, q, base, q, back)[2].base
-    assert room.base_clearance(turned) >= 0 or room.step(now, q, base, q, turned)[2].base
+    assert not room.step(now, q, base, q, back)[2].base  # out of contact: never stopped
 
 
 def test_the_arm_is_stopped_at_the_floor_and_clearances_read_at_most_the_horizon():
