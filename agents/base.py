@@ -28,6 +28,7 @@ ones above it leave equal:
    align turn is also asked of the reach (``align_s``): the wanted gripper velocity includes
    the swing of the turn that brings joint1 to 0, which the shoulder then turns back; only
    while joint1 is seen to move (a broken shoulder never does, and could not turn back).
+   Asked of the reach the same way: the platform never crowds the arm (``near_m``, ``_stand_off``).
 
 Approach: a goal that stands still beyond the arm's comfortable reach is not one the gripper can be
 carried at (the error is metres, the platform's speed a third of a metre a second: the lasting error winds
@@ -77,6 +78,8 @@ class BaseParams:
     gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
     arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
+    near_m: float = 0.25  # the arm's foot kept at least this far from the gripper (horizontally) ...
+    near_s: float = 1.0  # ... taken back over this time, asked of the reach as the align turn is
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
     posture_s: float = 2.0  # ... over this time, asked of the reach as the align turn is
     clear: ClearParams = ClearParams()  # in a room: the margin kept from what the belt heard ...
@@ -166,20 +169,37 @@ class BaseAgent(StateArrays):
         arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
         return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
 
+    def _stand_off(self, obs: Observation, ee: np.ndarray) -> np.ndarray:
+        """The gripper velocity of the platform's move that takes the arm's foot back to ``near_m`` from the
+        gripper where it came closer: carried round (a square driven by the keys), the platform crowded the
+        arm lap by lap until the shoulder folded up against its limit and lost the goal.  Only ever farther
+        (the approach and the comfortable reach bring it closer); asked of the reach as the align turn is, so
+        only while the shoulder pitch and the elbow are seen moving (``_moving_pitch``)."""
+        out, now = self._from_column(obs, ee)
+        return np.where(self._moving_pitch(), out / np.maximum(now, 1e-9) * np.minimum(now - self.params.near_m, 0.0)
+                        / self.params.near_s, 0.0)  # fmt: skip
+
+    def _from_column(self, obs: Observation, ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The gripper's horizontal offset from the arm's foot (B, 3), and its length (B, 1)."""
+        out = (ee - to_world(self.body.mount, obs.base)) * [1.0, 1.0, 0.0]
+        return out, np.linalg.norm(out, axis=-1, keepdims=True)
+
+    def _moving_pitch(self) -> np.ndarray | bool:
+        """(B, 1) the shoulder pitch and the elbow both seen moving (``_beyond_arm``'s watch): they can take back a
+        move of the platform (one broken cannot, and the move would only throw the gripper off)."""
+        return (self.still_for[:, 1:3] == 0).all(axis=1, keepdims=True) if self.still_for.shape[1] > 2 else False
+
     def _posture(self, obs: Observation, ee: np.ndarray) -> np.ndarray:
         """Opt-in (``posture_deg``): the gripper velocity of the platform's move that brings the column to
         the distance from the gripper at which the arm, the gripper on the goal, has the wanted elbow angle
         (over ``posture_s``), or as near as the goal's height allows (the shoulder under it); only closer.
         Asked of the reach like the align turn: the elbow and the shoulder take it back, so it is asked only
         while both are seen moving (one broken cannot take it back, and the gripper would only be thrown off)."""
-        column = to_world(self.body.mount, obs.base)
-        out = (ee - column) * [1.0, 1.0, 0.0]
-        now = np.linalg.norm(out, axis=-1, keepdims=True)
+        out, now = self._from_column(obs, ee)
         rise = obs.goal[:, 2:3] - self.shoulder_z
         want = np.hypot(np.sqrt(np.maximum(self.reach_at**2 - rise**2, 0.0)), self.across)
-        moving = (self.still_for[:, 1:3] == 0).all(axis=1, keepdims=True) if self.still_for.shape[1] > 2 else False
         # only ever closer: the platform does not back away to unfold a folded arm (the reach does that)
-        return np.where(moving, out / np.maximum(now, 1e-9) * np.maximum(now - want, 0.0) / self.params.posture_s, 0.0)
+        return np.where(self._moving_pitch(), out / np.maximum(now, 1e-9) * np.maximum(now - want, 0.0) / self.params.posture_s, 0.0)
 
     def _forget_arm(self, obs: Observation, engaged: np.ndarray) -> None:
         """``_beyond_arm``'s watch of the joints on a tick it is not asked: it starts afresh next time."""
@@ -252,7 +272,7 @@ class BaseAgent(StateArrays):
         # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
         beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
         take_up = (err - beyond) / p.horizon_s + beyond / dt
-        lead = goal_v + take_up + self.held + self._align_turn(obs, ee)
+        lead = goal_v + take_up + self.held + self._align_turn(obs, ee) + self._stand_off(obs, ee)
         if p.posture_deg is not None:
             lead = lead + self._posture(obs, ee)
         want = np.where(engaged, lead, 0.0)

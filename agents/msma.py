@@ -92,8 +92,12 @@ class MsmaParams:
     crawl: int = 10  # a crawl without collapse is given this many times the patience
     max_explorations: int = 100
     closing: float = 0.01  # blind mode: a descent below this share of the distance it began at is closing in
+    stopped_ticks: int = 2  # model mode: a goal that moved and then stood still this long has stopped (one tick is a late goal)
     clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
     seed: int = 0
+
+
+UNSEEN = 1 << 40  # ticks since the goal last moved, before it has moved at all
 
 
 def _as_slice(joints: np.ndarray) -> slice | np.ndarray:
@@ -169,7 +173,7 @@ class ModelJointAgent(Foresight, JointAgent):
 
     _fields = (
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
-        "follows",
+        "follows", "unmoved",
     )  # fmt: skip
 
     def __init__(self, *args, **kwargs):
@@ -191,6 +195,7 @@ class ModelJointAgent(Foresight, JointAgent):
         self.base_prev = np.zeros((batch, 0))
         self.q_prev = np.zeros((batch, 0))
         self.follows = np.zeros((batch, 0))  # how far each joint has been seen to carry out its command
+        self.unmoved = np.full(batch, UNSEEN)  # ticks since the goal last moved
         self.goal_rot = (None, None)  # pose goals: the goals array seen last and its rotations
 
     def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
@@ -261,9 +266,15 @@ class ModelJointAgent(Foresight, JointAgent):
         spent (``_fall_back``), and hold on the goal."""
         qj = obs.q[:, self.columns]
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
-        # +-step (the paper's "keep going", a velocity rather than a position to hold).
+        # +-step (the paper's "keep going", a velocity rather than a position to hold).  A goal that
+        # stops (``stopped_ticks``) is a new task: my step starts afresh, for tracking had shrunk it to the corrections of a
+        # speed, and the speed to undo now (the base still braking carries the gripper on) is a whole one.
         moved_ep = self._goal_moved(obs)
         moved = self._mine(moved_ep)
+        self.unmoved = np.where(moved_ep, 0, self.unmoved + 1)
+        stopped = self._mine(self.unmoved == self.params.stopped_ticks)
+        if stopped.any():
+            self.step = np.where(stopped, np.maximum(self.step, self.params.step0 * self.max_step), self.step)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
         center, up, down, d0, d_plus, d_minus, d_center, d_explore = self._trials(obs, qj, moved, moved_ep, tracking)
         move, better, side = self._choose(obs, qj, center, up, down, d_plus, d_minus, d_center)

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from arph.agents import chance
-from arph.agents.msma import ModelJointAgent
+from arph.agents.msma import UNSEEN, ModelJointAgent
 
 INF, NAN = math.inf, math.nan
 
@@ -64,6 +64,7 @@ class ScalarModelAgent:
         for name in ("step", "last", "velocity", "mark", "target", "best", "best_q"):
             setattr(twin, name, float(getattr(agent, name)[at]))
         twin.idle, twin.explored = int(agent.idle[at]), int(agent.explored[at])
+        twin.unmoved = int(agent.unmoved[row])
         # No goal or blackboard seen yet (width 0) is the scalar's None; else what it saw last.
         twin.seen = tuple(agent.seen[row].tolist()) if agent.seen.shape[-1] else None
         twin.q_prev = agent.q_prev[row].tolist() if agent.q_prev.shape[-1] else None
@@ -81,6 +82,7 @@ class ScalarModelAgent:
         self.best = INF
         self.best_q = 0.0
         self.seen: tuple[float, ...] | None = None
+        self.unmoved = UNSEEN
         self.q_prev: list[float] | None = None
 
     @staticmethod
@@ -103,6 +105,9 @@ class ScalarModelAgent:
         goal = tuple(goal)
         moved = self.seen is not None and goal != self.seen
         self.seen = goal
+        self.unmoved = 0 if moved else self.unmoved + 1
+        if self.unmoved == p.stopped_ticks:  # the goal stopped (_decide): my step starts afresh
+            self.step = max(self.step, p.step0 * ms)
         # trials (ModelJointAgent._trials); the others ahead (_others_ahead): their last motion kept while the goal moves
         prev = row if self.q_prev is None or len(self.q_prev) != len(row) else self.q_prev
         self.q_prev = row

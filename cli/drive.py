@@ -5,7 +5,9 @@ One set of keys moves the gripper's goal, never a joint: arrows or WASD in the h
 (or PageUp/PageDown) up and down, ``+``/``-`` a speed step, space holds where the gripper is, ``h`` goes back
 to where the gripper was when driving began, ``t`` switches between the world frame and the platform's (the
 way the user sits in the wheelchair), ``q`` leaves.  A terminal gives no key-up event: the goal moves while
-a key repeats and stops ``DEADMAN_S`` after the last repeat, as a real teleop's deadman does.  A goal driven
+a key repeats and stops after the last repeat, as a real teleop's deadman does: ``DEADMAN_S`` after a first press,
+and, once the key repeats, a few of its repeat intervals (the terminal's rate: a stop as quick as the keyboard
+allows), never longer.  A goal driven
 beyond what the robot can do is held at the edge (``Reach``) and ``Drive.note`` says so.
 """
 
@@ -24,7 +26,10 @@ from arph.sim.workspace import random_configurations
 
 SPEEDS = (0.01, 0.02, 0.05, 0.1, 0.2)  # m/s, the speed steps
 START_SPEED = 2  # index into SPEEDS: 5 cm/s
-DEADMAN_S = 0.15  # the goal stops this long after the last key (repeat)
+DEADMAN_S = 0.15  # the goal stops at most this long after the last key (repeat) ...
+MIN_DEADMAN_S = 0.05  # ... and at least this long (a repeat read late by a busy terminal is not a stop)
+REPEATS = 3  # ... a held key's deadman: this many of its longest recent repeat intervals
+KEPT_REPEATS = 4  # the repeat intervals that count
 FLOOR_M = 0.02  # a mobile arm's gripper stays this high above the floor
 SAMPLES = 20000  # random postures whose end effectors bound a spatial arm's reach
 EDGE = "held at the edge of reach"
@@ -119,6 +124,7 @@ class Drive:
         self.motion: np.ndarray | None = None  # the moving key's direction in its frame (forward, left, up)
         self.homing = False
         self.last_key: float | None = None
+        self.repeats: list[float] = []  # the held key's last few repeat intervals (s)
         self.t = 0.0  # the goal is where it is at this instant
         self.note = ""  # what the display says about the goal (held at the edge, ...)
 
@@ -145,6 +151,8 @@ class Drive:
             return True
         if key in MOVES and (self.dim == 3 or MOVES[key][2] == 0):
             direction = np.array(MOVES[key], dtype=float)
+            repeat = self.moving(now) and self.motion is not None and np.array_equal(direction, self.motion)
+            self.repeats = ([*self.repeats, now - self.last_key] if repeat else [])[-KEPT_REPEATS:]
             self.motion, self.homing, self.last_key = direction, False, now
             if self.note == "home":
                 self.note = ""
@@ -162,9 +170,16 @@ class Drive:
             self.frame = "platform" if self.frame == "world" else "world"
         return False
 
+    @property
+    def deadman(self) -> float:
+        """How long after the last key the goal stops: a few repeat intervals of a key that repeats, else the most."""
+        if not self.repeats:
+            return DEADMAN_S
+        return min(max(REPEATS * max(self.repeats), MIN_DEADMAN_S), DEADMAN_S)
+
     def moving(self, now: float) -> bool:
         """Is the goal moving at ``now`` (a key held within the deadman, or going home)?"""
-        held = self.motion is not None and self.last_key is not None and now - self.last_key <= DEADMAN_S
+        held = self.motion is not None and self.last_key is not None and now - self.last_key <= self.deadman
         return held or self.homing
 
     def advance(self, now: float, base: Sequence[float] | None = None) -> bool:
@@ -182,7 +197,7 @@ class Drive:
             if far <= step:
                 self.homing, self.note = False, "home"
         elif self.motion is not None and self.last_key is not None:
-            end = min(now, self.last_key + DEADMAN_S)
+            end = min(now, self.last_key + self.deadman)
             if end > start:
                 self.goal = self.goal + self._world(self.motion, base) * self.speed * (end - start)
         if np.array_equal(before, self.goal):

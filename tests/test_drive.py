@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from arph.bus.messages import Goal, State, decode
-from arph.cli.drive import DEADMAN_S, EDGE, SPEEDS, Drive, Reach, keys_of, reach_of
+from arph.cli.drive import DEADMAN_S, EDGE, MIN_DEADMAN_S, REPEATS, SPEEDS, Drive, Reach, keys_of, reach_of
 from arph.cli.options import SwarmAddress
 from arph.cli.teleop import Teleop, View, render
 from arph.sim.arm import ArmError
@@ -32,14 +32,31 @@ def test_terminal_input_becomes_key_tokens():
 
 def test_a_held_key_moves_the_goal_at_the_speed_and_stops_after_the_deadman():
     d = started()
-    for k in range(10):  # repeats every 30 ms for 0.27 s
+    d.press("right", 0.0, ee=(0.5, 0.3))
+    assert d.deadman == DEADMAN_S  # a first press: the terminal's repeat rate is not known yet
+    for k in range(1, 10):  # repeats every 30 ms for 0.27 s
         d.press("right", k * 0.03, ee=(0.5, 0.3))
-    last = 9 * 0.03
-    assert d.moving(last + DEADMAN_S - 1e-9) and not d.moving(last + DEADMAN_S + 1e-9)
+    last, stop = 9 * 0.03, REPEATS * 0.03  # a key that repeats stops a few of its intervals after the last repeat
+    assert d.deadman == pytest.approx(stop) and stop < DEADMAN_S
+    assert d.moving(last + stop - 1e-9) and not d.moving(last + stop + 1e-9)
     assert d.advance(0.3)
     assert d.goal == pytest.approx([0.5 + SPEEDS[2] * 0.3, 0.3])
-    assert d.advance(1.0) and d.goal == pytest.approx([0.5 + SPEEDS[2] * (last + DEADMAN_S), 0.3])
+    assert d.advance(1.0) and d.goal == pytest.approx([0.5 + SPEEDS[2] * (last + stop), 0.3])
     assert not d.advance(2.0)  # still: nothing to send
+
+
+def test_the_deadman_follows_the_slowest_recent_repeat_within_its_bounds():
+    d = started()
+    for t in (0.0, 0.01, 0.02, 0.03):  # repeats read in a burst by a busy terminal
+        d.press("up", t, ee=(0.5, 0.3))
+    assert d.deadman == MIN_DEADMAN_S
+    for t in (0.07, 0.10, 0.13, 0.16, 0.19):  # a late repeat counts until four more have come
+        d.press("up", t, ee=(0.5, 0.3))
+    assert d.deadman == pytest.approx(REPEATS * 0.03)
+    d.press("up", 0.33, ee=(0.5, 0.3))  # slower than the deadman allows: not a repeat, a new press
+    assert d.deadman == DEADMAN_S
+    d.press("left", 0.35, ee=(0.5, 0.3))  # another key: its own repeats, not known yet
+    assert d.deadman == DEADMAN_S
 
 
 def test_a_gap_longer_than_the_deadman_is_not_driven():
