@@ -28,7 +28,8 @@ ones above it leave equal:
    align turn is also asked of the reach (``align_s``): the wanted gripper velocity includes
    the swing of the turn that brings joint1 to 0, which the shoulder then turns back; only
    while joint1 is seen to move (a broken shoulder never does, and could not turn back).
-   Asked of the reach the same way: the platform never crowds the arm (``near_m``, ``_stand_off``).
+   Asked of the reach the same way: the turn toward a goal that moves behind the platform (``face_deg``),
+   and the platform never crowding the arm (``near_m``, ``_stand_off``).
 
 Approach: a goal that stands still beyond the arm's comfortable reach is not one the gripper can be
 carried at (the error is metres, the platform's speed a third of a metre a second: the lasting error winds
@@ -78,6 +79,8 @@ class BaseParams:
     gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
     arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
+    face_deg: float = 90.0  # a goal that moves more than this off the heading is turned to ...
+    face_s: float = 1.0  # ... over this time, asked of the reach as the align turn is
     near_m: float = 0.25  # the arm's foot kept at least this far from the gripper (horizontally) ...
     near_s: float = 1.0  # ... taken back over this time, asked of the reach as the align turn is
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
@@ -158,14 +161,22 @@ class BaseAgent(StateArrays):
         self.seen = goal.copy()
         return self.goal_v
 
-    def _align_turn(self, obs: Observation, ee: np.ndarray) -> np.ndarray:
+    def _align_turn(self, obs: Observation, ee: np.ndarray, goal_v: np.ndarray) -> np.ndarray:
         """The gripper velocity of the turn that brings the arm round to the platform's front
         (joint1 toward 0 over ``align_s``), arm held: asking the reach for it makes the platform
         turn toward the arm while the shoulder turns back (the arm keeps the gripper on the goal).
+        And of the turn toward where the goal goes, when it goes more than ``face_deg`` off the heading
+        (over ``face_s``): the platform never backs, so it must face a goal that moves behind it before it
+        can carry the gripper after it, and turning at once also takes the arm's foot away from the
+        gripper the goal brings back over it (else the shoulder folds onto its limit).
         Only while the shoulder is seen to move on the blackboard: one that never moves (broken,
         which nobody is told) cannot turn back, and the turn would only throw the gripper off."""
+        p = self.params
         follows = np.abs(np.nan_to_num(obs.q[:, 0] - self.prev_q1)) > 0
-        rate = np.where(follows, obs.q[:, 0] / self.params.align_s, 0.0)
+        course = np.arctan2(goal_v[:, 1], goal_v[:, 0]) - obs.base[:, 2]
+        off = (course + np.pi) % (2 * np.pi) - np.pi
+        behind = (np.linalg.norm(goal_v[:, :2], axis=-1) > p.still_m_s) & (np.abs(off) > np.radians(p.face_deg))
+        rate = np.where(follows, obs.q[:, 0] / p.align_s + np.where(behind, off / p.face_s, 0.0), 0.0)
         arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
         return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
 
@@ -272,7 +283,7 @@ class BaseAgent(StateArrays):
         # as fast as the platform's limits allow, not over the horizon that leaves the arm the quick part.
         beyond = self._beyond_arm(obs, err, engaged[:, 0]) * [1.0, 1.0, 0.0]
         take_up = (err - beyond) / p.horizon_s + beyond / dt
-        lead = goal_v + take_up + self.held + self._align_turn(obs, ee) + self._stand_off(obs, ee)
+        lead = goal_v + take_up + self.held + self._align_turn(obs, ee, goal_v) + self._stand_off(obs, ee)
         if p.posture_deg is not None:
             lead = lead + self._posture(obs, ee)
         want = np.where(engaged, lead, 0.0)
