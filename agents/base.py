@@ -210,7 +210,9 @@ class BaseAgent(StateArrays):
         rise = obs.goal[:, 2:3] - self.shoulder_z
         want = np.hypot(np.sqrt(np.maximum(self.reach_at**2 - rise**2, 0.0)), self.across)
         # only ever closer: the platform does not back away to unfold a folded arm (the reach does that)
-        return np.where(self._moving_pitch(), out / np.maximum(now, 1e-9) * np.maximum(now - want, 0.0) / self.params.posture_s, 0.0)
+        return np.where(
+            self._moving_pitch(), out / np.maximum(now, 1e-9) * np.maximum(now - want, 0.0) / self.params.posture_s, 0.0
+        )
 
     def _forget_arm(self, obs: Observation, engaged: np.ndarray) -> None:
         """``_beyond_arm``'s watch of the joints on a tick it is not asked: it starts afresh next time."""

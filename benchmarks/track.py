@@ -116,6 +116,15 @@ def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: i
     return _close_loop(body, q, base, targets, _msma(body, "model", dt, seed), dt, held=held, tolerance=tolerance)
 
 
+def run_path(
+    body: MobileArm, targets, dt: float = 0.01, seed: int = 0, base_params: BaseParams | None = None
+) -> TrackResult:
+    """A goal along ``targets``, one point a tick (a ``follow`` goal, as ``arph teleop`` drives it), from the body's
+    home, with the MSMA team and the base agent as the swarm runs them."""
+    q, base = body.home()
+    return _close_loop(body, q, base, list(targets), _msma(body, "model", dt, seed, base_params), dt)
+
+
 def _msma(body: MobileArm, mode: str, dt: float, seed: int, base_params: BaseParams | None = None):
     """The MSMA team and the base agent as one step function: (tick, q, base, target, the platform's (v, w)
     now) -> (v, w, dq).  The base agent answers first and the joint agents are shown what its command

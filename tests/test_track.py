@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from arph.bench.track import SHIFT, STEPS, run_goal, run_track, start
+from arph.agents.base import BaseParams
+from arph.bench.track import SHIFT, STEPS, TrackResult, run_goal, run_path, run_track, start
 from arph.cli.app import app
+from arph.sim.mobile import to_world
 from arph.sim.robots import load_mobile
 
 BODY = load_mobile("mobile-manus")
@@ -156,9 +158,10 @@ def test_base_asks_an_align_turn_only_of_a_shoulder_that_moves():
     ee = BODY.fk(q, base)[None]
     obs = Observation(goal=ee, episode=np.zeros(1, int), tick=np.zeros(1, int), q=q[None], base=base[None])
     agent.prev_q1 = np.array([0.3])  # the shoulder stood still: nothing asked
-    np.testing.assert_allclose(agent._align_turn(obs, ee), 0.0)
+    still = np.zeros((1, 3))  # a goal that stands still: no turn toward where it goes
+    np.testing.assert_allclose(agent._align_turn(obs, ee, still), 0.0)
     agent.prev_q1 = np.array([0.29])  # it moves: a turn to the left (joint1 > 0), swinging the gripper
-    swing = agent._align_turn(obs, ee)[0]
+    swing = agent._align_turn(obs, ee, still)[0]
     rel = ee[0] - base
     np.testing.assert_allclose(swing, 0.3 / agent.params.align_s * np.array([-rel[1], rel[0], 0.0]))
 
@@ -415,3 +418,50 @@ def test_a_joint_agent_is_shown_the_commands_of_the_base_and_the_other_joints_ro
     assert dq_cmd[0] == 0.02 and dq_last[0] == 0.015 and dq_last[2] == 0.05  # the final steps of tick 0
     late = watch.again(1, 1).dq_cmd  # neither joint1's second round nor joint3's first came in time
     assert late[0] == 0.02 and np.isnan(late[1:]).all()  # joint1's first round is all there is of it
+
+
+def _driven(legs, speed: float, pause: int = 50, dt: float = 0.01) -> tuple[list[np.ndarray], list[tuple[int, int]]]:
+    """A goal driven from the home gripper along ``legs`` ((dx, dy) unit directions, metres each) at ``speed``, a
+    pause after each leg; the path, and each leg's ticks."""
+    q, base = BODY.home()
+    goal, path, legs_at = BODY.fk(q, base), [], []
+    for (dx, dy), metres in legs:
+        begin = len(path)
+        for _ in range(round(metres / speed / dt)):
+            goal = goal + np.array([dx, dy, 0.0]) * speed * dt
+            path.append(goal)
+        legs_at.append((begin, len(path)))
+        path += [goal] * pause
+    return path, legs_at
+
+
+def test_a_goal_that_stops_is_not_overrun_by_the_braking_base():
+    path, [(_, stop)] = _driven([((0, 1), 0.15)], speed=0.05)
+    r = run_path(BODY, path)
+    error = np.linalg.norm(r.ee - r.target, axis=1)
+    # the platform brakes for 9 ticks after the goal stops, the arm takes its travel back as it comes
+    assert r.v[stop] > 0.0 and r.v[-1] == 0.0
+    assert error[stop:].max() < 1e-3 and error[-1] < 4e-4
+
+
+def test_a_goal_driven_behind_the_platform_is_turned_to_and_the_arm_not_folded():
+    path, _ = _driven([((0, -1), 0.15)], speed=0.05, pause=0)  # the platform faces +y: straight back
+    turned = {face: run_path(BODY, path, base_params=BaseParams(face_deg=face)) for face in (90.0, 180.0)}
+
+    def reach(r: TrackResult) -> float:  # the gripper's horizontal distance from the arm's foot at the end
+        return float(np.linalg.norm((r.ee[-1] - to_world(BODY.mount, r.base[-1]))[:2]))
+
+    facing, never = turned[90.0], turned[180.0]
+    assert abs(facing.base[199, 2] - np.pi / 2) > np.radians(45)  # turned toward where the goal goes, within 2 s
+    assert np.linalg.norm(facing.ee - facing.target, axis=1).max() < 1e-3
+    assert reach(facing) >= 0.24 > 0.2 > reach(never)  # kept off the column; without the turn the arm folds over it
+    assert abs(never.base[-1, 2] - np.pi / 2) < np.radians(5)
+
+
+def test_driven_round_a_square_the_arm_keeps_the_goal_and_off_its_shoulder_limit():
+    path, legs = _driven([(d, 1.0) for d in ((0, 1), (-1, 0), (0, -1), (1, 0))], speed=0.2)
+    r = run_path(BODY, path)
+    error = np.linalg.norm(r.ee - r.target, axis=1)
+    for begin, end in legs:  # each leg after its first 0.5 s (the goal's jump from still to 20 cm/s)
+        assert error[begin + 50 : end].max() < 1e-3
+    assert np.degrees(r.q[:, 1].max()) < np.degrees(BODY.arm.upper[1]) - 15  # the shoulder pitch never folds onto it
