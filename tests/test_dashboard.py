@@ -290,13 +290,15 @@ snapshots = st.builds(
 )  # fmt: skip
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a warning printed over the live screen garbles it
 @settings(max_examples=150, deadline=None)
 @given(snap=snapshots, width=st.integers(1, 160), height=st.integers(1, 50))
 def test_any_snapshot_renders(snap, width, height):
-    """NaN, inf, huge, empty, points of the wrong size, unknown arms: the render draws, never raises."""
+    """NaN, inf, huge, empty, points of the wrong size, unknown arms: the render draws, never raises or warns."""
     text_of(render(snap, width, height), width, height)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(reply=st.dictionaries(st.sampled_from(list(STATUS_REPLY) + ["alarms", "base", "x"]), ANYTHING))
 @example(reply={"goal": [0.0, 4.2802217496721805e306]})  # found by this test: a finite goal off every canvas

@@ -438,4 +438,4 @@ def _angle(quat: Sequence[float], goal_quat: Sequence[float]) -> float | None:
 def _distance(goal: Sequence[float] | None, ee: Sequence[float] | None) -> float | None:
     if goal is None or ee is None or len(goal) != len(ee):
         return None
-    return float(np.linalg.norm(np.subtract(ee, goal)))
+    return math.dist(ee, goal)  # a far point is inf, not a numpy overflow warning on the dashboard's screen

@@ -116,18 +116,21 @@ class TopView:
         workspace, room, arm, goal, ee = layers
         w, h = layers[0].dots
         scale = (min(w, h) - 4) / (2.0 * self.reach)
-        origin = self.points[0] if self.points else (0.0, 0.0)
+        ox, oy = (float(v) for v in self.points[0][:2]) if self.points else (0.0, 0.0)
+
+        def at(p: Sequence[float]) -> tuple[float, float]:  # Python floats: a far point is inf, not a numpy warning
+            return w / 2 + (float(p[0]) - ox) * scale, h / 2 - (float(p[1]) - oy) * scale
 
         def dot(p: Sequence[float]) -> tuple[int, int]:
-            x, y = w / 2 + (p[0] - origin[0]) * scale, h / 2 - (p[1] - origin[1]) * scale
+            x, y = at(p)
             return round(_on_canvas(x, w)), round(_on_canvas(y, h))
 
         steps = max(24, int(2 * math.pi * self.reach * scale / 3))  # a dotted circle: every ~3rd dot of the rim
         for i in range(steps):
             a = 2 * math.pi * i / steps
-            workspace.set(*dot((origin[0] + self.reach * math.cos(a), origin[1] + self.reach * math.sin(a))))
+            workspace.set(*dot((ox + self.reach * math.cos(a), oy + self.reach * math.sin(a))))
         for outline in self.obstacles:  # in dots, clipped to the canvas: a wall beyond the view draws nothing
-            ends = [(w / 2 + (p[0] - origin[0]) * scale, h / 2 - (p[1] - origin[1]) * scale) for p in outline]
+            ends = [at(p) for p in outline]
             for a, b in zip(ends, ends[1:], strict=False):
                 if (seg := clip(a, b, w - 1, h - 1)) is not None:
                     room.line(*seg)
