@@ -112,3 +112,21 @@ def test_g_in_the_dashboard_drives_the_gripper_and_q_comes_back(planar):
     finally:
         code = term.close()
     assert code == 0, term.text()[-2000:]
+
+
+def test_r_raises_a_spatial_arms_goal_and_the_gripper_follows(swarm_factory):
+    swarm = swarm_factory("--arm", "manus", "--lockstep", "--mode", "model")
+    goals = Goals(swarm)
+    term = Terminal("teleop", "--connect", swarm.endpoint, "--swarm", swarm.name, "--speed", "5")
+    try:
+        start = wait_for(lambda: next((g for _, g in goals.all() if not g.follow), None), 30, "teleop's first goal")
+        term.hold("r", 0.5)  # up: +z, the third key axis a planar arm does not have
+        wait_for(lambda: goals.quiet_for(0.5) and any(g.follow for _, g in goals.all()), 10, "the goals to stop")
+        p = np.array([g.p for _, g in goals.all() if g.follow])
+        assert len(p[0]) == 3 and np.all(np.diff(p[:, 2]) > 0) and np.allclose(p[:, :2], start.p[:2])
+        status = swarm.wait_until(lambda s: s["distance"] < 1e-3, 30, "the gripper at the driven goal")
+        assert np.allclose(status["ee"], p[-1], atol=1e-3) and p[-1][2] - start.p[2] > 0.05 * 0.25
+    finally:
+        code = term.close()
+        goals.sub.undeclare()
+    assert code == 0, term.text()
