@@ -92,7 +92,7 @@ class MsmaParams:
     crawl: int = 10  # a crawl without collapse is given this many times the patience
     max_explorations: int = 100
     closing: float = 0.01  # blind mode: a descent below this share of the distance it began at is closing in
-    stopped_ticks: int = 2  # model mode: a goal that moved and then stood still this long has stopped (one tick is a late goal)
+    stopped_ticks: int = 3  # model mode: a goal that moved, then stood still this long, has stopped (less: a late goal)
     clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
     seed: int = 0
 

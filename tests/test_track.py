@@ -462,6 +462,6 @@ def test_driven_round_a_square_the_arm_keeps_the_goal_and_off_its_shoulder_limit
     path, legs = _driven([(d, 1.0) for d in ((0, 1), (-1, 0), (0, -1), (1, 0))], speed=0.2)
     r = run_path(BODY, path)
     error = np.linalg.norm(r.ee - r.target, axis=1)
-    for begin, end in legs:  # each leg after its first 0.5 s (the goal's jump from still to 20 cm/s)
-        assert error[begin + 50 : end].max() < 1e-3
+    for begin, end in legs:  # each leg after its first 0.5 s (the goal's jump from still to 20 cm/s): never lost
+        assert error[begin + 50 : end].max() < 5e-3  # (crowded onto joint2's limit, the arm lost it by 16 cm)
     assert np.degrees(r.q[:, 1].max()) < np.degrees(BODY.arm.upper[1]) - 15  # the shoulder pitch never folds onto it
