@@ -48,7 +48,8 @@ class BlindJointAgent(JointAgent):
 
     def act(self, obs: Observation) -> np.ndarray:
         p = self.params
-        d = pose.distance(obs.ee, obs.goal) if pose.is_pose(obs.goal) else np.linalg.norm(obs.ee - obs.goal, axis=-1)
+        with np.errstate(over="ignore"):  # a gripper reported 1e308 off is infinitely far, not a warning in my log
+            d = pose.distance(obs.ee, obs.goal) if pose.is_pose(obs.goal) else np.linalg.norm(obs.ee - obs.goal, axis=1)
         if obs.clearance is not None:
             d = clearance.judged(d, obs.clearance, p.clear_m)
         record = d < self.best

@@ -48,6 +48,8 @@ from arph.sim.world import FAULTS, World
 
 ARM = load_arm("planar5")
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# A handler that overflows answers anyway, but its warning lands in a process's log on every hostile sample.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
 # What msgpack can carry, hostile numbers included: NaN, ±inf, huge ints, deep nesting, binary, odd keys.
 numbers = st.one_of(
