@@ -57,7 +57,7 @@ from arph.agents.clearway import ClearParams, Clearway
 from arph.agents.go_round import GoRound, RoundParams
 from arph.agents.policy import Observation, StateArrays
 from arph.sim.jacobian import jacobian
-from arph.sim.mobile import MobileArm, to_world
+from arph.sim.mobile import MobileArm, bearing, off_heading, to_world
 
 
 @dataclass(frozen=True)
@@ -173,8 +173,7 @@ class BaseAgent(StateArrays):
         which nobody is told) cannot turn back, and the turn would only throw the gripper off."""
         p = self.params
         follows = np.abs(np.nan_to_num(obs.q[:, 0] - self.prev_q1)) > 0
-        course = np.arctan2(goal_v[:, 1], goal_v[:, 0]) - obs.base[:, 2]
-        off = (course + np.pi) % (2 * np.pi) - np.pi
+        off = off_heading(np.arctan2(goal_v[:, 1], goal_v[:, 0]), obs.base)
         behind = (np.linalg.norm(goal_v[:, :2], axis=-1) > p.still_m_s) & (np.abs(off) > np.radians(p.face_deg))
         rate = np.where(follows, obs.q[:, 0] / p.align_s + np.where(behind, off / p.face_s, 0.0), 0.0)
         arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
@@ -259,21 +258,19 @@ class BaseAgent(StateArrays):
         on it, the platform stays where it is).  A goal behind is turned to
         the way the platform already turns, so it does not turn back and forth over the goal's bearing."""
         p, lim = self.params, self.body.limits
-        to_goal = obs.goal[:, :2] - obs.base[:, :2]
-        bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0]) - obs.base[:, 2]
-        bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
-        behind = np.abs(bearing) > 0.75 * np.pi
-        way = np.where(self.turning != 0, self.turning, np.where(self.w != 0, np.sign(self.w), np.sign(bearing)))
+        to_goal = bearing(obs.goal, obs.base)
+        behind = np.abs(to_goal) > 0.75 * np.pi
+        way = np.where(self.turning != 0, self.turning, np.where(self.w != 0, np.sign(self.w), np.sign(to_goal)))
         self.turning = np.where(behind, way, 0.0)
-        bearing = np.where(behind & (np.sign(bearing) != way), bearing + 2 * np.pi * way, bearing)
+        to_goal = np.where(behind & (np.sign(to_goal) != way), to_goal + 2 * np.pi * way, to_goal)
         foot = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) - p.comfort_m
         self.arrived |= gap <= p.arrived_m
         # the gripper's gap as a distance to brake over at gap_brake of the planned deceleration
         ahead = np.where(self.arrived, 0.0, np.maximum(np.minimum(foot, gap * p.gap_brake), 0.0))
-        turn = np.minimum(np.minimum(np.abs(bearing) / p.approach_s, lim.max_w),
-                          np.sqrt(2 * p.brake * lim.max_dw * np.abs(bearing)))  # fmt: skip
+        turn = np.minimum(np.minimum(np.abs(to_goal) / p.approach_s, lim.max_w),
+                          np.sqrt(2 * p.brake * lim.max_dw * np.abs(to_goal)))  # fmt: skip
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
-        return speed * np.maximum(np.cos(bearing), 0.0), np.sign(bearing) * turn
+        return speed * np.maximum(np.cos(to_goal), 0.0), np.sign(to_goal) * turn
 
     def _reach(self, obs: Observation, ee, err, goal_v, engaged, local, echoes) -> tuple[np.ndarray, np.ndarray]:
         """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
@@ -324,26 +321,26 @@ class BaseAgent(StateArrays):
         """(B, C) how far each candidate brings the platform within the margin of an echo (0: it keeps clear)."""
         return np.maximum(self.params.clear.margin_m - self.way.clearance(obs.base, v, w, echoes), 0.0)
 
+    def _nearest(self, cv: np.ndarray, cw: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(B, C) how far each candidate (v, w) is from the wanted ``v``, ``w`` (B,), each in shares of its limit."""
+        lim = self.body.limits
+        return ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
+
     def _clear_approach(self, obs, v, w, wanted, approach, column, gap, echoes) -> tuple[np.ndarray, np.ndarray]:
         """The approach's (v, w) under keep clear, the highest priority: the candidate nearest to what the approach
         wants (or, held back, to going round: ``agents/go_round.py``) among those that keep the platform clear."""
-        lim = self.body.limits
         cv, cw = self._candidates()
         too_close = self._too_close(obs, cv, cw, echoes)
-        near = ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
         rows = np.arange(len(v))
-        admitted = cv[rows, _ranked([(too_close, 0.0), (near, 0.0)])]
-        to_goal = obs.goal[:, :2] - obs.base[:, :2]
-        bearing = (np.arctan2(to_goal[:, 1], to_goal[:, 0]) - obs.base[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        dist = np.linalg.norm(obs.goal[:, :2] - column, axis=-1)
+        admitted = cv[rows, _ranked([(too_close, 0.0), (self._nearest(cv, cw, v, w), 0.0)])]
+        dist, to_goal = np.linalg.norm(obs.goal[:, :2] - column, axis=-1), bearing(obs.goal, obs.base)
         face = self.way.facing(obs.base, echoes)
-        going, rv, rw = self.round.step(obs.belt, bearing, dist, gap, wanted, admitted, approach, face)
+        going, rv, rw = self.round.step(obs.belt, to_goal, dist, gap, wanted, admitted, approach, face)
         v, w = np.where(going, rv, v), np.where(going, rw, w)
         if (v < 0).any():  # squaring up, backing the little it may
             cv, cw = self._candidates(np.minimum(v, 0.0))
             too_close = self._too_close(obs, cv, cw, echoes)
-        near = ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
-        choice = _ranked([(too_close, 0.0), (near, 0.0)])
+        choice = _ranked([(too_close, 0.0), (self._nearest(cv, cw, v, w), 0.0)])
         cv, cw = cv[rows, choice], cw[rows, choice]
         # Wedged (it wants to move, and only standing still keeps clear: a corner against what it would turn from):
         # back up a little, over the ground it came over, turning as it wanted (``go_round``'s budget).
@@ -352,8 +349,7 @@ class BaseAgent(StateArrays):
         if back.any():
             bv, bw = self._candidates(np.where(back, -self.params.round.back_v, 0.0))
             far = self._too_close(obs, bv, bw, echoes)
-            near = ((bv + self.params.round.back_v) / lim.max_v) ** 2 + ((bw - w[:, None]) / lim.max_w) ** 2
-            pick = _ranked([(far, 0.0), (near, 0.0)])
+            pick = _ranked([(far, 0.0), (self._nearest(bv, bw, np.full(len(v), -self.params.round.back_v), w), 0.0)])
             cv, cw = np.where(back, bv[rows, pick], cv), np.where(back, bw[rows, pick], cw)
         self.round.moved(np.minimum(cv, 0.0))
         return np.where(approach, cv, v), np.where(approach, cw, w)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.agents.policy import StateArrays
-from arph.sim.mobile import MobileArm
+from arph.sim.mobile import MobileArm, off_heading
 
 ARC = 3  # points an echo is spread over, across its cone: the surface that returned it lies somewhere on that arc
 
@@ -122,5 +122,4 @@ class Clearway(StateArrays):
         toward = mean - base[:, :2]
         flip = np.cos(normal) * toward[:, 0] + np.sin(normal) * toward[:, 1] < 0
         normal = np.where(flip, normal + np.pi, normal)
-        turn = (normal - base[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        return np.where(n >= 3, turn, 0.0)
+        return np.where(n >= 3, off_heading(normal, base), 0.0)

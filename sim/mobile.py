@@ -119,3 +119,14 @@ def to_world(p: np.ndarray, base: np.ndarray) -> np.ndarray:
     x = c * p[..., 0] - s * p[..., 1] + base[..., 0]
     y = s * p[..., 0] + c * p[..., 1] + base[..., 1]
     return np.stack([x, y, np.broadcast_to(p[..., 2], x.shape)], axis=-1)
+
+
+def off_heading(direction: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """How far the world ``direction`` (radians) is off the platform's heading, in [-pi, pi): left positive."""
+    return (direction - base[..., 2] + np.pi) % (2 * np.pi) - np.pi
+
+
+def bearing(point: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """The world ``point``'s (x, y) bearing from the platform, off its heading (``off_heading``)."""
+    to = point[..., :2] - base[..., :2]
+    return off_heading(np.arctan2(to[..., 1], to[..., 0]), base)
