@@ -70,14 +70,15 @@ def _looks(belt: BeltGeometry) -> np.ndarray:
 def _heard(scene, height: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """The boxes (centres, half sizes on the floor, cos and sin of their turn) and the circles (centres, radii) of
     what stands at the sensors' ``height``, kept with the scene."""
-    key = ("heard", height)
-    if key not in scene._arrays:
+
+    def make():
         centres, half, yaw = scene.boxes
         at = (centres[:, 2] - half[:, 2] <= height) & (height <= centres[:, 2] + half[:, 2])
         cyl, r, hh = scene.cylinders
         up = (cyl[:, 2] - hh <= height) & (height <= cyl[:, 2] + hh)
-        scene._arrays[key] = ((centres[at, :2], half[at, :2], np.cos(yaw[at]), np.sin(yaw[at])), (cyl[up, :2], r[up]))
-    return scene._arrays[key]
+        return (centres[at, :2], half[at, :2], np.cos(yaw[at]), np.sin(yaw[at])), (cyl[up, :2], r[up])
+
+    return scene.cached(("heard", height), make)
 
 
 def ranges(belt: BeltGeometry, scene, base: np.ndarray, rng: np.random.Generator, true: np.ndarray | None = None):

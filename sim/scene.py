@@ -85,37 +85,46 @@ class Scene:
     start: tuple[float, float, float] | None = None  # a swarm's base pose: x, y, heading (rad)
     _arrays: dict = field(default_factory=dict, compare=False, repr=False)
 
+    def cached(self, key, make):
+        """``make()``, worked out once per scene for ``key``: the arrays the queries of a scene share."""
+        if key not in self._arrays:
+            self._arrays[key] = make()
+        return self._arrays[key]
+
     @property
     def boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(centres (S, 3), half sizes (S, 3), yaw (S,)) of the boxes, cached."""
-        if "boxes" not in self._arrays:
+
+        def make():
             b = [s for s in self.shapes if s.kind != "cylinder"]
-            self._arrays["boxes"] = (
+            return (
                 np.array([s.center for s in b], dtype=float).reshape(-1, 3),
                 np.array([s.size for s in b], dtype=float).reshape(-1, 3) / 2,
                 np.array([s.yaw for s in b], dtype=float),
             )
-        return self._arrays["boxes"]
+
+        return self.cached("boxes", make)
 
     @property
     def cylinders(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(centres (C, 3), radii (C,), half heights (C,)) of the cylinders, cached."""
-        if "cylinders" not in self._arrays:
+
+        def make():
             c = [s for s in self.shapes if s.kind == "cylinder"]
-            self._arrays["cylinders"] = (
+            return (
                 np.array([s.center for s in c], dtype=float).reshape(-1, 3),
                 np.array([s.radius for s in c], dtype=float),
                 np.array([s.size[2] / 2 for s in c], dtype=float),
             )
-        return self._arrays["cylinders"]
+
+        return self.cached("cylinders", make)
 
     def near(self, xy: np.ndarray, radius: float) -> Scene:
         """The shapes that come within ``radius`` of the floor point ``xy`` (their bounding circles do)."""
-        key = ("bounds",)
-        if key not in self._arrays:
-            self._arrays[key] = (np.array([s.center[:2] for s in self.shapes], dtype=float).reshape(-1, 2),
-                                 np.array([s.radius or math.hypot(s.size[0], s.size[1]) / 2 for s in self.shapes]))  # fmt: skip
-        centres, bounds = self._arrays[key]
+        centres, bounds = self.cached("bounds", lambda: (
+            np.array([s.center[:2] for s in self.shapes], dtype=float).reshape(-1, 2),
+            np.array([s.radius or math.hypot(s.size[0], s.size[1]) / 2 for s in self.shapes]),
+        ))  # fmt: skip
         close = np.linalg.norm(centres - xy, axis=-1) - bounds <= radius
         return self if close.all() else Scene(self.name, tuple(s for s, c in zip(self.shapes, close, strict=True) if c))
 
@@ -145,20 +154,20 @@ class Scene:
         return out
 
     def low_boxes(self, height: float):
-        key = ("low_boxes", height)
-        if key not in self._arrays:
+        def make():
             c, half, yaw = self.boxes
             low = c[:, 2] - half[:, 2] < height
-            self._arrays[key] = (c[low], half[low], yaw[low])
-        return self._arrays[key]
+            return c[low], half[low], yaw[low]
+
+        return self.cached(("low_boxes", height), make)
 
     def low_cylinders(self, height: float):
-        key = ("low_cylinders", height)
-        if key not in self._arrays:
+        def make():
             c, r, hh = self.cylinders
             low = c[:, 2] - hh < height
-            self._arrays[key] = (c[low], r[low], hh[low])
-        return self._arrays[key]
+            return c[low], r[low], hh[low]
+
+        return self.cached(("low_cylinders", height), make)
 
     def corners_2d(self, height: float) -> np.ndarray:
         """(K, 2) the corners of the boxes and the centres of the cylinders lower than ``height``: points of
