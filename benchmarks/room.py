@@ -136,10 +136,8 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
     goal = goals
     reached = np.zeros(b, dtype=bool)
     seconds = np.full(b, np.nan)
-    collisions = np.zeros(b, dtype=int)
-    touching = np.zeros(b, dtype=bool)
-    arm_hits, base_hits = np.zeros(b, dtype=int), np.zeros(b, dtype=int)
-    touching_arm, touching_base = np.zeros(b, dtype=bool), np.zeros(b, dtype=bool)
+    hits = np.zeros((b, 3), dtype=int)  # contacts: any, the arm's, the platform's (a run of ticks in one counts once)
+    touching = np.zeros((b, 3), dtype=bool)
     least_arm, least_base = clear.arm.copy(), clear.base.copy()
     path = np.zeros(b)
     final = np.zeros(b)
@@ -155,9 +153,9 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
             final[active[done]] = d[done]
             keep = ~done
             rows = np.flatnonzero(keep)
-            active, episode, goal, q, base, vw, lock_mask, lock_at, touching, touching_arm, touching_base = (
-                x.take(rows, axis=0) for x in (active, episode, goal, q, base, vw, lock_mask, lock_at, touching,
-                                               touching_arm, touching_base))  # fmt: skip
+            active, episode, goal, q, base, vw, lock_mask, lock_at, touching = (
+                x.take(rows, axis=0) for x in (active, episode, goal, q, base, vw, lock_mask, lock_at, touching)
+            )
             clear = type(clear)(clear.arm[rows], clear.base[rows], tuple(x[rows] for x in clear.local))
             ee = ee[rows]
             team.keep(keep)
@@ -181,13 +179,10 @@ def run_room(body: MobileArm, scene: Scene, episodes: int, *, mode: str = "model
         path[active] += np.linalg.norm(moved[:, :2] - base[:, :2], axis=-1)
         base = moved
         vw = np.where(contact.base[:, None], 0.0, np.stack([v, w], -1))
-        hit = contact.any
-        collisions[active] += hit & ~touching
-        touching = hit
-        arm_hits[active] += contact.arm & ~touching_arm
-        base_hits[active] += contact.base & ~touching_base
-        touching_arm, touching_base = contact.arm, contact.base
+        now = np.stack([contact.any, contact.arm, contact.base], axis=-1)
+        hits[active] += now & ~touching
+        touching = now
         least_arm[active] = np.minimum(least_arm[active], clear.arm)
         least_base[active] = np.minimum(least_base[active], clear.base)
-    return Episodes(start, goals, reached, seconds, collisions, least_arm, least_base, path, final, trail,
-                    time.perf_counter() - started, arm_hits, base_hits)  # fmt: skip
+    return Episodes(start, goals, reached, seconds, hits[:, 0], least_arm, least_base, path, final, trail,
+                    time.perf_counter() - started, hits[:, 1], hits[:, 2])  # fmt: skip

@@ -5,7 +5,6 @@ Drawn on a matplotlib ``Figure`` (the Agg canvas, no pyplot); matplotlib is the 
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +24,7 @@ def top_view(path: Path, scene: Scene, result: Episodes, body: MobileArm) -> Pat
         if s.kind == "cylinder":
             ax.add_patch(Circle(s.center[:2], s.radius, color="0.55"))
             continue
-        hx, hy = s.size[0] / 2, s.size[1] / 2
-        c, n = math.cos(s.yaw), math.sin(s.yaw)
-        corners = [
-            (s.center[0] + c * x - n * y, s.center[1] + n * x + c * y)
-            for x, y in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
-        ]
-        ax.add_patch(Polygon(corners, color="0.3" if s.kind == "wall" else "0.6"))
+        ax.add_patch(Polygon(s.outline()[:-1], color="0.3" if s.kind == "wall" else "0.6"))
     fp = body.footprint
     outline = np.array([[fp.rear, -fp.half_width, 0], [fp.front, -fp.half_width, 0], [fp.front, fp.half_width, 0],
                         [fp.rear, fp.half_width, 0], [fp.rear, -fp.half_width, 0]])  # fmt: skip

@@ -94,4 +94,4 @@ def summary(rows: list[dict]) -> dict:
 
 
 def _distance(state, goal) -> float:
-    return float(np.linalg.norm(np.subtract(state.ee, goal))) if len(state.ee) == len(goal) else math.inf
+    return math.dist(state.ee, goal) if len(state.ee) == len(goal) else math.inf

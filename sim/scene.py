@@ -74,6 +74,17 @@ class Shape:
     def top(self) -> float:
         return self.center[2] + self.size[2] / 2
 
+    def outline(self, segments: int = 24) -> np.ndarray:
+        """(K, 2) the shape seen from above as a closed ring (its first point again last): a box's four corners, a
+        cylinder's rim as a polygon of ``segments`` sides."""
+        cx, cy, _ = self.center
+        if self.kind == "cylinder":
+            a = np.linspace(0, 2 * np.pi, segments + 1)
+            return np.stack([cx + self.radius * np.cos(a), cy + self.radius * np.sin(a)], axis=-1)
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy], [hx, hy]]) @ np.array([[c, s], [-s, c]]) + (cx, cy)
+
 
 @dataclass(frozen=True)
 class Scene:

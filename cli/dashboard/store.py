@@ -412,20 +412,8 @@ class DashStore:
 
 
 def outlines(scene: Scene, segments: int = 24) -> tuple[tuple[tuple[float, float], ...], ...]:
-    """Each shape of ``scene`` seen from above: a box's four corners, a cylinder's rim as a polygon (closed)."""
-    out = []
-    for s in scene.shapes:
-        cx, cy, _ = s.center
-        if s.kind == "cylinder":
-            a = np.linspace(0, 2 * np.pi, segments + 1)
-            ring = np.stack([cx + s.radius * np.cos(a), cy + s.radius * np.sin(a)], axis=-1)
-        else:
-            hx, hy = s.size[0] / 2, s.size[1] / 2
-            local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy], [hx, hy]])
-            c, sn = math.cos(s.yaw), math.sin(s.yaw)
-            ring = local @ np.array([[c, sn], [-sn, c]]) + (cx, cy)
-        out.append(tuple((float(x), float(y)) for x, y in ring))
-    return tuple(out)
+    """Each shape of ``scene`` seen from above (``Shape.outline``), as plain floats."""
+    return tuple(tuple((float(x), float(y)) for x, y in s.outline(segments)) for s in scene.shapes)
 
 
 def _angle(quat: Sequence[float], goal_quat: Sequence[float]) -> float | None:
