@@ -119,10 +119,10 @@ def register(app: typer.Typer) -> None:
             scene_for(scene, model, body, start)  # a scene that does not fit this robot: nothing starts
         except (ArmError, ValueError) as exc:
             raise fail(str(exc)) from None
-        spec = SwarmSpec(scene=scene or "", start=start,arm=arm, mode=mode, rate=rate, lockstep=lockstep, swarm=swarm, listen=[listen],
+        spec = SwarmSpec(arm=arm, mode=mode, rate=rate, lockstep=lockstep, swarm=swarm, listen=[listen],
                          connect=[connect] if connect else [], seed=seed, deadline=deadline, users=users,
                          tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key, exclude=leave_out,
-                         rt_priority=rt_priority)  # fmt: skip
+                         rt_priority=rt_priority, scene=scene or "", start=start)  # fmt: skip
         # In a terminal: the live dashboard (on a thread: the supervisor keeps the main thread,
         # where its signal handlers live); log lines are kept and printed when it ends.
         live = sys.stdout.isatty() and not headless and users is None

@@ -33,7 +33,7 @@ from arph.bus.node import stop_on_signals
 from arph.bus.session import is_loopback
 from arph.cli.errors import fail
 from arph.cli.options import SwarmAddress, client_options
-from arph.cli.viz_scene import BASE, WORLD, Pose, Robot, segment
+from arph.cli.viz_scene import BASE, WORLD, Pose, Robot, segment, yaw
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_robot
 from arph.sim.scene import Scene, SceneError, load_scene
@@ -185,7 +185,7 @@ class Viewer:
         """The scene's shapes in the world: boxes (walls too) as cubes turned about z, cylinders standing."""
         m, cubes, cylinders = self.m, [], []
         for shape in scene.shapes:
-            turn = (0.0, 0.0, math.sin(shape.yaw / 2), math.cos(shape.yaw / 2))
+            turn = yaw(shape.yaw)
             if shape.kind == "cylinder":
                 d = 2 * shape.radius
                 cylinders.append(m.CylinderPrimitive(pose=self._pose(shape.center), size=m.Vector3(x=d, y=d, z=shape.size[2]),
