@@ -38,7 +38,6 @@ class RoundParams:
     follow_ticks: int = 1500  # ... for at most this many ticks: then the approach has its turn again
     stay_m: float = 0.15  # held back with the gripper this near the goal, the platform stays: the arm finishes
     reach_m: float = 1.0  # held back with the goal this near the arm's foot: square up to the obstacle first ...
-    back_v: float = 0.05  # ... backing up at this speed (m/s) where it has no room to turn ...
     square_ticks: int = 800  # ... for at most this many ticks
     back_v: float = 0.05  # wedged (no room to turn): back up at this speed (m/s) ...
     back_m: float = 0.3  # ... at most this far an approach (over ground it just came over)
@@ -57,7 +56,6 @@ class GoRound(StateArrays):
         self._front = np.abs(a) < np.radians(45)
         self._right, self._left = a <= -np.radians(50), a >= np.radians(50)
         self._facing_mask = np.abs(a) < np.radians(70)
-        self._facing = a
         self.reset(0)
 
     def reset(self, batch: int) -> None:
@@ -126,7 +124,7 @@ class GoRound(StateArrays):
         going = self.side != 0
 
         if face is None:  # the nearest surface's way, as the belt reads it
-            face = self._facing[np.argmin(np.where(self._facing_mask, belt, np.inf), axis=1)]
+            face = self._angles[np.argmin(np.where(self._facing_mask, belt, np.inf), axis=1)]
         turn = np.clip(2.0 * face, -0.8, 0.8) * lim.max_w
         square_v = np.where(np.abs(face) < np.radians(10), wanted, 0.0)
         self.backed = np.where(approach, self.backed, 0.0)  # a budget per approach
