@@ -239,20 +239,25 @@ class SpatialChain:
     def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotations ``(..., n + 1, 3, 3)`` and origins ``(..., n + 1, 3)`` of every joint
         frame after its rotation, the last entry being the tool."""
-        q = np.asarray(q, dtype=float)
+        return self._frames(np.asarray(q, dtype=float), 0)
+
+    def _frames(self, q: np.ndarray, lead: int) -> tuple[np.ndarray, np.ndarray]:
+        """``frames``, written into arrays with ``lead`` zero origins before the first (``points``' base): each
+        frame in place, not a list stacked after (numpy's cost per call is most of the work for one arm)."""
         o, ok, okk = self._turns
         local = o + np.sin(q)[..., None, None] * ok + (1.0 - np.cos(q))[..., None, None] * okk  # (..., n, 3, 3)
         shift = self.offsets[:, :3, 3]
-        rot, pos = local[..., 0, :, :], np.broadcast_to(shift[0], q.shape[:-1] + (3,))
-        rots, poss = [rot], [pos]
+        rots = np.empty(q.shape[:-1] + (self.n + 1, 3, 3))
+        poss = np.empty(q.shape[:-1] + (lead + self.n + 1, 3))
+        poss[..., :lead, :] = 0.0
+        rot = rots[..., 0, :, :] = local[..., 0, :, :]
+        pos = poss[..., lead, :] = shift[0]
         for i in range(1, self.n):
-            pos = pos + rot @ shift[i]
-            rot = rot @ local[..., i, :, :]
-            rots.append(rot)
-            poss.append(pos)
-        poss.append(pos + rot @ self.tool[:3, 3])
-        rots.append(rot @ self.tool[:3, :3])
-        return np.stack(rots, axis=-3), np.stack(poss, axis=-2)
+            pos = poss[..., lead + i, :] = pos + rot @ shift[i]
+            rot = rots[..., i, :, :] = rot @ local[..., i, :, :]
+        poss[..., -1, :] = pos + rot @ self.tool[:3, 3]
+        rots[..., -1, :, :] = rot @ self.tool[:3, :3]
+        return rots, poss
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         return self.frames(q)[1][..., -1, :]
@@ -288,9 +293,7 @@ class SpatialChain:
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint origin and the end effector: ``(..., n + 2, 3)``."""
-        pos = self.frames(q)[1]
-        zero = np.zeros(pos.shape[:-2] + (1, 3))
-        return np.concatenate([zero, pos], axis=-2)
+        return self._frames(np.asarray(q, dtype=float), 1)[1]
 
     def reach(self) -> float:
         return float(np.sum(np.linalg.norm(self.offsets[:, :3, 3], axis=-1)) + np.linalg.norm(self.tool[:3, 3]))
