@@ -47,9 +47,9 @@ def true_ranges(belt: BeltGeometry, scene, base: np.ndarray) -> np.ndarray:
     best = np.full((len(base), belt.count, belt.rays), np.inf)
     if not len(boxes[0]) and not len(circles[0]):
         return best.min(axis=-1)
-    look = base[:, 2, None, None] + _looks(belt)  # (B, S, R)
+    looks, local = _rays(belt)
+    look = base[:, 2, None, None] + looks  # (B, S, R)
     dx, dy = np.cos(look), np.sin(look)
-    local = belt.origins()
     c, s = np.cos(base[:, 2:3]), np.sin(base[:, 2:3])
     ox = (c * local[:, 0] - s * local[:, 1] + base[:, 0:1])[..., None]  # (B, S, 1): every ray of a sensor from it
     oy = (s * local[:, 0] + c * local[:, 1] + base[:, 1:2])[..., None]
@@ -61,10 +61,10 @@ def true_ranges(belt: BeltGeometry, scene, base: np.ndarray) -> np.ndarray:
 
 
 @functools.cache
-def _looks(belt: BeltGeometry) -> np.ndarray:
-    """(S, R) each ray's look off the heading: its sensor's, spread over the cone."""
+def _rays(belt: BeltGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(S, R) each ray's look off the heading (its sensor's, spread over the cone), and (S, 2) the sensors' places."""
     spread = np.radians(belt.cone_deg) * (np.linspace(-0.5, 0.5, belt.rays) if belt.rays > 1 else np.zeros(1))
-    return belt.angles()[:, None] + spread
+    return belt.angles()[:, None] + spread, belt.origins()
 
 
 def _heard(scene, height: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:

@@ -27,6 +27,7 @@ from arph.sim.scene import Scene
 
 SAMPLE_M = 0.03  # samples along a link at most this far apart (a capsule's surface between them is clear too)
 HORIZON_M = 0.5  # clearances are measured up to this: beyond it they read it (nothing near), as a proximity sensor's
+PAD_M = 1e-6  # shapes are left out of a measure only beyond its horizon and this, clear of its rounding
 SLACK_M = 0.5  # one robot is judged against the shapes within its reach and the horizon of where it stood, and this
 
 
@@ -59,7 +60,7 @@ class Room:
         self._deck = (np.array([(fp.rear + fp.front) / 2, 0.0, fp.deck / 2]),
                       np.array([(fp.front - fp.rear) / 2, fp.half_width, fp.deck / 2]))  # fmt: skip
         self._outline = np.concatenate([fp.outline(), np.zeros((len(fp.outline()), 1))], axis=-1)
-        self._corners = scene.corners_2d(fp.height)
+        self._box_2d = ((fp.rear + fp.front) / 2, (fp.front - fp.rear) / 2, fp.half_width)  # the outline as a box
         reach = np.linalg.norm(body.mount[:2]) + body.arm.reach() + fp.link_radius  # the farthest a link gets
         self._extent = max(reach, float(np.linalg.norm(self._outline[:, :2], axis=-1).max())) + HORIZON_M + SLACK_M
         self._belt_extent = float(np.linalg.norm(body.belt.origins(), axis=-1).max()) + body.belt.max_m + SLACK_M
@@ -71,7 +72,6 @@ class Room:
         self._focus = np.array(base[:2], dtype=float)
         self._near = self.scene.near(self._focus, self._extent)
         self._near_belt = self.scene.near(self._focus, self._belt_extent)
-        self._corners = self._near.corners_2d(self.body.footprint.height)
 
     @property
     def belt_scene(self) -> Scene:
@@ -94,18 +94,28 @@ class Room:
         """(...,) metres between the arm's links and everything else (negative: in contact); ``local``: ``arm_local(q)``."""
         local, own = self.arm_local(q) if local is None else local
         world = to_world(local, np.asarray(base)[..., None, :])
-        d = np.minimum(self._near.distance(world), own).min(axis=-1) - self.body.footprint.link_radius
+        r = self.body.footprint.link_radius
+        d = np.minimum(self._near.around(world, HORIZON_M + r + PAD_M).distance(world), own).min(axis=-1) - r
         return np.minimum(d, HORIZON_M)
 
     def base_clearance(self, base: np.ndarray) -> np.ndarray:
         """(...,) metres between the platform's outline and what it can run into (negative: in contact)."""
         base = np.asarray(base, dtype=float)
         fp = self.body.footprint
-        outline = to_world(self._outline, base[..., None, :])
-        d = np.minimum(self._near.distance_2d(outline[..., :2], fp.height).min(axis=-1), HORIZON_M)
-        if len(self._corners):
-            d = np.minimum(d, fp.inside(_to_platform(self._corners, base)).min(axis=-1))
+        outline = to_world(self._outline, base[..., None, :])[..., :2]
+        near = self._near.around(outline, HORIZON_M + PAD_M)
+        d = np.minimum(near.distance_2d(outline, fp.height).min(axis=-1), HORIZON_M)
+        corners = near.corners_2d(fp.height)
+        if len(corners):
+            d = np.minimum(d, self._inside(*_to_platform(corners, base)).min(axis=-1))
         return d
+
+    def _inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``Footprint.inside`` of platform-frame points given by their coordinates, each on its own."""
+        cx, hx, hy = self._box_2d
+        qx, qy = np.abs(x - cx) - hx, np.abs(y) - hy
+        ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+        return np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0)
 
     def clearance(self, q: np.ndarray, base: np.ndarray) -> Clearance:
         local = self.arm_local(q)
@@ -115,14 +125,21 @@ class Room:
         """The tick's motion from (q0, base0), whose clearance is ``now``, to (q1, base1) under the contact rule:
         the joints and the base taken, what was stopped, and the clearance where the robot is then."""
         local = self.arm_local(q1)
-        still = base1 is base0 or np.array_equal(base1, base0)  # the same pose: the same clearances, not computed again
-        plat = now.base if still else self.base_clearance(base1)
-        carried = now.arm if still else self.arm_clearance(q0, base1, now.local)  # the arm as it was, where the base takes it
-        base_hit = (plat < np.minimum(now.base, 0.0)) | (carried < np.minimum(now.arm, 0.0))
+        if base1 is base0 or np.array_equal(base1, base0):  # the same pose: the same clearances, not computed again
+            plat, carried, base_hit = now.base, now.arm, np.zeros(np.shape(now.base), dtype=bool)
+            arm = self.arm_clearance(q1, base0, local)
+        else:  # the arm as it was and as it goes, both where the base takes it, in one measure
+            plat = self.base_clearance(base1)
+            both = tuple(np.stack([a, b]) for a, b in zip(now.local, local, strict=True))
+            carried, arm = self.arm_clearance(None, base1, both)
+            base_hit = (plat < np.minimum(now.base, 0.0)) | (carried < np.minimum(now.arm, 0.0))
+            if base_hit.any():
+                arm = np.where(base_hit, self.arm_clearance(q1, base0, local), arm)
+        arm_hit = arm < np.minimum(np.where(base_hit, now.arm, carried), 0.0)
+        if not (base_hit.any() or arm_hit.any()):  # no contact (nearly every tick): the motion as it was asked
+            return q1, base1, Contact(base_hit, arm_hit), Clearance(arm, plat, local)
         base = np.where(base_hit[..., None], base0, base1)
         plat = np.where(base_hit, now.base, plat)
-        arm = self.arm_clearance(q1, base, local)
-        arm_hit = arm < np.minimum(np.where(base_hit, now.arm, carried), 0.0)
         q = np.where(arm_hit[..., None], q0, q1)
         kept = Clearance(np.where(arm_hit, np.where(base_hit, now.arm, carried), arm), plat,
                          tuple(np.where(arm_hit[..., None, None] if i == 0 else arm_hit[..., None], a, b)
@@ -157,8 +174,8 @@ def _to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - (a + t[..., None] * (b - a)), axis=-1)
 
 
-def _to_platform(points: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """World points (K, 2) in the platform frames of base poses (..., 3): (..., K, 2)."""
-    d = points - base[..., None, :2]
+def _to_platform(points: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points (K, 2) in the platform frames of base poses (..., 3): their x and y, (..., K) each."""
+    dx, dy = points[:, 0] - base[..., None, 0], points[:, 1] - base[..., None, 1]
     c, s = np.cos(base[..., 2])[..., None], np.sin(base[..., 2])[..., None]
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    return c * dx + s * dy, -s * dx + c * dy

@@ -139,6 +139,24 @@ class Scene:
         close = np.linalg.norm(centres - xy, axis=-1) - bounds <= radius
         return self if close.all() else Scene(self.name, tuple(s for s, c in zip(self.shapes, close, strict=True) if c))
 
+    def around(self, points: np.ndarray, radius: float) -> Scene:
+        """The shapes whose bounding boxes come within ``radius`` of the bounding box of ``points`` (..., 3), or
+        (..., 2) on the floor: the rest are farther than ``radius`` from every point, so a distance read up to
+        ``radius`` is the same without them.  Each subset is kept with the scene."""
+        if not self.shapes:
+            return self
+        p = np.asarray(points, dtype=float)
+        p = p.reshape(-1, p.shape[-1])
+        k = p.shape[-1]
+        lo, hi = self.cached("extents", lambda: _extents(self.shapes))
+        lo, hi = lo[:, :k], hi[:, :k]
+        gap = np.maximum(np.maximum(lo - p.max(axis=0), p.min(axis=0) - hi), 0.0)
+        close = (gap * gap).sum(axis=-1) < radius * radius
+        if close.all():
+            return self
+        return self.cached(("around", close.tobytes()), lambda: Scene(self.name, tuple(
+            s for s, c in zip(self.shapes, close, strict=True) if c)))  # fmt: skip
+
     def distance(self, points: np.ndarray, floor: bool = True) -> np.ndarray:
         """Signed distance (m) of ``points`` (..., 3) to the nearest shape (and the floor): (...)."""
         p = np.asarray(points, dtype=float)
@@ -154,14 +172,18 @@ class Scene:
     def distance_2d(self, points: np.ndarray, height: float) -> np.ndarray:
         """Signed distance (m) on the floor's plane of ``points`` (..., 2) to what stands lower than ``height``."""
         p = np.asarray(points, dtype=float)
-        flat = np.concatenate([p, np.zeros(p.shape[:-1] + (1,))], axis=-1)
+        x, y = p[..., None, 0], p[..., None, 1]
         out = np.full(p.shape[:-1], np.inf)
-        c, half, yaw = self.low_boxes(height)
-        if len(c):
-            out = np.minimum(out, _box_distance(flat, c * [1, 1, 0], half * [1, 1, np.inf], yaw).min(axis=-1))
-        c, r, _ = self.low_cylinders(height)
-        if len(c):
-            out = np.minimum(out, (np.linalg.norm(p[..., None, :] - c[:, :2], axis=-1) - r).min(axis=-1))
+        boxes, (cx, cy, r) = self.cached(("flat", height), lambda: _flat(self, height))
+        if boxes is not None:
+            bx, by, hx, hy, cos, sin = boxes
+            dx, dy = x - bx, y - by
+            qx, qy = np.abs(cos * dx + sin * dy) - hx, np.abs(cos * dy - sin * dx) - hy
+            ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+            out = np.minimum(out, (np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0)).min(axis=-1))
+        if len(r):
+            dx, dy = x - cx, y - cy
+            out = np.minimum(out, (np.sqrt(dx * dx + dy * dy) - r).min(axis=-1))
         return out
 
     def low_boxes(self, height: float):
@@ -183,6 +205,9 @@ class Scene:
     def corners_2d(self, height: float) -> np.ndarray:
         """(K, 2) the corners of the boxes and the centres of the cylinders lower than ``height``: points of
         the obstacles a footprint's outline could pass round without touching them."""
+        return self.cached(("corners", height), lambda: self._corners_2d(height))
+
+    def _corners_2d(self, height: float) -> np.ndarray:
         c, half, yaw = self.low_boxes(height)
         signs = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=float)
         local = signs[None] * half[:, None, :2]  # (S, 4, 2)
@@ -191,6 +216,25 @@ class Scene:
         y = sin * local[..., 0] + cos * local[..., 1] + c[:, None, 1]
         cyl = self.low_cylinders(height)[0][:, :2]
         return np.concatenate([np.stack([x, y], axis=-1).reshape(-1, 2), cyl])
+
+
+def _extents(shapes: tuple[Shape, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(S, 3) the lowest and (S, 3) the highest corners of each shape's bounding box."""
+    lo, hi = [], []
+    for s in shapes:
+        ring = s.outline()[:-1] if s.kind != "cylinder" else np.array([s.center[:2]]) + [[-s.radius], [s.radius]]
+        lo.append([*ring.min(axis=0), s.bottom])
+        hi.append([*ring.max(axis=0), s.top])
+    return np.array(lo, dtype=float).reshape(-1, 3), np.array(hi, dtype=float).reshape(-1, 3)
+
+
+def _flat(scene: Scene, height: float):
+    """What ``distance_2d`` needs of the shapes lower than ``height``, by coordinate: the boxes' centres, half sizes and
+    turns (None without a box), the cylinders' centres and radii."""
+    c, half, yaw = scene.low_boxes(height)
+    boxes = (c[:, 0], c[:, 1], half[:, 0], half[:, 1], np.cos(yaw), np.sin(yaw)) if len(c) else None
+    cyl, r, _ = scene.low_cylinders(height)
+    return boxes, (cyl[:, 0], cyl[:, 1], r)
 
 
 def _box_distance(p: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: np.ndarray) -> np.ndarray:

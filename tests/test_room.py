@@ -87,6 +87,21 @@ def test_the_arm_is_stopped_at_the_floor_and_clearances_read_at_most_the_horizon
     assert hits > 0 and now.arm >= 0
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(["room-table", "room-doorway"]), st.floats(-1, 7), st.floats(-1, 8), st.floats(0, 1.5),
+       st.floats(0.01, 1.5), st.floats(0.05, 1.0), st.booleans(), st.integers(0, 2**32 - 1))  # fmt: skip
+def test_a_scene_around_points_leaves_out_only_shapes_beyond_the_radius(name, x, y, z, spread, radius, flat, seed):
+    """What ``around`` leaves out is farther than the radius from every point (on the floor's plane too), so a
+    distance read up to the radius is the same without it."""
+    scene = load_scene(name)
+    pts = np.array([x, y, z]) + np.random.default_rng(seed).uniform(-spread, spread, (12, 3))
+    kept = scene.around(pts[:, :2] if flat else pts, radius).shapes
+    for shape in set(scene.shapes) - set(kept):
+        alone = Scene("", (shape,))
+        far = alone.distance_2d(pts[:, :2], 10.0) if flat else alone.distance(pts, floor=False)
+        assert far.min() >= radius - 1e-9, shape.name
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-3, 3), st.floats(-3, 3), st.floats(-math.pi, math.pi), st.integers(0, 2**32 - 1))
 def test_a_focused_room_gives_the_whole_scenes_clearances(x, y, heading, seed):
