@@ -1,18 +1,24 @@
-"""What a room costs the simulator a tick (``python -m arph.bench.room_cost``): the belt and the clearance checks
-against the whole of the world's tick, the mobile MANUS driving through each built-in scene.
+"""What a room costs the simulator a tick (``python -m arph.bench.room_cost [--swarm]``): the belt and the clearance
+checks against the whole of the world's tick, and (``--swarm``) against the simulator's tick in a live swarm, the
+mobile MANUS driving through each built-in scene.
 
-One process, the same run: each scene's world stepped ``TICKS`` ticks (the base driving a slow arc, the arm moving),
-its tick timed whole (``World.step``, ``reading``, ``belt``) and the room's part of it (the contact rule and the
-belt) timed alone on the same poses; best of ``TURNS`` turns, interleaved.  The share is the room's part of the
-world's tick; the simulator's tick also publishes, so its share of that is less.
+In this process: each scene's world stepped ``TICKS`` ticks (the base driving a slow arc, the arm moving), its tick
+timed whole (``World.step``, ``reading``, ``belt``) and the room's part of it (the contact rule and the belt) timed
+alone on the same poses; best of ``TURNS`` turns, interleaved.  With ``--swarm``, in the same run, a 100 Hz swarm in
+each scene drives toward the scene's first goal (the empty one: a goal ahead) and the simulator's CPU per tick is
+read from the scheduler's account over ``SWARM_S``: the tick as the swarm pays it, publishing included, which is
+what the issue's share is of.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
 
+from arph.bench.launcher import LocalSwarm
+from arph.bench.loop import START_TIMEOUT_S, cpu_ns
 from arph.sim.belt import ranges
 from arph.sim.robots import load_robot
 from arph.sim.scene import BUILTIN, load_scene
@@ -20,6 +26,8 @@ from arph.sim.world import World
 
 TICKS = 300
 TURNS = 5
+SWARM_S = 4.0  # the window over which a live swarm's simulator is measured ...
+SETTLE_S = 1.0  # ... after this long driving
 
 
 def _world(name: str, arm, body) -> World:
@@ -57,11 +65,35 @@ def measure() -> dict[str, dict[str, float]]:
     return best
 
 
-def main() -> None:
+def swarm_tick_us(name: str) -> float:
+    """The simulator's CPU per tick (us) in a live 100 Hz mobile MANUS swarm in scene ``name``, its base driving."""
+    arm, body = load_robot("mobile-manus")
+    scene = load_scene(name)
+    if scene.goals:
+        goal = list(scene.goals[0])
+    else:  # two metres ahead of where the platform starts
+        x, y, heading = body.home()[1]
+        goal = [x + 2.0 * np.cos(heading), y + 2.0 * np.sin(heading), 0.6]
+    with LocalSwarm("--arm", "mobile-manus", "--scene", name, "--rate", "100", timeout=START_TIMEOUT_S) as swarm:
+        pid = swarm.processes()["simulator"].pid
+        swarm.call("goal", p=goal)
+        time.sleep(SETTLE_S)
+        tick0, cpu0 = swarm.status()["tick"], cpu_ns(pid)
+        time.sleep(SWARM_S)
+        tick1, cpu1 = swarm.status()["tick"], cpu_ns(pid)
+    if cpu0 is None or cpu1 is None or tick1 <= tick0:
+        return float("nan")
+    return (cpu1 - cpu0) / 1e3 / (tick1 - tick0)
+
+
+def main(argv: list[str] | None = None) -> None:
+    swarm = "--swarm" in (sys.argv[1:] if argv is None else argv)
     for name, b in measure().items():
-        print(
-            f"{name:14s} world tick {b['tick_us']:7.0f} us   room's part {b['room_us']:7.0f} us   share {b['share']:.0%}"
-        )
+        line = f"{name:14s} world tick {b['tick_us']:7.0f} us   room's part {b['room_us']:7.0f} us   share {b['share']:.0%}"
+        if swarm:
+            tick = swarm_tick_us(name)
+            line += f"   swarm's simulator tick {tick:7.0f} us   share {b['room_us'] / tick:.0%}"
+        print(line, flush=True)
 
 
 if __name__ == "__main__":

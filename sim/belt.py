@@ -44,20 +44,16 @@ def true_ranges(belt: BeltGeometry, scene, base: np.ndarray) -> np.ndarray:
     """(B, S) the nearest surface within each sensor's cone (inf: none), for base poses (B, 3)."""
     base = np.asarray(base, dtype=float).reshape(-1, 3)
     boxes, circles = _heard(scene, belt.height)
-    best = np.full((len(base), belt.count, belt.rays), np.inf)
     if not len(boxes[0]) and not len(circles[0]):
-        return best.min(axis=-1)
+        return np.full((len(base), belt.count), np.inf)
     looks, local = _rays(belt)
     look = base[:, 2, None, None] + looks  # (B, S, R)
     dx, dy = np.cos(look), np.sin(look)
     c, s = np.cos(base[:, 2:3]), np.sin(base[:, 2:3])
     ox = (c * local[:, 0] - s * local[:, 1] + base[:, 0:1])[..., None]  # (B, S, 1): every ray of a sensor from it
     oy = (s * local[:, 0] + c * local[:, 1] + base[:, 1:2])[..., None]
-    if len(boxes[0]):
-        best = np.minimum(best, _ray_boxes(ox, oy, dx, dy, *boxes))
-    if len(circles[0]):
-        best = np.minimum(best, _ray_circles(ox, oy, dx, dy, *circles))
-    return best.min(axis=-1)
+    hits = [f(ox, oy, dx, dy, *shapes) for f, shapes in ((_ray_boxes, boxes), (_ray_circles, circles)) if len(shapes[0])]
+    return (hits[0] if len(hits) == 1 else np.minimum(*hits)).min(axis=-1)
 
 
 @functools.cache
@@ -87,7 +83,7 @@ def ranges(belt: BeltGeometry, scene, base: np.ndarray, rng: np.random.Generator
     true = true_ranges(belt, scene, base) if true is None else true
     echo = np.isfinite(true) & (true <= belt.max_m) & (rng.random(true.shape) >= belt.dropout)
     noisy = true + rng.normal(0.0, 1.0, true.shape) * belt.noise_m * (1 + np.where(echo, true, 0.0))
-    return np.where(echo, np.clip(noisy, belt.min_m, belt.max_m), belt.max_m)
+    return np.where(echo, np.minimum(np.maximum(noisy, belt.min_m), belt.max_m), belt.max_m)
 
 
 def _ray_boxes(ox, oy, dx, dy, c: np.ndarray, half: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
@@ -96,8 +92,8 @@ def _ray_boxes(ox, oy, dx, dy, c: np.ndarray, half: np.ndarray, cos: np.ndarray,
     rx, ry = ox[..., None] - c[:, 0], oy[..., None] - c[:, 1]  # (..., K)
     lx, ly = cos * rx + sin * ry, -sin * rx + cos * ry
     ux, uy = cos * dx[..., None] + sin * dy[..., None], -sin * dx[..., None] + cos * dy[..., None]
-    ux = np.where(np.abs(ux) < 1e-12, 1e-12, ux)
-    uy = np.where(np.abs(uy) < 1e-12, 1e-12, uy)
+    ux = np.copysign(np.maximum(np.abs(ux), 1e-12), ux)  # parallel to a side: far beyond it, either way
+    uy = np.copysign(np.maximum(np.abs(uy), 1e-12), uy)
     ax, bx = (-half[:, 0] - lx) / ux, (half[:, 0] - lx) / ux
     ay, by = (-half[:, 1] - ly) / uy, (half[:, 1] - ly) / uy
     near = np.maximum(np.minimum(ax, bx), np.minimum(ay, by))

@@ -56,10 +56,11 @@ class Room:
         self._k = np.array([k for k, _ in seg], dtype=int)
         self._f = np.array([f for _, f in seg])[:, None]
         self._near_column = self._k < 3  # the two links after the column meet it (at the shoulder, its side)
-        self._column = (body.mount, body.mount + pts[1])
+        ab = pts[1]  # the column from the arm's foot to its first joint
+        self._column = (body.mount, ab, max(float(ab @ ab), 1e-12))
         self._deck = (np.array([(fp.rear + fp.front) / 2, 0.0, fp.deck / 2]),
                       np.array([(fp.front - fp.rear) / 2, fp.half_width, fp.deck / 2]))  # fmt: skip
-        self._outline = np.concatenate([fp.outline(), np.zeros((len(fp.outline()), 1))], axis=-1)
+        self._outline = fp.outline()
         self._box_2d = ((fp.rear + fp.front) / 2, (fp.front - fp.rear) / 2, fp.half_width)  # the outline as a box
         reach = np.linalg.norm(body.mount[:2]) + body.arm.reach() + fp.link_radius  # the farthest a link gets
         self._extent = max(reach, float(np.linalg.norm(self._outline[:, :2], axis=-1).max())) + HORIZON_M + SLACK_M
@@ -102,7 +103,7 @@ class Room:
         """(...,) metres between the platform's outline and what it can run into (negative: in contact)."""
         base = np.asarray(base, dtype=float)
         fp = self.body.footprint
-        outline = to_world(self._outline, base[..., None, :])[..., :2]
+        outline = to_world(self._outline, base[..., None, :])
         near = self._near.around(outline, HORIZON_M + PAD_M)
         d = np.minimum(near.distance_2d(outline, fp.height).min(axis=-1), HORIZON_M)
         corners = near.corners_2d(fp.height)
@@ -130,7 +131,7 @@ class Room:
             arm = self.arm_clearance(q1, base0, local)
         else:  # the arm as it was and as it goes, both where the base takes it, in one measure
             plat = self.base_clearance(base1)
-            both = tuple(np.stack([a, b]) for a, b in zip(now.local, local, strict=True))
+            both = tuple(np.array((a, b)) for a, b in zip(now.local, local, strict=True))
             carried, arm = self.arm_clearance(None, base1, both)
             base_hit = (plat < np.minimum(now.base, 0.0)) | (carried < np.minimum(now.arm, 0.0))
             if base_hit.any():
@@ -165,13 +166,15 @@ def _fractions(length: float) -> np.ndarray:
 
 def _box(p: np.ndarray, c: np.ndarray, half: np.ndarray) -> np.ndarray:
     q = np.abs(p - c) - half
-    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+    o = np.maximum(q, 0.0)
+    return np.sqrt((o * o).sum(axis=-1)) + np.minimum(q.max(axis=-1), 0.0)
 
 
-def _to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points (..., 3) to the segment from ``a`` to ``b``."""
-    t = np.clip(((p - a) @ (b - a)) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[..., None] * (b - a)), axis=-1)
+def _to_segment(p: np.ndarray, a: np.ndarray, ab: np.ndarray, length2: float) -> np.ndarray:
+    """Distance of points (..., 3) to the segment from ``a`` along ``ab`` (whose squared length is ``length2``)."""
+    t = np.minimum(np.maximum(((p - a) @ ab) / length2, 0.0), 1.0)
+    d = p - (a + t[..., None] * ab)
+    return np.sqrt((d * d).sum(axis=-1))
 
 
 def _to_platform(points: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

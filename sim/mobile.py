@@ -114,11 +114,18 @@ class MobileArm:
 
 
 def to_world(p: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """Platform-frame points -> world, for base poses (x, y, heading)."""
+    """Platform-frame points (..., 3), or (..., 2) on the floor, -> world, for base poses (x, y, heading): each
+    coordinate written into the result, not stacked (numpy's cost per call is most of it for one robot)."""
+    p, base = np.asarray(p), np.asarray(base)
     c, s = np.cos(base[..., 2]), np.sin(base[..., 2])
-    x = c * p[..., 0] - s * p[..., 1] + base[..., 0]
-    y = s * p[..., 0] + c * p[..., 1] + base[..., 1]
-    return np.stack([x, y, np.broadcast_to(p[..., 2], x.shape)], axis=-1)
+    px, py = p[..., 0], p[..., 1]
+    x = c * px - s * py + base[..., 0]
+    out = np.empty(x.shape + p.shape[-1:])
+    out[..., 0] = x
+    out[..., 1] = s * px + c * py + base[..., 1]
+    if p.shape[-1] > 2:
+        out[..., 2] = p[..., 2]
+    return out
 
 
 def off_heading(direction: np.ndarray, base: np.ndarray) -> np.ndarray:

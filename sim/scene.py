@@ -250,8 +250,9 @@ def _box_distance(p: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: np.ndarra
 def _cylinder_distance(p: np.ndarray, c: np.ndarray, r: np.ndarray, hh: np.ndarray) -> np.ndarray:
     """(..., C) signed distance of points (..., 3) to vertical cylinders."""
     d = p[..., None, :] - c
-    q = np.stack([np.hypot(d[..., 0], d[..., 1]) - r, np.abs(d[..., 2]) - hh], axis=-1)
-    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+    qr, qz = np.hypot(d[..., 0], d[..., 1]) - r, np.abs(d[..., 2]) - hh  # each on its own: no stacking
+    orr, oz = np.maximum(qr, 0.0), np.maximum(qz, 0.0)
+    return np.sqrt(orr * orr + oz * oz) + np.minimum(np.maximum(qr, qz), 0.0)
 
 
 # --- files ------------------------------------------------------------------------------------------------------------
