@@ -81,7 +81,7 @@ def ranges(belt: BeltGeometry, scene, base: np.ndarray, rng: np.random.Generator
     """(B, S) what the belt reads: ``true_ranges`` (or ``true``, what it gave for these poses) with noise and
     dropouts, within [min_m, max_m]."""
     true = true_ranges(belt, scene, base) if true is None else true
-    echo = np.isfinite(true) & (true <= belt.max_m) & (rng.random(true.shape) >= belt.dropout)
+    echo = (true <= belt.max_m) & (rng.random(true.shape) >= belt.dropout)  # none (inf) is beyond max_m
     noisy = true + rng.normal(0.0, 1.0, true.shape) * belt.noise_m * (1 + np.where(echo, true, 0.0))
     return np.where(echo, np.minimum(np.maximum(noisy, belt.min_m), belt.max_m), belt.max_m)
 

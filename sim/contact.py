@@ -125,10 +125,11 @@ class Room:
     def step(self, now: Clearance, q0, base0, q1, base1) -> tuple[np.ndarray, np.ndarray, Contact, Clearance]:
         """The tick's motion from (q0, base0), whose clearance is ``now``, to (q1, base1) under the contact rule:
         the joints and the base taken, what was stopped, and the clearance where the robot is then."""
-        local = self.arm_local(q1)
-        if base1 is base0 or np.array_equal(base1, base0):  # the same pose: the same clearances, not computed again
+        arm_still = _same(q1, q0)  # the same joints (or pose, below): the same clearances, not computed again
+        local = now.local if arm_still else self.arm_local(q1)
+        if _same(base1, base0):
             plat, carried, base_hit = now.base, now.arm, np.zeros(np.shape(now.base), dtype=bool)
-            arm = self.arm_clearance(q1, base0, local)
+            arm = now.arm if arm_still else self.arm_clearance(q1, base0, local)
         else:  # the arm as it was and as it goes, both where the base takes it, in one measure
             plat = self.base_clearance(base1)
             both = tuple(np.array((a, b)) for a, b in zip(now.local, local, strict=True))
@@ -155,6 +156,10 @@ class Clearance:
     arm: np.ndarray
     base: np.ndarray
     local: tuple[np.ndarray, np.ndarray]
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a is b or (np.shape(a) == np.shape(b) and bool((a == b).all()))
 
 
 def _fractions(length: float) -> np.ndarray:
