@@ -119,7 +119,7 @@ class GoRound(StateArrays):
         free = (
             (np.abs(bearing) < np.radians(70)) & (toward > np.minimum(dist, p.free_m)) & (dist < self.hit - p.leave_m)
         )
-        self.following = np.where(self.side != 0, np.where(start, 0, self.following) + 1, 0)  # this time round
+        self.following = np.where(self.side != 0, self.following + 1, 0)
         self.side = np.where(free | ~approach | (self.following > p.follow_ticks), 0.0, self.side)  # or give it up
         going = self.side != 0
 

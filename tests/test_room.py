@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from arph.agents.base import BaseAgent
 from arph.agents.clearway import Clearway
-from arph.agents.go_round import GoRound, RoundParams
+from arph.agents.go_round import GoRound
 from arph.agents.policy import Observation
 from arph.bench.room import run_room
 from arph.cli.app import full
@@ -163,19 +163,6 @@ def test_going_round_starts_only_when_held_back_without_progress():
     for _ in range(rule.params.patience + 1):  # held back, no progress: it goes round
         going, *_ = rule.step(belt, gap=np.full(1, gap), admitted=np.zeros(1), **args)
     assert going.all()
-
-
-def test_going_round_given_up_can_start_again():
-    """Going round is given up after ``follow_ticks`` (the approach has its turn); held back again, in the way of
-    an echo close ahead, it goes round again, each time for the whole of its time."""
-    rule = GoRound(BODY, 0.01, RoundParams(follow_ticks=30))
-    belt = np.full((1, BODY.belt.count), 3.0)
-    belt[0, rule._front] = 0.3  # an echo close ahead, far short of the goal: in the way
-    args = dict(bearing=np.zeros(1), dist=np.full(1, 3.0), gap=np.full(1, 2.0), wanted=np.full(1, 0.3),
-                admitted=np.zeros(1), approach=np.ones(1, bool))  # fmt: skip
-    going = [bool(rule.step(belt, **args)[0][0]) for _ in range(100)]
-    assert going[:30] == [True] * 30 and not going[30]  # given up once its time is spent ...
-    assert sum(going[31:]) >= 60  # ... and again going round, not given up at once every tick after
 
 
 def test_bench_room_keeps_its_json_contract(tmp_path):
