@@ -13,8 +13,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from arph.bench.launcher import START_S, LocalSwarm
-
 RATE_HZ = 100.0  # the swarm's own default: what `arph up` runs
 SETTLE_S = 30.0  # broken joints driven to their angles
 
@@ -31,6 +29,11 @@ def run_coverage_swarm(arm: str, mode: str, joints: tuple[str, ...], locked: dic
                        angle_tolerance_deg: float = 1.0) -> list[float | None]:  # fmt: skip
     """Seconds to reach each of ``goals`` in a fresh swarm of ``arm`` (None: not within ``timeout`` s); a pose
     goal (7 numbers) within ``tolerance`` and ``angle_tolerance_deg``."""
+    from arph.bench.launcher import (  # the swarm's modules only for a swarm: `bench coverage` starts lean
+        START_S,
+        LocalSwarm,
+    )
+
     out: list[float | None] = []
     with LocalSwarm("--arm", arm, "--mode", mode, "--rate", str(RATE_HZ), "--seed", str(seed), timeout=START_S) as swarm:
         swarm.lock({joints[j]: angle for j, angle in locked.items()}, SETTLE_S)
