@@ -46,6 +46,7 @@ from arph.bus.limits import GOAL_BOUND_M
 
 MIN_SIZE_M = 0.01  # a shape thinner than this is a typo, not furniture
 MAX_SHAPES = 256
+MAX_SUBSETS = 64  # subsets of its shapes a scene keeps (``Scene.around``)
 OVERLAP_M = 1e-3  # shapes may touch (walls meeting at a corner): they may not share more than this
 BUILTIN = ("empty", "room-table", "room-doorway")
 
@@ -154,8 +155,13 @@ class Scene:
         close = (gap * gap).sum(axis=-1) < radius * radius
         if close.all():
             return self
-        return self.cached(("around", close.tobytes()), lambda: Scene(self.name, tuple(
-            s for s, c in zip(self.shapes, close, strict=True) if c)))  # fmt: skip
+        subsets = self.cached("around", dict)
+        key = close.tobytes()
+        if key not in subsets:
+            if len(subsets) >= MAX_SUBSETS:  # a robot roaming a scene of many shapes meets ever new subsets
+                subsets.clear()
+            subsets[key] = Scene(self.name, tuple(s for s, c in zip(self.shapes, close, strict=True) if c))
+        return subsets[key]
 
     def distance(self, points: np.ndarray, floor: bool = True) -> np.ndarray:
         """Signed distance (m) of ``points`` (..., 3) to the nearest shape (and the floor): (...)."""

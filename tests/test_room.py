@@ -22,7 +22,7 @@ from arph.cli.app import full
 from arph.sim.belt import BeltGeometry, ranges, true_ranges
 from arph.sim.contact import HORIZON_M, Room
 from arph.sim.robots import load_robot
-from arph.sim.scene import Scene, Shape, load_scene
+from arph.sim.scene import MAX_SHAPES, MAX_SUBSETS, Scene, Shape, load_scene
 
 ARM, BODY = load_robot("mobile-manus")
 WALL = Scene("wall", (Shape("wall", "north", (0.0, 2.0, 1.0), (10.0, 0.1, 2.0)),))  # its face at y = 1.95
@@ -100,6 +100,21 @@ def test_a_scene_around_points_leaves_out_only_shapes_beyond_the_radius(name, x,
         alone = Scene("", (shape,))
         far = alone.distance_2d(pts[:, :2], 10.0) if flat else alone.distance(pts, floor=False)
         assert far.min() >= radius - 1e-9, shape.name
+
+
+def test_a_scene_of_many_shapes_keeps_a_bounded_number_of_subsets():
+    """A robot roaming among many shapes meets a new subset near it again and again: the scene keeps only the last few."""
+    shapes = tuple(Shape("cylinder", f"post{i}", (0.5 * (i % 16), 0.5 * (i // 16), 0.25), (0.0, 0.0, 0.5), radius=0.05)
+                   for i in range(MAX_SHAPES))  # fmt: skip
+    scene = Scene("posts", shapes)
+    rng = np.random.default_rng(0)
+    met = set()
+    for _ in range(500):
+        near = scene.around(rng.uniform(0, 8, (4, 3)), 0.3)
+        assert set(near.shapes) <= set(shapes)
+        met.add(near.shapes)
+    assert len(met) > 2 * 64  # the bound is what keeps the cache small ...
+    assert len(scene.cached("around", dict)) <= MAX_SUBSETS and len(scene._arrays) <= 8  # ... all the scene keeps
 
 
 @settings(max_examples=40, deadline=None)
