@@ -176,8 +176,9 @@ class Episode:
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != sees):
             return None
         more = ({} if vw is None else {"vw": vw}) | room  # the base's: the platform's (v, w) now; the room's signals
-        out = self.policy.act(goal.p + goal.quat, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown,
-                              again=again, **more)  # fmt: skip
+        with np.errstate(over="ignore", invalid="ignore"):  # absurd readings' overflow is caught below, not news in my log
+            out = self.policy.act(goal.p + goal.quat, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown,
+                                  again=again, **more)  # fmt: skip
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # plain floats: numpy costs more per call
         return out if finite else None
 

@@ -31,6 +31,7 @@ from arph.bus.messages import (
     Command,
     DropCounter,
     Fault,
+    Goal,
     MessageError,
     Reply,
     Request,
@@ -248,6 +249,18 @@ def test_agent_survives_any_state(samples, mode, agent):
         assert math.isfinite(dq) and abs(dq) <= arm.max_speed[j] * 0.01 + 1e-12
         encode(Status(name="joint3", role="agent", pid=1, tick=m.tick, t=0.0, state="running",
                       info=telemetry(episode, mode, dq)))  # the heartbeat encodes  # fmt: skip
+
+
+@pytest.mark.parametrize("mode", ["model", "blind"])
+def test_a_pose_goal_whose_square_overflows_is_answered_without_a_warning(mode):
+    """Found by fuzzing: a pose goal 1.3e154 m up (its square past float's range) made the model agent's pose
+    trials overflow, a RuntimeWarning in the agent's log.  No motion, and nothing in the log."""
+    episode = Episode(MANUS, policy_for(MANUS, None, "joint2", mode, 0.01, MsmaParams()), posable=True)
+    episode.adopt(Goal(p=(0.0, 0.0, 1.3407807929942597e154), seq=1, since=0, quat=(0.0, 0.0, 0.0, 1.0)))
+    seen = dict(q=(0.0,) * MANUS.n) if mode == "model" else dict(ee=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+    for tick in range(3):
+        answer = episode.answer(tick, 1, **seen)
+        assert answer is None or (math.isfinite(answer) and abs(answer) <= MANUS.max_speed[1] * 0.01 + 1e-12)
 
 
 @FUZZ
