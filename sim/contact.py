@@ -61,7 +61,6 @@ class Room:
         self._deck = (np.array([(fp.rear + fp.front) / 2, 0.0, fp.deck / 2]),
                       np.array([(fp.front - fp.rear) / 2, fp.half_width, fp.deck / 2]))  # fmt: skip
         self._outline = fp.outline()
-        self._box_2d = ((fp.rear + fp.front) / 2, (fp.front - fp.rear) / 2, fp.half_width)  # the outline as a box
         reach = np.linalg.norm(body.mount[:2]) + body.arm.reach() + fp.link_radius  # the farthest a link gets
         self._extent = max(reach, float(np.linalg.norm(self._outline[:, :2], axis=-1).max())) + HORIZON_M + SLACK_M
         self._belt_extent = float(np.linalg.norm(body.belt.origins(), axis=-1).max()) + body.belt.max_m + SLACK_M
@@ -108,15 +107,8 @@ class Room:
         d = np.minimum(near.distance_2d(outline, fp.height).min(axis=-1), HORIZON_M)
         corners = near.corners_2d(fp.height)
         if len(corners):
-            d = np.minimum(d, self._inside(*_to_platform(corners, base)).min(axis=-1))
+            d = np.minimum(d, fp.inside(*_to_platform(corners, base)).min(axis=-1))
         return d
-
-    def _inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """``Footprint.inside`` of platform-frame points given by their coordinates, each on its own."""
-        cx, hx, hy = self._box_2d
-        qx, qy = np.abs(x - cx) - hx, np.abs(y) - hy
-        ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
-        return np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0)
 
     def clearance(self, q: np.ndarray, base: np.ndarray) -> Clearance:
         local = self.arm_local(q)

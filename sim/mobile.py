@@ -47,12 +47,13 @@ class Footprint:
             out.append(a + np.linspace(0, 1, n, endpoint=False)[:, None] * (b - a))
         return np.concatenate(out)
 
-    def inside(self, local: np.ndarray) -> np.ndarray:
-        """Signed distance (m) of platform-frame points (..., 2) to the outline (negative within it)."""
-        c = np.array([(self.rear + self.front) / 2, 0.0])
-        half = np.array([(self.front - self.rear) / 2, self.half_width])
-        q = np.abs(local - c) - half
-        return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+    def inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of platform-frame points, given by their coordinates, to the outline (negative within
+        it): each coordinate on its own, no stacking (numpy's cost per call is most of it for one robot)."""
+        qx = np.abs(x - (self.rear + self.front) / 2) - (self.front - self.rear) / 2
+        qy = np.abs(y) - self.half_width
+        ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+        return np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0)
 
 
 @dataclass(frozen=True)

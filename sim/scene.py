@@ -143,7 +143,7 @@ class Scene:
     def around(self, points: np.ndarray, radius: float) -> Scene:
         """The shapes whose bounding boxes come within ``radius`` of the bounding box of ``points`` (..., 3), or
         (..., 2) on the floor: the rest are farther than ``radius`` from every point, so a distance read up to
-        ``radius`` is the same without them.  Each subset is kept with the scene."""
+        ``radius`` is the same without them.  The last ``MAX_SUBSETS`` subsets are kept with the scene."""
         if not self.shapes:
             return self
         p = np.asarray(points, dtype=float)
