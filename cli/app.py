@@ -1,8 +1,10 @@
 """The ``arph`` command: one typer app, one module per command group.
 
-The app is built on first use, and ``arph bench coverage`` alone builds just that command: the
-batch's start-up is part of what it costs (``arph bench compare --process`` times it as a process),
-and the swarm's modules (zenoh, the dashboard, ...) would take longer to import than the batch runs.
+Start-up is part of every command's cost: ``arph break joint1 60`` should answer in the time of a request, not
+of importing the supervisor, the agents and the dashboard, and ``arph bench compare --process`` times ``arph
+bench coverage`` as a whole process.  So ``arph NAME`` builds only the part of the app that holds NAME
+(``PARTS``, ``part_of``); with no name, ``--help`` or a name no part holds, the whole app, whose help lists
+every command and whose errors suggest the nearest.
 """
 
 from __future__ import annotations
@@ -10,10 +12,11 @@ from __future__ import annotations
 import functools
 import os
 import sys
+from collections.abc import Callable
 
 import typer
 
-LEAN = ("bench", "coverage")  # the command line prefix that needs only its own module
+LEAN = ("bench", "coverage")  # the command line prefix that needs only its own command
 
 
 def _root() -> None:
@@ -30,55 +33,89 @@ def _typer() -> typer.Typer:
     return app
 
 
-def lean() -> typer.Typer:
-    """Just ``arph bench coverage``."""
+def _bench(app: typer.Typer, only: str | None = None) -> None:
+    """``arph bench``: every benchmark, or ``only`` one (``coverage``: just that module)."""
     from arph.cli import bench
 
-    app, group = _typer(), typer.Typer(help=bench.app.info.help, no_args_is_help=True)
+    group = typer.Typer(help=bench.HELP, no_args_is_help=True)
     group.command("coverage")(bench.coverage)
+    if only != "coverage":
+        from arph.cli import lag, paper, perf, room, track
+
+        group.command("scale")(bench.scale)
+        for name, command in (("loop", perf.loop), ("compare", perf.compare), ("track", track.track),
+                              ("mobile", track.mobile), ("paper", paper.paper), ("lag", lag.lag), ("room", room.room)):  # fmt: skip
+            group.command(name)(command)
     app.add_typer(group, name="bench")
+
+
+def _track(app: typer.Typer) -> None:
+    from arph.cli import trajectory
+
+    app.add_typer(trajectory.app, name="track")
+
+
+def _registered(module: str) -> Callable[[typer.Typer], None]:
+    """A part whose module registers its commands itself (``register(app)``)."""
+
+    def add(app: typer.Typer) -> None:
+        __import__(f"arph.cli.{module}", fromlist=["register"]).register(app)
+
+    return add
+
+
+def _command(module: str, name: str) -> Callable[[typer.Typer], None]:
+    """A part of one command, the function ``name`` of ``module``."""
+
+    def add(app: typer.Typer) -> None:
+        app.command()(getattr(__import__(f"arph.cli.{module}", fromlist=[name]), name))
+
+    return add
+
+
+# The parts of the app in the order its help lists them, each with the commands it holds (``tests/test_cli_app.py``
+# checks these names against what each part registers).
+PARTS: dict[str, tuple[Callable[[typer.Typer], None], tuple[str, ...]]] = {
+    "bench": (_bench, ("bench",)),
+    "track": (_track, ("track",)),
+    "swarm": (_registered("swarm"), ("up",)),
+    "control": (_registered("control"),
+                ("goal", "break", "repair", "freeze", "thaw", "kill", "hang", "restart", "down", "status")),
+    "dash": (_registered("dashboard.live"), ("dash",)),
+    "teleop": (_registered("teleop"), ("teleop",)),
+    "viz": (_registered("viz"), ("viz",)),
+    "recording": (_registered("recording"), ("record", "replay", "plot")),
+    "chaos": (_command("chaos", "chaos"), ("chaos",)),
+    "agent": (_command("agent", "agent"), ("agent",)),
+    "router": (_command("router", "router"), ("router",)),
+}  # fmt: skip
+
+
+def part_of(name: str) -> str | None:
+    """The part that holds the command ``name`` (None: no part does)."""
+    return next((part for part, (_, names) in PARTS.items() if name in names), None)
+
+
+def lean(argv: list[str]) -> typer.Typer:
+    """The app for the command line ``argv`` (without the program): only the part holding its command, or the
+    whole app."""
+    part = part_of(argv[0]) if argv and not argv[0].startswith("-") else None
+    if part is None:
+        return full()
+    app = _typer()
+    if part == "bench" and tuple(argv[:2]) == LEAN:
+        _bench(app, only="coverage")
+    else:
+        PARTS[part][0](app)
     return app
 
 
 @functools.cache
 def full() -> typer.Typer:
     """Every command."""
-    from arph.cli import (
-        agent,
-        bench,
-        chaos,
-        lag,
-        paper,
-        perf,
-        recording,
-        room,
-        router,
-        swarm,
-        teleop,
-        track,
-        trajectory,
-        viz,
-    )
-    from arph.cli.dashboard import live
-
     app = _typer()
-    bench.app.command("loop")(perf.loop)
-    bench.app.command("compare")(perf.compare)
-    bench.app.command("track")(track.track)
-    bench.app.command("mobile")(track.mobile)
-    bench.app.command("paper")(paper.paper)
-    bench.app.command("lag")(lag.lag)
-    bench.app.command("room")(room.room)
-    app.add_typer(bench.app, name="bench")
-    app.add_typer(trajectory.app, name="track")
-    swarm.register(app)
-    live.register(app)
-    teleop.register(app)
-    viz.register(app)
-    recording.register(app)
-    app.command()(chaos.chaos)
-    app.command()(agent.agent)
-    app.command()(router.router)
+    for add, _ in PARTS.values():
+        add(app)
     return app
 
 
@@ -89,13 +126,12 @@ def __getattr__(name: str):
 
 
 def main() -> None:
-    if tuple(sys.argv[1:3]) == LEAN:
+    argv = sys.argv[1:]
+    if tuple(argv[:2]) == LEAN:
         # The batch is elementwise numpy on one thread: OpenBLAS's thread pool would only cost its
         # start-up (more on a busy 2-core machine, where its threads spin beside ours).
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is first imported (bench)
-        lean()()
-    else:
-        full()()
+    lean(argv)()
 
 
 if __name__ == "__main__":

@@ -23,19 +23,19 @@ from arph.bench.coverage_swarm import summary as swarm_summary
 from arph.bench.harness import DT, BatchResult, run_batch
 from arph.cli import parse
 from arph.cli.errors import fail, needs_matplotlib
+from arph.cli.goals import goals_file
 from arph.cli.options import Base, Tip, arm_option, output_dir_option, output_option, seed_option, write_output
 from arph.sim import pose
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_arm
 from arph.sim.workspace import PAPER_GRID_POINTS, random_reachable_goals, reachable_grid
 
-app = typer.Typer(help="Benchmarks and experiments; each prints its figures.", no_args_is_help=True)
+HELP = "Benchmarks and experiments; each prints its figures."  # ``arph bench``'s (``cli/app.py`` gathers the group)
 console = Console(emoji=False)
 MAX_SAMPLE = 10_000  # goals of --swarm: each is seconds of real time
 DEFAULT_POSES = 1000  # --pose without --random or --goals: this many random reachable poses
 
 
-@app.command()
 def coverage(
     arm: Annotated[str, arm_option("Built-in arm name or model file.")] = "planar5",
     base: Base = None,
@@ -93,7 +93,7 @@ def coverage(
         if swarm and method != "msma":
             raise ValueError(f"--swarm runs the swarm's own agents (msma), not {method}")
         if goals is not None:
-            targets, source = parse.goals_file(model, goals), f"{goals}"
+            targets, source = goals_file(model, goals), f"{goals}"
             if poses != pose.is_pose(targets):
                 raise ValueError(
                     f"{goals}: {'no' if poses else 'an'} orientation in its header, {'with' if poses else 'without'} --pose"
@@ -218,7 +218,6 @@ def _json(arm: str, mode: str, method: str, tolerance: float, broken: dict, resu
     }
 
 
-@app.command()
 def scale(
     quick: Annotated[bool, typer.Option(help="A few small points with short windows (a test run).")] = False,
     json_out: Annotated[Path | None, output_option("--json", help="Write every point as JSON here.")] = None,

@@ -64,7 +64,7 @@ def test_bad_arguments_are_refused_clearly(args, message):
 def test_status_table_marks_agents_run_elsewhere():
     from rich.console import Console
 
-    from arph.cli.swarm import render_status
+    from arph.cli.control import render_status
 
     agent = {"pid": 7, "state": "running", "restarts": 0, "heartbeat_age_s": 0.05, "info": {"dq": 0.001}}
     data = {
