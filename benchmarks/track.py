@@ -107,11 +107,12 @@ def run_track(
 
 
 def run_goal(body: MobileArm, goal, ticks: int = 3000, dt: float = 0.01, seed: int = 0, held: int = 0,
-             tolerance: float = 1e-3) -> TrackResult:  # fmt: skip
-    """A goal that stands still, from the body's home, with the MSMA team and the base agent as the
-    swarm runs them (one tick = ``dt``): near goals are the arm's, far ones the base brings within reach.
-    With ``held``, it ends once the gripper has stayed within ``tolerance`` of the goal that many ticks."""
-    q, base = body.home()
+             tolerance: float = 1e-3, start: tuple | None = None) -> TrackResult:  # fmt: skip
+    """A goal that stands still, from ``start`` (q, base; default the body's home), with the MSMA team and the
+    base agent as the swarm runs them (one tick = ``dt``): near goals are the arm's, far ones the base brings
+    within reach.  With ``held``, it ends once the gripper has stayed within ``tolerance`` of the goal that many
+    ticks."""
+    q, base = body.home() if start is None else (np.asarray(start[0], dtype=float), np.asarray(start[1], dtype=float))
     targets = [np.asarray(goal, dtype=float)] * ticks
     return _close_loop(body, q, base, targets, _msma(body, "model", dt, seed), dt, held=held, tolerance=tolerance)
 

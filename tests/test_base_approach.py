@@ -35,6 +35,26 @@ def test_a_far_goal_in_any_direction_is_approached_forward_without_circling(goal
     assert np.abs(turns).sum() < np.pi + 0.3  # never more than the half turn to face a goal behind
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize(("q_deg", "heading_deg", "goal"), [
+    ((-11.4, -51.2, 43.0), 118.4, (-0.149, -1.937, 0.481)),  # the shoulder pitched back toward it: over the top
+    ((-10.0, 21.6, 34.2), 158.7, (1.962, -1.212, 0.539)),  # joint1 the long way round to its limit
+], ids=["pitched", "swung"])  # fmt: skip
+def test_a_goal_behind_is_reached_without_the_arm_pinned_at_a_limit_by_the_turn(q_deg, heading_deg, goal):
+    q = np.zeros(BODY.arm.n)
+    q[:3] = np.radians(q_deg)
+    base = np.array([0.0, 0.0, np.radians(heading_deg)])
+    beyond = BODY.beyond_reach(q, base, np.asarray(goal))
+    r = run_goal(BODY, goal, ticks=2000, held=1, start=(q, base))
+    err = np.linalg.norm(r.ee - r.target, axis=1)
+    assert err[-1] < 1e-3 and r.t[-1] < beyond / BODY.limits.max_v + 6.0
+    in_place = (np.abs(r.v) < 1e-3) & (np.abs(np.diff(r.base[:, 2], prepend=base[2])) > 1e-5)
+    assert in_place[:50].all()  # it turns in place first ...
+    assert np.abs(np.degrees(r.q[:, :3])).max() < 178  # ... and the arm, waiting, never comes to a limit
+    first = np.flatnonzero(~in_place)[0]
+    np.testing.assert_array_equal(r.q[first - 1], q)  # no joint moved while it turned to the goal
+
+
 def test_the_base_accelerates_from_the_platforms_speed_when_its_commands_went_unheard():
     agent = BaseAgent(BODY, 0.01)
     agent.reset(1)
