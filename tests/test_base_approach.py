@@ -81,3 +81,13 @@ def test_real_time_keeps_the_bases_velocity_through_a_missed_tick_until_the_dead
     assert inbox.take(10 + STALE_TICKS + 1, 11)[1] is None  # the deadman
     inbox.put(2, BaseCommand(vw=(0.2, 0.1), tick=20))
     assert inbox.take(20, 20)[1] is not None and inbox.take(21, 21)[1] is None  # lockstep: its own tick's only
+
+
+def test_the_far_postures_benchmark_times_each_goal_against_its_budget():
+    from arph.bench.far_postures import run_postures, summary
+
+    rows = run_postures(goals=2, seed=5, sector=(60.0, 120.0))
+    s = summary(rows)
+    assert s["goals"] == 2 and s["reached"] == sum(r["seconds"] is not None for r in rows)
+    assert all(r["budget_s"] >= 5.0 for r in rows) and s["median_s"] <= s["max_s"]
+
