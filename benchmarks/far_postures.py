@@ -52,14 +52,33 @@ def summary(rows: list[dict], max_s: float = 40.0) -> dict:
             "over_budget_s": float(np.maximum(s - b, 0).sum())}  # fmt: skip
 
 
+def _count(text: str, lo: int, hi: int) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"an integer, not {text!r:.40}") from None
+    if not lo <= n <= hi:
+        raise argparse.ArgumentTypeError(f"from {lo} to {hi}, not {n}")
+    return n
+
+
+def _sector(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"FROM,TO in degrees, not {text!r:.40}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+        raise argparse.ArgumentTypeError(f"FROM,TO: two finite angles, FROM <= TO, not {text!r:.40}")
+    return lo, hi
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--goals", type=int, default=30)
-    parser.add_argument("--seed", type=int, default=5)
-    parser.add_argument("--sector", default="135,225")
+    parser.add_argument("--goals", type=lambda t: _count(t, 1, 10_000), default=30)
+    parser.add_argument("--seed", type=lambda t: _count(t, 0, 2**63 - 1), default=5)
+    parser.add_argument("--sector", type=_sector, default=(135.0, 225.0), help="FROM,TO degrees off the heading")
     args = parser.parse_args(argv)
-    lo, hi = (float(x) for x in args.sector.split(","))
-    s = summary(run_postures(args.goals, args.seed, (lo, hi)))
+    s = summary(run_postures(args.goals, args.seed, args.sector))
     print(" ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in s.items()))
 
 

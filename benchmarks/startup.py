@@ -38,9 +38,15 @@ def measure(names: list[str], runs: int) -> dict[str, dict[str, float]]:
     return {way: {"median_s": statistics.median(t), "min_s": min(t)} for way, t in times.items()}
 
 
+def _runs(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 1000:
+        raise argparse.ArgumentTypeError(f"runs from 1 to 1000, not {text!r:.40}")
+    return int(text)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument("--runs", type=_runs, default=7)
     parser.add_argument("names", nargs="*", default=["goal", "break", "status", "up", "bench"])
     args = parser.parse_args(argv)
     figures = measure(args.names, args.runs)
