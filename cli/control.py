@@ -15,10 +15,9 @@ from rich.markup import escape
 
 from arph.bus import limits
 from arph.cli.errors import fail
-from arph.cli.options import SwarmAddress, client_options
+from arph.cli.options import NUMBERS, SwarmAddress, client_options
 
 console = Console(highlight=False, emoji=False)
-NUMBERS = {"ignore_unknown_options": True}  # so `arph goal -0.4 0.2` reads -0.4 as a number
 
 
 def register(app: typer.Typer) -> None:

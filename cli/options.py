@@ -19,6 +19,8 @@ from arph.bus.session import DEFAULT_ENDPOINT
 from arph.cli import parse
 from arph.cli.errors import fail
 
+NUMBERS = {"ignore_unknown_options": True}  # a command's settings so that `arph goal -0.4 0.2` reads -0.4 as a number
+
 
 def checked(check: Callable[[Any, str], Any]) -> Callable[[typer.CallbackParam, Any], Any]:
     """A typer callback: ``check(value, option)`` on a value given (None passes), its ValueError as ``fail``."""

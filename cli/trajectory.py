@@ -25,11 +25,10 @@ from arph.bus.node import stop_on_signals
 from arph.bus.session import fast_publisher
 from arph.cli import parse
 from arph.cli.errors import fail
-from arph.cli.options import SwarmAddress, client_options
+from arph.cli.options import NUMBERS, SwarmAddress, client_options
 
 app = typer.Typer(help="Move the goal along a path while the swarm follows it.", no_args_is_help=True)
 console = Console(highlight=False, emoji=False)
-NUMBERS = {"ignore_unknown_options": True}
 SETTLE_S = 2.0  # after the last point: how long the gripper gets to arrive
 MAX_LINE_S = 3600.0  # a line takes at most an hour: its goals are computed up front, --rate of them a second
 
