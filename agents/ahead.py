@@ -71,6 +71,7 @@ class Foresight:
         if drive is None or obs.base is None:
             return np.zeros(len(obs.goal), dtype=bool)
         in_place = (np.abs(drive[:, 0]) < 1e-3) & (np.abs(drive[:, 1]) > 1e-3)
+        if not in_place.any():  # most ticks: no forward kinematics to look for a goal the turn brings round
+            return in_place
         foot = self.body.points(obs.q, obs.base)[:, 0]
         return in_place & (np.linalg.norm(obs.goal[:, :3] - foot, axis=-1) > self.body.arm.reach())
-

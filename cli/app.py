@@ -10,6 +10,7 @@ every command and whose errors suggest the nearest.
 from __future__ import annotations
 
 import functools
+import importlib
 import os
 import sys
 from collections.abc import Callable
@@ -59,7 +60,7 @@ def _registered(module: str) -> Callable[[typer.Typer], None]:
     """A part whose module registers its commands itself (``register(app)``)."""
 
     def add(app: typer.Typer) -> None:
-        __import__(f"arph.cli.{module}", fromlist=["register"]).register(app)
+        importlib.import_module(f"arph.cli.{module}").register(app)
 
     return add
 
@@ -68,7 +69,7 @@ def _command(module: str, name: str) -> Callable[[typer.Typer], None]:
     """A part of one command, the function ``name`` of ``module``."""
 
     def add(app: typer.Typer) -> None:
-        app.command()(getattr(__import__(f"arph.cli.{module}", fromlist=[name]), name))
+        app.command()(getattr(importlib.import_module(f"arph.cli.{module}"), name))
 
     return add
 
