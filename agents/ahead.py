@@ -62,16 +62,17 @@ class Foresight:
         self.follows = np.where(shown, (1 - a) * self.follows + a * done, self.follows)
         return self.follows
 
-    def _turning_to_far_goal(self, obs: Observation) -> np.ndarray:
-        """(B,) the base turns in place (its command this tick, else its motion) with the goal beyond the arm's
-        reach from its foot: the platform is bringing a goal from abeam or behind round to its front.  A joint that
-        chased it now would swing the arm round (or over the shoulder) after a goal the turn brings back, and end
-        pinned at a limit on its far side; waiting, it reaches once the platform drives (``agents/msma.py``)."""
+    def _turning_to_far_goal(self, obs: Observation, still: np.ndarray) -> np.ndarray:
+        """(B,) the base turns in place (its command this tick, else its motion) with a ``still`` goal farther than
+        ``wait_m`` from the arm's foot: the platform is bringing a goal from abeam or behind round to its front.  A
+        joint that chased it now would swing the arm round (or over the shoulder) after a goal the turn brings back,
+        and end pinned at a limit on its far side; waiting, it reaches once the platform drives (``agents/msma.py``).
+        A moving goal is tracked through the turn as ever."""
         drive = obs.base_cmd if obs.base_cmd is not None else obs.vw
         if drive is None or obs.base is None:
             return np.zeros(len(obs.goal), dtype=bool)
-        in_place = (np.abs(drive[:, 0]) < 1e-3) & (np.abs(drive[:, 1]) > 1e-3)
+        in_place = (np.abs(drive[:, 0]) < 1e-3) & (np.abs(drive[:, 1]) > 1e-3) & still
         if not in_place.any():  # most ticks: no forward kinematics to look for a goal the turn brings round
             return in_place
         foot = self.body.points(obs.q, obs.base)[:, 0]
-        return in_place & (np.linalg.norm(obs.goal[:, :3] - foot, axis=-1) > self.body.arm.reach())
+        return in_place & (np.linalg.norm(obs.goal[:, :3] - foot, axis=-1) > self.params.wait_m)

@@ -94,6 +94,7 @@ class MsmaParams:
     closing: float = 0.01  # blind mode: a descent below this share of the distance it began at is closing in
     stopped_ticks: int = 3  # model mode: a goal that moved, then stood still this long, has stopped (less: a late goal)
     clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
+    wait_m: float = 0.45  # mobile arms: a still goal farther than this from the arm's foot waits out a turn in place
     seed: int = 0
 
 
@@ -282,7 +283,7 @@ class ModelJointAgent(Foresight, JointAgent):
         move, exploring = self._explore(obs, qj, d0, moved, move, d_explore)
         move = self._fall_back(qj, d0, exploring, move)
         if self.body is not None:  # the platform turning to a goal beyond my reach: it brings the goal round
-            move = np.where(self._mine(self._turning_to_far_goal(obs)), 0.0, move)
+            move = np.where(self._mine(self._turning_to_far_goal(obs, self.unmoved >= self.params.stopped_ticks)), 0.0, move)
         hold = (d0 <= self.params.hold_m) & ~moved if tracking else d0 <= self.params.hold_m
         move = np.where(hold, 0.0, move)
         self.velocity = move

@@ -17,25 +17,26 @@ from arph.sim.robots import load_mobile
 POSTURE_DEG = 60.0  # the posture's joints 1-3 drawn within this of 0
 
 
-def start_and_goal(body: MobileArm, rng: np.random.Generator, sector: tuple[float, float]):
+def start_and_goal(body: MobileArm, rng: np.random.Generator, sector: tuple[float, float],
+                   distance: tuple[float, float] = (1.0, 3.0)):  # fmt: skip
     """A random posture (the position joints' first three within POSTURE_DEG), a random heading, and a goal in
-    ``sector`` 1-3 m from the arm's foot, 0.3-1.0 m high."""
+    ``sector``, ``distance`` m from the arm's foot (horizontally), 0.3-1.0 m high."""
     arm, q = body.arm, body.arm.zero().copy()
     first = list(arm.positions())[:3]
     bound = np.radians(POSTURE_DEG)
     q[first] = rng.uniform(np.maximum(arm.lower[first], -bound), np.minimum(arm.upper[first], bound))
     base = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
     foot = body.points(q, base)[0]
-    a, r = base[2] + np.radians(rng.uniform(*sector)), rng.uniform(1.0, 3.0)
+    a, r = base[2] + np.radians(rng.uniform(*sector)), rng.uniform(*distance)
     return q, base, np.array([foot[0] + r * np.cos(a), foot[1] + r * np.sin(a), rng.uniform(0.3, 1.0)])
 
 
 def run_postures(goals: int = 30, seed: int = 5, sector: tuple[float, float] = (135.0, 225.0),
-                 max_s: float = 40.0) -> list[dict]:  # fmt: skip
+                 max_s: float = 40.0, distance: tuple[float, float] = (1.0, 3.0)) -> list[dict]:  # fmt: skip
     """Per goal: seconds to within 1 mm (None: not within ``max_s``) and the budget."""
     body, rng, out = load_mobile("mobile-manus"), np.random.default_rng(seed), []
     for k in range(goals):
-        q, base, goal = start_and_goal(body, rng, sector)
+        q, base, goal = start_and_goal(body, rng, sector, distance)
         budget = body.beyond_reach(q, base, goal) / body.limits.max_v + SLACK_S
         r = run_goal(body, goal, ticks=int(max_s / 0.01), seed=k, held=1, start=(q, base))
         reached = bool(np.linalg.norm(r.ee[-1] - goal) < 1e-3)
@@ -72,13 +73,21 @@ def _sector(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _distance(text: str) -> tuple[float, float]:
+    lo, hi = _sector(text)
+    if not 0 < lo <= hi <= 10:
+        raise argparse.ArgumentTypeError(f"FROM,TO: metres, 0 < FROM <= TO <= 10, not {text!r:.40}")
+    return lo, hi
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--goals", type=lambda t: _count(t, 1, 10_000), default=30)
     parser.add_argument("--seed", type=lambda t: _count(t, 0, 2**63 - 1), default=5)
     parser.add_argument("--sector", type=_sector, default=(135.0, 225.0), help="FROM,TO degrees off the heading")
+    parser.add_argument("--distance", type=_distance, default=(1.0, 3.0), help="FROM,TO m from the arm's foot")
     args = parser.parse_args(argv)
-    s = summary(run_postures(args.goals, args.seed, args.sector))
+    s = summary(run_postures(args.goals, args.seed, args.sector, distance=args.distance))
     print(" ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in s.items()))
 
 
