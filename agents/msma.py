@@ -282,8 +282,9 @@ class ModelJointAgent(Foresight, JointAgent):
         self._rprop(center, side, better, moved, tracking)
         move, exploring = self._explore(obs, qj, d0, moved, move, d_explore)
         move = self._fall_back(qj, d0, exploring, move)
-        if self.body is not None:  # the platform turning to a goal beyond my reach: it brings the goal round
-            move = np.where(self._mine(self._turning_to_far_goal(obs, self.unmoved >= self.params.stopped_ticks)), 0.0, move)
+        if self.body is not None:  # the platform turning in place to a still goal away from my foot: it brings it round
+            waits = self._turning_to_far_goal(obs, self.unmoved >= self.params.stopped_ticks)
+            move = np.where(self._mine(waits), 0.0, move)
         hold = (d0 <= self.params.hold_m) & ~moved if tracking else d0 <= self.params.hold_m
         move = np.where(hold, 0.0, move)
         self.velocity = move

@@ -63,18 +63,22 @@ def _count(text: str, lo: int, hi: int) -> int:
     return n
 
 
-def _sector(text: str) -> tuple[float, float]:
+def _pair(text: str, unit: str) -> tuple[float, float]:
     try:
         lo, hi = (float(x) for x in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"FROM,TO in degrees, not {text!r:.40}") from None
+        raise argparse.ArgumentTypeError(f"FROM,TO in {unit}, not {text!r:.40}") from None
     if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-        raise argparse.ArgumentTypeError(f"FROM,TO: two finite angles, FROM <= TO, not {text!r:.40}")
+        raise argparse.ArgumentTypeError(f"FROM,TO: two finite {unit}, FROM <= TO, not {text!r:.40}")
     return lo, hi
 
 
+def _sector(text: str) -> tuple[float, float]:
+    return _pair(text, "degrees")
+
+
 def _distance(text: str) -> tuple[float, float]:
-    lo, hi = _sector(text)
+    lo, hi = _pair(text, "metres")
     if not 0 < lo <= hi <= 10:
         raise argparse.ArgumentTypeError(f"FROM,TO: metres, 0 < FROM <= TO <= 10, not {text!r:.40}")
     return lo, hi

@@ -47,9 +47,7 @@ def start_pose(start: tuple[float, float, float] | None, body) -> tuple[float, f
         raise ValueError("--start places a mobile platform: this arm has a fixed base (--arm mobile-manus)")
     x, y, heading = (finite(v, "--start") for v in start)
     if not math.hypot(x, y) <= limits.GOAL_BOUND_M:
-        raise ValueError(
-            f"--start {math.hypot(x, y):.3g} m from the origin is beyond the {limits.GOAL_BOUND_M:g} m bound"
-        )
+        raise ValueError(f"--start {math.hypot(x, y):.3g} m from the origin is beyond the {limits.GOAL_BOUND_M:g} m bound")
     between(heading, "--start HEADING", -360, 360, " degrees")
     return x, y, math.radians(heading)
 

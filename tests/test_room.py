@@ -113,7 +113,7 @@ def test_a_scene_of_many_shapes_keeps_a_bounded_number_of_subsets():
         near = scene.around(rng.uniform(0, 8, (4, 3)), 0.3)
         assert set(near.shapes) <= set(shapes)
         met.add(near.shapes)
-    assert len(met) > 2 * 64  # the bound is what keeps the cache small ...
+    assert len(met) > 2 * MAX_SUBSETS  # the bound is what keeps the cache small ...
     assert len(scene.cached("around", dict)) <= MAX_SUBSETS and len(scene._arrays) <= 8  # ... all the scene keeps
 
 
