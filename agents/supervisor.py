@@ -333,10 +333,16 @@ class Supervisor:
         with self.lock:
             self.goal, self.goal_quat, self.goal_follow, self.goal_sent_at = p, quat, g.follow, time.monotonic()
 
+    def base_now(self) -> list[float] | None:
+        """Where the platform is, as the simulator's last heartbeat shows (before one, where it started)."""
+        sim = self.sim
+        return list(sim.base) if sim is not None and sim.base is not None else self.base
+
     def check_clear(self, p: list[float]) -> None:
-        """ValueError unless the gripper can be at goal ``p`` clear of the scene (mobile arms)."""
+        """ValueError unless the gripper can be at goal ``p`` clear of the scene, and the platform, from where it
+        is, can take it near (mobile arms)."""
         if self.room is not None:
-            check_clear(self.room, p)
+            check_clear(self.room, p, base=self.base_now())
 
     def _on_alive(self, name: str, alive: bool) -> None:
         child = self.children.get(name)

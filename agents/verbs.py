@@ -172,12 +172,10 @@ def goal(sup: Supervisor, args: dict) -> dict:
     if sup.simulator.watch.state is State.GAVE_UP:
         raise ValueError(f"the simulator {alarm(sup.simulator)}; the goal was not set")
     follow = bool(args.get("follow", False))  # a trajectory's next point: the same episode
-    sim = sup.sim
     if sup.body is None:
         beyond = max(0.0, float(np.linalg.norm(p)) - sup.arm.reach())
     else:  # from where the arm's foot is now: the base can close the gap
-        base = sim.base if sim is not None and sim.base is not None else sup.base
-        beyond = sup.body.beyond_reach(np.array(sup.q), np.array(base), p)
+        beyond = sup.body.beyond_reach(np.array(sup.q), np.array(sup.base_now()), p)
     with sup.lock:
         sup.goal, sup.goal_quat, sup.goal_follow, sup.goal_sent_at = p, quat, follow, time.monotonic()
     sup.node.put(keys.goal(sup.spec.swarm), Goal(p=p, follow=follow, quat=quat))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arph.sim.floor import Floor
 from arph.sim.mobile import MobileArm, to_world
 from arph.sim.scene import Scene
 
@@ -64,6 +65,12 @@ class Room:
         reach = np.linalg.norm(body.mount[:2]) + body.arm.reach() + fp.link_radius  # the farthest a link gets
         self._extent = max(reach, float(np.linalg.norm(self._outline[:, :2], axis=-1).max())) + HORIZON_M + SLACK_M
         self._belt_extent = float(np.linalg.norm(body.belt.origins(), axis=-1).max()) + body.belt.max_m + SLACK_M
+
+    @property
+    def floor(self) -> Floor:
+        """Where the platform can take its arm in the scene (``sim/floor.py``), worked out when first asked and kept
+        with the scene (``placement.scene_for`` asks, checking the scene's goals, before anything starts)."""
+        return self.scene.cached(("floor", self.body.name), lambda: Floor(self.body, self.scene))
 
     def focus(self, base: np.ndarray) -> None:
         """For one robot at ``base``: judge it against the shapes near it alone (the module's docstring)."""

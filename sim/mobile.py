@@ -106,6 +106,10 @@ class MobileArm:
         foot = self.points(q, base)[..., 0, :]
         return max(0.0, float(np.linalg.norm(np.asarray(goal) - foot)) - self.arm.reach())
 
+    def horizontal_reach(self) -> float:
+        """The farthest the gripper gets from the wheel axle on the floor's plane (m): the arm's foot, then its reach."""
+        return float(np.linalg.norm(self.mount[:2])) + self.arm.reach()
+
     def limit(self, v, w, v_prev, w_prev, dt: float):
         """Commanded (v, w) clipped to the speed and acceleration limits."""
         lim = self.limits

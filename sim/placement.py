@@ -29,7 +29,7 @@ def scene_for(name: str | None, arm: Arm, body: MobileArm | None, start: Sequenc
     room = Room(body, scene)
     check_start(room, start_pose(scene, body, start))
     for where, p in zip(scene.goal_names, scene.goals, strict=True):
-        check_goal(room, p, f"scene {scene.name}: goal {where!r}")
+        check_goal(room, p, f"scene {scene.name}: goal {where!r}", start_pose(scene, body, start))
     return scene
 
 
@@ -55,15 +55,20 @@ def check_start(room: Room, base: np.ndarray) -> None:
                          f"({float(clear.arm):+.3f} m)")  # fmt: skip
 
 
-def check_goal(room: Room, p: Sequence[float], where: str = "goal") -> None:
+def check_goal(room: Room, p: Sequence[float], where: str = "goal", base: Sequence[float] | None = None) -> None:
     """SceneError (a ValueError) unless the gripper can be at ``p`` clear: farther than a link's radius from every
-    shape and from the floor."""
+    shape and from the floor; and, the platform at ``base``, unless it can drive to where the gripper gets near
+    ``p`` (``sim/floor.py``: a goal beyond the walls)."""
     point = np.array(p, dtype=float)
     radius = room.body.footprint.link_radius
     d = float(room.scene.distance(point))
-    if d > radius:
-        return
     shown = [round(float(v), 4) for v in point]
+    if d > radius:
+        if base is not None and not room.floor.within_reach(np.asarray(base, dtype=float), point):
+            at = ", ".join(f"{float(v):.2f}" for v in base[:2])
+            raise SceneError(f"{where} {shown} is walled off: nowhere the platform can drive from ({at}) brings the "
+                             f"gripper within reach of it")  # fmt: skip
+        return
     if d <= 0:
         what = "below the floor" if point[2] <= 0 else f"inside {_shape_at(room.scene, point)}"
         raise SceneError(f"{where} {shown} is {what}")

@@ -140,6 +140,10 @@ class Scene:
         close = np.linalg.norm(centres - xy, axis=-1) - bounds <= radius
         return self if close.all() else Scene(self.name, tuple(s for s, c in zip(self.shapes, close, strict=True) if c))
 
+    def extents(self) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 3) the lowest and (S, 3) the highest corners of each shape's bounding box, cached."""
+        return self.cached("extents", lambda: _extents(self.shapes))
+
     def around(self, points: np.ndarray, radius: float) -> Scene:
         """The shapes whose bounding boxes come within ``radius`` of the bounding box of ``points`` (..., 3), or
         (..., 2) on the floor: the rest are farther than ``radius`` from every point, so a distance read up to
@@ -149,7 +153,7 @@ class Scene:
         p = np.asarray(points, dtype=float)
         p = p.reshape(-1, p.shape[-1])
         k = p.shape[-1]
-        lo, hi = self.cached("extents", lambda: _extents(self.shapes))
+        lo, hi = self.extents()
         lo, hi = lo[:, :k], hi[:, :k]
         gap = np.maximum(np.maximum(lo - p.max(axis=0), p.min(axis=0) - hi), 0.0)
         close = (gap * gap).sum(axis=-1) < radius * radius

@@ -108,7 +108,7 @@ class Simulator:
             p = check_goal(g.p, self.dim, self.spec.goal_bound)
             quat = check_orientation(g.quat, self.world.posable)
             if self.world.room is not None:
-                check_clear(self.world.room, p)
+                check_clear(self.world.room, p, base=self.world.base)
         except ValueError as exc:
             self.node.drops.count(key, str(exc))
             return

@@ -43,6 +43,11 @@ BAD = {
                   '[[goal]]\nname = "cup"\np = [3, 3, 0.5]\n', "goal 'cup'"),
     "graze.toml": ('[[box]]\nname = "table"\ncenter = [3, 3, 0.36]\nsize = [1, 1, 0.72]\n'
                    '[[goal]]\nname = "cup"\np = [3, 3, 0.74]\n', "goal 'cup' [3.0, 3.0, 0.74] is 0.020 m from box 'table'"),
+    "walled.toml": ('[start]\nbase = [1.5, 1.5, 0]\n' + "".join(
+        f'[[wall]]\nname = "{n}"\nfrom = {a}\nto = {b}\n' for n, a, b in (
+            ("south", [-0.05, 0], [3.05, 0]), ("north", [-0.05, 3], [3.05, 3]), ("west", [0, 0.05], [0, 2.95]),
+            ("east", [3, 0.05], [3, 2.95]))) + '[[goal]]\nname = "cup"\np = [6, 1.5, 0.8]\n',
+        "goal 'cup' [6.0, 1.5, 0.8] is walled off"),
     "toml.toml": ("[[box]\n", "not valid TOML"),
 }  # fmt: skip
 
@@ -69,7 +74,7 @@ NOWHERE = ["--connect", "tcp/127.0.0.1:9"]  # nothing listens: a command that go
                                      ["dash", "--once", *NOWHERE], ["bench", "room", "--episodes", "1"]])  # fmt: skip
 def test_a_bad_scene_is_one_line_naming_the_shape_on_every_command(bad_scenes, command):
     for path, message in bad_scenes.items():
-        if command[0] != "up" and path.endswith(("start.toml", "graze.toml")):
+        if command[0] != "up" and path.endswith(("start.toml", "graze.toml", "walled.toml")):
             continue  # the robot's checks (its outline, its links' radius): `agent` makes them once the swarm answers
         _one_line_error(runner.invoke(full(), [*command, "--scene", path]), message)
 
@@ -127,6 +132,54 @@ def test_a_goal_the_gripper_cannot_be_at_clear_is_refused():
         check_goal(room, [2.0, 2.0, 0.01])
     with pytest.raises(SceneError, match="below the floor"):
         check_goal(room, [2.0, 2.0, -1.0])
+
+
+def test_a_goal_beyond_the_walls_is_refused_and_one_through_the_door_is_not():
+    room, start = Room(BODY, load_scene("room-doorway")), start_pose(load_scene("room-doorway"), BODY)
+    check_goal(room, [1.2, 6.6, 0.8], base=start)  # the next room's table, through the 85 cm door
+    check_goal(room, [3.6, 7.0, 0.8], base=[3.0, 6.0, 0.0])  # and from there
+    with pytest.raises(SceneError, match=r"goal \[2.0, 9.5, 0.8\] is walled off: nowhere the platform can drive from "
+                                         r"\(1.50, 1.50\)"):  # fmt: skip
+        check_goal(room, [2.0, 9.5, 0.8], base=start)
+    check_goal(room, [2.0, 9.5, 0.8])  # without the platform's place, only the gripper's clearance is checked
+    check_goal(Room(BODY, load_scene("empty")), [900.0, -900.0, 0.5], base=[0.0, 0.0, 0.0])  # no walls: open floor
+
+
+def test_a_platform_penned_in_reaches_only_what_is_near_its_pen():
+    walls = "".join(f'[[wall]]\nname = "{n}"\nfrom = {a}\nto = {b}\n' for n, a, b in (
+        ("south", [-0.05, 0], [1.25, 0]), ("north", [-0.05, 1.6], [1.25, 1.6]), ("west", [0, 0.05], [0, 1.55]),
+        ("east", [1.2, 0.05], [1.2, 1.55])))  # fmt: skip
+    room = Room(BODY, scene_from_toml(walls, "pen"))
+    base = [0.6, 0.8, math.pi / 2]
+    check_goal(room, [1.9, 0.8, 0.8], base=base)  # over the east wall, within the arm's reach of the pen
+    with pytest.raises(SceneError, match="walled off"):
+        check_goal(room, [3.5, 0.8, 0.8], base=base)
+
+
+def _clear_pose(room: Room, rng: np.random.Generator) -> np.ndarray | None:
+    """A platform pose drawn anywhere over the scene's floor where the platform is clear of everything."""
+    lo, hi = room.scene.extents()
+    base = np.r_[rng.uniform(lo[:, :2].min(axis=0), hi[:, :2].max(axis=0)), rng.uniform(-math.pi, math.pi)]
+    return base if float(room.base_clearance(base)) > 0 else None
+
+
+@settings(max_examples=60, deadline=None)
+@given(scene=st.sampled_from(["room-table", "room-doorway"]), seed=st.integers(0, 2**32 - 1))
+def test_no_goal_the_platform_can_take_the_gripper_to_is_walled_off(scene, seed):
+    """Sound: every point a clear platform pose and a posture of the arm put the gripper at, anywhere the platform
+    can stand in the scene (both rooms are one floor), is accepted from where the scene starts the platform."""
+    rng = np.random.default_rng(seed)
+    room = Room(BODY, load_scene(scene))
+    start = start_pose(room.scene, BODY)
+    base = None
+    while base is None:
+        base = _clear_pose(room, rng)
+    q = rng.uniform(ARM.lower, ARM.upper)
+    p = BODY.fk(q, base)
+    try:
+        check_goal(room, p, base=start)
+    except SceneError as exc:
+        assert "walled off" not in str(exc)
 
 
 def test_the_specs_carry_the_scene_and_the_start():

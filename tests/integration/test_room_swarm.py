@@ -17,7 +17,7 @@ from arph.bench.hostile import identity
 from arph.bus import keys
 from arph.bus.client import SwarmError
 from arph.bus.feed import StateFeed
-from arph.bus.messages import BaseCommand, Belt, decode, encode
+from arph.bus.messages import BaseCommand, Belt, Goal, decode, encode
 from arph.cli.dashboard.store import DashStore
 
 from .conftest import Swarm
@@ -63,6 +63,16 @@ def test_a_goal_inside_the_table_is_refused_in_one_line(room):
     assert out.returncode == 1 and out.stderr.count("\n") == 1 and "inside box 'table'" in out.stderr
 
 
+def test_a_goal_beyond_the_walls_is_refused_in_one_line_and_goes_nowhere(room):
+    with pytest.raises(SwarmError, match=r"goal \[9.0, 2.0, 0.5\] is walled off"):
+        room.call("goal", p=[9.0, 2.0, 0.5])
+    before = room.status()["dropped"]
+    room.client().session.put(keys.goal(room.name), encode(Goal(p=(9.0, 2.0, 0.5))))  # on the key: dropped, counted
+    room.wait_until(lambda st: st["dropped"]["simulator"] > before["simulator"]
+                    and st["dropped"]["supervisor"] > before["supervisor"], 10, "the goal dropped and counted")  # fmt: skip
+    assert room.status().get("goal") != [9.0, 2.0, 0.5]
+
+
 def _drive_at_the_wall(room, stop: threading.Event) -> None:
     """A careless client on ``cmd/base``: forward at 0.3 m/s, answering every tick the simulator publishes (the base
     agent, which keeps clear, is frozen meanwhile)."""
@@ -84,7 +94,7 @@ def test_a_platform_driven_into_a_wall_is_stopped_and_counted_and_junk_on_the_be
     with DashStore(room.endpoint, room.name) as store:
         store.start()
         store.answered.wait(5)
-        room.call("goal", p=[3.0, 6.5, 0.6])  # beyond the north wall
+        room.call("goal", p=[3.0, 5.6, 0.6])  # beyond the north wall, within the arm's reach of it
         for payload in (b"\xff", msgpack.packb({"v": 2, "ranges": [float("nan")], "tick": 1, "t": 0.0}),
                         msgpack.packb({"v": 2, "ranges": [], "tick": 1, "t": 0.0}), b"x" * 70000):  # fmt: skip
             room.client().session.put(keys.belt(room.name), payload)
