@@ -67,11 +67,14 @@ class Foresight:
         ``wait_m`` from the arm's foot: the platform is bringing a goal from abeam or behind round to its front.  A
         joint that chased it now would swing the arm round (or over the shoulder) after a goal the turn brings back,
         and end pinned at a limit on its far side; waiting, it reaches once the platform drives (``agents/msma.py``).
-        A moving goal is tracked through the turn as ever."""
+        A moving goal is tracked through the turn as ever; and in a room an arm within twice its margin of something
+        (the clearance the simulator publishes) does not wait: the turn would sweep it in."""
         drive = obs.base_cmd if obs.base_cmd is not None else obs.vw
         if drive is None or obs.base is None:
             return np.zeros(len(obs.goal), dtype=bool)
         in_place = (np.abs(drive[:, 0]) < 1e-3) & (np.abs(drive[:, 1]) > 1e-3) & still
+        if obs.clearance is not None:
+            in_place &= obs.clearance > 2 * self.params.clear_m
         if not in_place.any():  # most ticks: no forward kinematics to look for a goal the turn brings round
             return in_place
         foot = self.body.points(obs.q, obs.base)[:, 0]

@@ -204,3 +204,24 @@ def test_a_batch_episode_stops_at_contact_and_counts_it():
     assert np.all(r.min_clearance_arm >= 0) and np.all(r.min_clearance_base >= 0)
     assert r.collisions.dtype.kind == "i" and np.all(r.collisions >= 0)
     assert np.all(r.path_m >= 0) and r.trail.shape[0] == 3
+
+
+@pytest.mark.parametrize(("clearance", "waits"), [(0.3, True), (0.01, False)])
+def test_an_arm_near_something_does_not_wait_out_a_turn_in_place(clearance, waits):
+    """While the platform turns in place toward a far goal the model agents hold their joints (``agents/ahead.py``),
+    but not with the arm within twice its margin of something: the turn would sweep the arm into it."""
+    from arph.agents.msma import MsmaParams
+    from arph.agents.team import msma_team
+
+    arm, body = load_robot("mobile-manus")
+    team = msma_team(arm, "model", 0.01, MsmaParams(), body=body, room=Room(body, load_scene("room-table")))
+    team.reset(1)
+    q, base = body.home()
+    goal = np.array([[4.9, 3.78, 0.77]])
+    moved = []
+    for tick in range(5):
+        obs = Observation(goal=goal, episode=np.zeros(1, int), tick=np.array([tick]), ee=body.fk(q, base)[None],
+                          q=q[None], base=base[None], vw=np.array([[0.0, 0.4]]), base_cmd=np.array([[0.0, 0.4]]),
+                          clearance=np.array([clearance]))  # fmt: skip
+        moved.append(np.abs(team.act(obs)[0]).max())
+    assert (max(moved) == 0.0) == waits
