@@ -95,9 +95,9 @@ class MsmaParams:
     stopped_ticks: int = 3  # model mode: a goal that moved, then stood still this long, has stopped (less: a late goal)
     clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
     wait_m: float = 0.45  # mobile arms: a still goal farther than this from the arm's foot waits out a turn in place
-    lead: float = 0.0  # model mode, a still goal: my trials judged against the others going on by this share of their last motion
-    square: bool = False  # model mode, deciding at once: the vertex of the parabola through the squared distances
-    aim: float = 0.0  # model mode: my trial judged as if the nearest joint before me seen to move re-aims the arm by up to this many of its ticks
+    # model mode, planar arm on a fixed base, position goals: my trial is judged as if the nearest joint before mine seen
+    # to move turned the chain beyond it towards the goal, by up to this many ticks of its speed (0: judged as it is)
+    aim: float = 30.0
     seed: int = 0
 
 
@@ -200,8 +200,8 @@ class ModelJointAgent(Foresight, JointAgent):
         self.q_prev = np.zeros((batch, 0))
         self.follows = np.zeros((batch, 0))  # how far each joint has been seen to carry out its command
         self.unmoved = np.full(batch, UNSEEN)  # ticks since the goal last moved
-        self.q_seen = np.zeros((batch, 0))  # the blackboard last tick (``aim``)
-        self.stirred = np.zeros((batch, 0), dtype=bool)  # the joints seen to move this goal (``aim``)
+        self.q_seen = np.zeros((batch, 0))  # the blackboard last tick (``_aimed``)
+        self.stirred = np.zeros((batch, 0), dtype=bool)  # the joints seen to move since my reset (``_aimed``)
         self.goal_rot = (None, None)  # pose goals: the goals array seen last and its rotations
 
     def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
@@ -232,41 +232,49 @@ class ModelJointAgent(Foresight, JointAgent):
         for t, v in zip(delta, values, strict=True):
             np.subtract(v, ahead[:, at], out=t)  # my joint's turn from where it is in ``ahead``
         swung = chain.swing(hinges, at, delta)
-        if self.params.aim and self.group and chain.dim == 2:
+        if self._aims(obs):
             return [self._mine(now), *self._aimed(obs, hinges, swung)]
         trials = distance_of(swung, goal[..., None] if self.group else goal)
         return [self._mine(now), *trials]
 
-    def _aimed(self, obs: Observation, hinges, swung) -> np.ndarray:
-        """Each trial's distance once the nearest joint before mine that has been seen to move this goal
-        turns the chain beyond it (mine too) towards the goal, by up to ``aim`` ticks of its speed and within
-        its limits: a step of mine that mends the reach but spoils the aim is then judged by the reach
-        (a crawl along a curved valley, coordinate by coordinate, otherwise).  Planar, in a group."""
+    def _aims(self, obs: Observation) -> bool:
+        """Whether my trials are judged aimed (``_aimed``): a planar arm on a fixed base, a position goal."""
+        return self.params.aim > 0 and self.body is None and self.arm.chain.dim == 2 and not pose.is_pose(obs.goal)
+
+    def _aimed(self, obs: Observation, hinges, swung) -> list[np.ndarray]:
+        """Each trial's distance once the nearest joint before mine that has been seen to move (since my reset:
+        nobody is told which joints are broken, the blackboard shows which ones move) turns the chain beyond
+        it, mine included, towards the goal, by up to ``aim`` ticks of its speed and within its limits.  A step
+        of mine that mends the reach but spoils the aim is then judged by the reach, which the joint before me
+        sets right after: judged as it is, each joint crawls along a curved valley, coordinate by coordinate
+        (near the edge of the workspace above all), for the aim it spoils outweighs the reach it mends.  The
+        first joint seen to move judges by the distance as it is.  Planar: the turn about a pivot is one
+        angle, ``atan2`` of the cross and dot products of the lever and the way to the goal."""
         q = obs.q
         if self.q_seen.shape != q.shape:
             self.q_seen, self.stirred = q.copy(), np.zeros(q.shape, dtype=bool)
         self.stirred = self.stirred | (q != self.q_seen)
         self.q_seen = q.copy()
         n = q.shape[1]
-        last = np.maximum.accumulate(np.where(self.stirred, np.arange(n), -1), axis=1)  # (B, n)
-        before = np.asarray(self.joint) - 1
-        piv = np.where(before >= 0, last[:, np.maximum(before, 0)], -1)  # (B, K)
-        has = piv >= 0
-        pk = np.maximum(piv, 0)
-        px = np.take_along_axis(hinges.pivot[0], pk, axis=1)
-        py = np.take_along_axis(hinges.pivot[1], pk, axis=1)
-        qk = np.take_along_axis(q, pk, axis=1)
-        reach = self.params.aim * self.arm.max_speed[pk] * self.dt
-        lo = np.maximum(self.arm.lower[pk] - qk, -reach)
-        hi = np.minimum(self.arm.upper[pk] - qk, reach)
-        gx, gy = obs.goal[:, 0:1], obs.goal[:, 1:2]
+        seen = np.maximum.accumulate(np.where(self.stirred, np.arange(n), -1), axis=1)  # (B, n): last stirred up to j
+        before = np.atleast_1d(self.joint) - 1
+        pivot = np.where(before >= 0, seen[:, np.maximum(before, 0)], -1)  # (B, K) the joint that re-aims, -1: none
+        k = np.maximum(pivot, 0)
+        px, py, qk = (np.take_along_axis(c, k, axis=1) for c in (hinges.pivot[0], hinges.pivot[1], q))
+        if not self.group:
+            pivot, k, px, py, qk = pivot[:, 0], k[:, 0], px[:, 0], py[:, 0], qk[:, 0]
+        reach = self.params.aim * self.arm.max_speed[k] * self.dt
+        lo, hi = np.maximum(self.arm.lower[k] - qk, -reach), np.minimum(self.arm.upper[k] - qk, reach)
+        gx, gy = self._mine(obs.goal[:, 0]), self._mine(obs.goal[:, 1])
         wx, wy = gx - px, gy - py
-        x, y = swung
-        rx, ry = x - px, y - py
-        phi = np.where(has, np.clip(np.arctan2(rx * wy - ry * wx, rx * wx + ry * wy), lo, hi), 0.0)
-        c, s = np.cos(phi), np.sin(phi)
-        ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy
-        return np.sqrt(ax * ax + ay * ay)
+        out = []
+        for x, y in zip(*swung, strict=True):
+            rx, ry = x - px, y - py
+            turn = np.minimum(np.maximum(np.arctan2(rx * wy - ry * wx, rx * wx + ry * wy), lo), hi)
+            c, s = np.cos(np.where(pivot >= 0, turn, 0.0)), np.sin(np.where(pivot >= 0, turn, 0.0))
+            ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy
+            out.append(np.sqrt(ax * ax + ay * ay))
+        return out
 
     def _pose_distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray]) -> list[np.ndarray]:
         """``_distances`` of a pose goal, each the ``pose.weighed`` error: turning my joint turns the end effector's
@@ -337,18 +345,10 @@ class ModelJointAgent(Foresight, JointAgent):
         base = self._base_ahead(obs)
         center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
         up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
-        leads = self.params.lead != 0 and obs.dq_cmd is None and self.body is None
-        if leads:
-            prev = obs.q if self.q_prev.shape != obs.q.shape else self.q_prev
-            self.q_prev = obs.q.copy()
-            ahead = obs.q + np.where(moved_ep[:, None], 1.0, self.params.lead) * (obs.q - prev)
-            tracking = True
-        else:
-            ahead = self._others_ahead(obs, moved_ep, tracking)
-        aims = self.params.aim != 0 and self.group and self.body is None and not pose.is_pose(obs.goal)
-        if aims and not tracking:
-            tracking, leads = True, True  # the centre judged the same way as the sides
-        values = [up, down, center] if tracking else [up, down]
+        ahead = self._others_ahead(obs, moved_ep, tracking)
+        aims = self._aims(obs)  # the centre then judged aimed too, as the sides
+        judged = tracking or aims
+        values = [up, down, center] if judged else [up, down]
         roaming = self.keep_clear is not None and (self.target == self.target).any()
         if roaming:
             ms = self.max_step
@@ -357,7 +357,7 @@ class ModelJointAgent(Foresight, JointAgent):
         d_explore = d_moved.pop() if roaming else None
         self.best_q = np.where(d0 < self.best, qj, self.best_q)
         self.best = np.minimum(self.best, d0)
-        d_center = (d_moved[0] if leads else np.where(moved, d_moved[0], d0)) if tracking else d0
+        d_center = (d_moved[0] if aims else np.where(moved, d_moved[0], d0)) if judged else d0
         return center, up, down, d0, d_plus, d_minus, d_center, d_explore
 
     def _choose(self, obs: Observation, qj, center, up, down, d_plus, d_minus, d_center) -> tuple[np.ndarray, ...]:
@@ -372,7 +372,7 @@ class ModelJointAgent(Foresight, JointAgent):
         # falls short, a damping the team that decides at once needs: exact, it tracks worse).
         seen = obs.dq_cmd is not None
         f_plus, f_center, f_minus = (
-            (d * d for d in (d_plus, d_center, d_minus)) if seen or self.params.square else (d_plus, d_center, d_minus)
+            (d * d for d in (d_plus, d_center, d_minus)) if seen else (d_plus, d_center, d_minus)
         )
         curve = f_plus - 2 * f_center + f_minus
         vertex = clip(0.5 * self.step * (f_minus - f_plus) / np.where(curve > 0, curve, np.inf), -self.step, self.step)
