@@ -98,6 +98,7 @@ class MsmaParams:
     # model mode, planar arm on a fixed base, position goals: my trial is judged as if the nearest joint before mine seen
     # to move turned the chain beyond it towards the goal, by up to this many ticks of its speed (0: judged as it is)
     aim: float = 30.0
+    busy: float = 0.9  # model mode, fixed base: while a joint moves faster than this share of its speed, no tick counts as stuck
     seed: int = 0
 
 
@@ -138,7 +139,7 @@ class JointAgent(StateArrays):
         self.seen = obs.goal.copy()
         return moved
 
-    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False) -> np.ndarray:
+    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False, busy=False) -> np.ndarray:
         """Update the stuck watch with the shared distance; True where stuck: no 1%
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
         narrow valley still makes progress and keeps a step; a local minimum does not).
@@ -147,7 +148,7 @@ class JointAgent(StateArrays):
         p = self.params
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
-        self.idle = np.where(better, 0, self.idle + 1)
+        self.idle = np.where(better, 0, self.idle + 1) if busy is False else np.where(better, 0, self.idle + ~busy)
         waiting = self.idle > p.patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
@@ -237,6 +238,20 @@ class ModelJointAgent(Foresight, JointAgent):
         trials = distance_of(swung, goal[..., None] if self.group else goal)
         return [self._mine(now), *trials]
 
+    def _see(self, q: np.ndarray) -> np.ndarray | bool:
+        """Note which joints the blackboard shows moving (``stirred``, for ``_aimed``); (B,) True where a joint
+        moved by more than ``busy`` of its tick's speed since last tick (fixed base only; False elsewhere)."""
+        if self.body is not None or not (self.params.busy or self.params.aim):
+            return False
+        if self.q_seen.shape != q.shape:
+            self.q_seen, self.stirred = q.copy(), np.zeros(q.shape, dtype=bool)
+        step = q - self.q_seen
+        self.stirred = self.stirred | (step != 0)
+        self.q_seen = q.copy()
+        if not self.params.busy:
+            return False
+        return (np.abs(step) > self.params.busy * self.arm.max_speed * self.dt).any(axis=1)
+
     def _aims(self, obs: Observation) -> bool:
         """Whether my trials are judged aimed (``_aimed``): a planar arm on a fixed base, a position goal."""
         return self.params.aim > 0 and self.body is None and self.arm.chain.dim == 2 and not pose.is_pose(obs.goal)
@@ -251,30 +266,36 @@ class ModelJointAgent(Foresight, JointAgent):
         first joint seen to move judges by the distance as it is.  Planar: the turn about a pivot is one
         angle, ``atan2`` of the cross and dot products of the lever and the way to the goal."""
         q = obs.q
-        if self.q_seen.shape != q.shape:
-            self.q_seen, self.stirred = q.copy(), np.zeros(q.shape, dtype=bool)
-        self.stirred = self.stirred | (q != self.q_seen)
-        self.q_seen = q.copy()
         n = q.shape[1]
         seen = np.maximum.accumulate(np.where(self.stirred, np.arange(n), -1), axis=1)  # (B, n): last stirred up to j
-        before = np.atleast_1d(self.joint) - 1
-        pivot = np.where(before >= 0, seen[:, np.maximum(before, 0)], -1)  # (B, K) the joint that re-aims, -1: none
-        k = np.maximum(pivot, 0)
-        px, py, qk = (np.take_along_axis(c, k, axis=1) for c in (hinges.pivot[0], hinges.pivot[1], q))
-        if not self.group:
-            pivot, k, px, py, qk = pivot[:, 0], k[:, 0], px[:, 0], py[:, 0], qk[:, 0]
-        reach = self.params.aim * self.arm.max_speed[k] * self.dt
-        lo, hi = np.maximum(self.arm.lower[k] - qk, -reach), np.minimum(self.arm.upper[k] - qk, reach)
         gx, gy = self._mine(obs.goal[:, 0]), self._mine(obs.goal[:, 1])
+        pivot = self._pivot(seen, np.atleast_1d(self.joint) - 1)
+        return [self._turned(q, hinges, pivot, x, y, gx, gy) for x, y in zip(*swung, strict=True)]
+
+    def _pivot(self, seen: np.ndarray, before: np.ndarray) -> np.ndarray:
+        """The nearest joint at or before ``before`` (mine: (K,) or (1,); or per episode) seen to move: -1 where none."""
+        b = np.broadcast_to(before, (len(seen), len(self.joint)) if self.group else (len(seen),))
+        at = np.maximum(b, 0)
+        idx = np.take_along_axis(seen, at, axis=1) if self.group else np.take_along_axis(seen, at[:, None], axis=1)[:, 0]
+        return np.where(b >= 0, idx, -1)
+
+    def _turned(self, q, hinges, pivot, x, y, gx, gy) -> np.ndarray:
+        """The distance of the trial end effector (x, y) once joint ``pivot`` turns it towards the goal within
+        ``aim`` ticks of its speed and its limits (as it is where ``pivot`` is -1)."""
+        k = np.maximum(pivot, 0)
+        kk = k if self.group else k[:, None]
+        px, py, qk = (np.take_along_axis(c, kk, axis=1) for c in (hinges.pivot[0], hinges.pivot[1], q))
+        if not self.group:
+            px, py, qk = px[:, 0], py[:, 0], qk[:, 0]
+        reach = self.params.aim * self.arm.max_speed[k] * self.dt
+        below, above = self.arm.lower[k] - qk, self.arm.upper[k] - qk
         wx, wy = gx - px, gy - py
-        out = []
-        for x, y in zip(*swung, strict=True):
-            rx, ry = x - px, y - py
-            turn = np.minimum(np.maximum(np.arctan2(rx * wy - ry * wx, rx * wx + ry * wy), lo), hi)
-            c, s = np.cos(np.where(pivot >= 0, turn, 0.0)), np.sin(np.where(pivot >= 0, turn, 0.0))
-            ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy
-            out.append(np.sqrt(ax * ax + ay * ay))
-        return out
+        rx, ry = x - px, y - py
+        want = np.arctan2(rx * wy - ry * wx, rx * wx + ry * wy)
+        turn = np.where(pivot >= 0, np.minimum(np.maximum(want, np.maximum(below, -reach)), np.minimum(above, reach)), 0.0)
+        c, s = np.cos(turn), np.sin(turn)
+        ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy
+        return np.sqrt(ax * ax + ay * ay)
 
     def _pose_distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray]) -> list[np.ndarray]:
         """``_distances`` of a pose goal, each the ``pose.weighed`` error: turning my joint turns the end effector's
@@ -313,6 +334,7 @@ class ModelJointAgent(Foresight, JointAgent):
         (``_rprop``), explore when stuck (``_explore``), go back to my best once the exploration budget is
         spent (``_fall_back``), and hold on the goal."""
         qj = obs.q[:, self.columns]
+        busy = self._see(obs.q)
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).  A goal that
         # stops (``stopped_ticks``) is a new task: my step starts afresh, for tracking had shrunk it to the corrections of a
@@ -327,7 +349,7 @@ class ModelJointAgent(Foresight, JointAgent):
         center, up, down, d0, d_plus, d_minus, d_center, d_explore = self._trials(obs, qj, moved, moved_ep, tracking)
         move, better, side = self._choose(obs, qj, center, up, down, d_plus, d_minus, d_center)
         self._rprop(center, side, better, moved, tracking)
-        move, exploring = self._explore(obs, qj, d0, moved, move, d_explore)
+        move, exploring = self._explore(obs, qj, d0, moved, move, d_explore, busy)
         move = self._fall_back(qj, d0, exploring, move)
         if self.body is not None:  # the platform turning in place to a still goal away from my foot: it brings it round
             waits = self._turning_to_far_goal(obs, self.unmoved >= self.params.stopped_ticks)
@@ -400,7 +422,7 @@ class ModelJointAgent(Foresight, JointAgent):
         self.step = clip(self.step * factor, p.min_step, self.max_step)
         self.last = direction
 
-    def _explore(self, obs: Observation, qj, d0, moved, move, d_explore=None) -> tuple[np.ndarray, np.ndarray]:
+    def _explore(self, obs: Observation, qj, d0, moved, move, d_explore=None, busy=False) -> tuple[np.ndarray, np.ndarray]:
         """Stuck (the stuck watch): head for a random value of my range, then take up the rule there.
         Each ``if`` only skips work that would change nothing (most ticks nobody starts or explores):
         numpy's cost per call is most of a tick at small B.  In a room, an exploration whose next step
@@ -409,7 +431,7 @@ class ModelJointAgent(Foresight, JointAgent):
         p, ms, lo, hi = self.params, self.max_step, self.lo, self.hi
         drives = [x for x in (obs.base_cmd, obs.vw) if x is not None]  # what the base is commanded, and does
         carried = self._mine(np.any(np.concatenate(drives, axis=-1) != 0, axis=-1)) if drives else False
-        stuck = self._watch(d0, moved | carried)  # a base that moves carries me: no exploring, as while the goal moves
+        stuck = self._watch(d0, moved | carried, busy=self._mine(busy) if np.ndim(busy) else busy)  # a base that moves carries me: no exploring, as while the goal moves
         start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
