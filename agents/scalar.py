@@ -49,6 +49,13 @@ class ScalarModelAgent:
         self.max_step = float(np.asarray(agent.max_step)[at])
         self.lo = float(agent.lo[at])
         self.hi = float(agent.hi[at])
+        self.dt = agent.dt
+        self.speeds = [float(v) for v in agent.arm.max_speed]  # every joint's (``busy``, ``_turned``)
+        self.lowers = [float(v) for v in agent.arm.lower]
+        self.uppers = [float(v) for v in agent.arm.upper]
+        chain = agent.arm.chain
+        self.aims = self.params.aim > 0 and chain.dim == 2  # ModelJointAgent._aims (the scalar path: position goals)
+        self.sums = chain._sums_one if self.aims else None  # the end effector and one joint's pivot, in floats
         self.reset()
 
     @classmethod
@@ -68,6 +75,8 @@ class ScalarModelAgent:
         # No goal or blackboard seen yet (width 0) is the scalar's None; else what it saw last.
         twin.seen = tuple(agent.seen[row].tolist()) if agent.seen.shape[-1] else None
         twin.q_prev = agent.q_prev[row].tolist() if agent.q_prev.shape[-1] else None
+        twin.q_seen = agent.q_seen[row].tolist() if agent.q_seen.shape[-1] else None
+        twin.stirred = agent.stirred[row].tolist() if agent.stirred.shape[-1] else None
         return twin
 
     def reset(self) -> None:
@@ -84,6 +93,8 @@ class ScalarModelAgent:
         self.seen: tuple[float, ...] | None = None
         self.unmoved = UNSEEN
         self.q_prev: list[float] | None = None
+        self.q_seen: list[float] | None = None
+        self.stirred: list[bool] | None = None
 
     @staticmethod
     def _distance(ee: Sequence[float], goal: Sequence[float]) -> float:
@@ -97,11 +108,41 @@ class ScalarModelAgent:
             total += (e - g) * (e - g)
         return math.sqrt(total)
 
+    def _aimer(self, ahead: list[float], row: list[float], pivot: int, goal: Sequence[float]):
+        """ModelJointAgent._turned for one configuration: a trial end effector's distance once joint ``pivot``
+        (none: -1) turns it towards the goal within ``aim`` ticks of its speed and its limits."""
+        k = max(pivot, 0)
+        _, _, px, py = self.sums(ahead, k)
+        qk = row[k]
+        reach = self.params.aim * self.speeds[k] * self.dt
+        below, above = self.lowers[k] - qk, self.uppers[k] - qk
+        gx, gy = goal[0], goal[1]
+        wx, wy = gx - px, gy - py
+
+        def aimed(xy: Sequence[float]) -> float:
+            rx, ry = xy[0] - px, xy[1] - py
+            want = math.atan2(rx * wy - ry * wx, rx * wx + ry * wy)
+            turn = min(max(want, max(below, -reach)), min(above, reach)) if pivot >= 0 else 0.0
+            c, s = math.cos(turn), math.sin(turn)
+            ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy
+            return math.sqrt(ax * ax + ay * ay)
+
+        return aimed
+
     def act(self, goal: Sequence[float], episode: int, tick: int, q: Sequence[float]) -> float:
         """My joint's step for this tick; ``tick`` counts from the episode's start, as ``Observation.tick``."""
         p, j, ms, lo, hi = self.params, self.joint, self.max_step, self.lo, self.hi
         row = [float(x) for x in q]  # what np.array([q], dtype=float) holds
         qj = row[j]
+        busy = False  # the blackboard: which joints have moved, and whether one moves at nearly full speed (_see)
+        if p.busy or p.aim:
+            if self.q_seen is None or len(self.q_seen) != len(row):
+                self.q_seen, self.stirred = row, [False] * len(row)
+            steps = [a - b for a, b in zip(row, self.q_seen, strict=True)]
+            self.stirred = [was or step != 0 for was, step in zip(self.stirred, steps, strict=True)]
+            self.q_seen = row
+            if p.busy:
+                busy = any(abs(step) > p.busy * v * self.dt for step, v in zip(steps, self.speeds, strict=True))
         goal = tuple(goal)
         moved = self.seen is not None and goal != self.seen
         self.seen = goal
@@ -123,8 +164,14 @@ class ScalarModelAgent:
         up, down = min(center + step, hi), max(center - step, lo)
         ahead_j = others[j]
         distance = self._distance
-        d_plus, d_minus = distance(turned(up - ahead_j), goal), distance(turned(down - ahead_j), goal)
-        d_center = distance(turned(center - ahead_j), goal) if moved else d0
+        if self.aims:  # judged aimed (ModelJointAgent._aimed): the nearest joint before mine seen to move turns us
+            pivot = max((i for i in range(j) if self.stirred[i]), default=-1)
+            aimed = self._aimer(others, row, pivot, goal)
+            d_plus, d_minus = aimed(turned(up - ahead_j)), aimed(turned(down - ahead_j))
+            d_center = aimed(turned(center - ahead_j))
+        else:
+            d_plus, d_minus = distance(turned(up - ahead_j), goal), distance(turned(down - ahead_j), goal)
+            d_center = distance(turned(center - ahead_j), goal) if moved else d0
         # choose (_choose): the better side, else part way to the vertex
         side = up if d_plus <= d_minus else down
         better = min(d_plus, d_minus) < d_center
@@ -142,7 +189,7 @@ class ScalarModelAgent:
         # explore (_explore): the stuck watch (JointAgent._watch), then a random value of my range
         if d0 < self.mark * p.progress or moved:
             self.mark, self.idle = d0, 0
-        else:
+        elif not busy:
             self.idle += 1
         collapsed = self.step < p.collapse * ms
         stuck = (
