@@ -23,14 +23,19 @@ does the same and simply has no effect.
 model).  The agent evaluates its own joint at +step and -step with the others held,
 moves the better way if it beats staying, else holds.  Its step grows while it keeps
 its direction and halves when it reverses or holds (as in Rprop), which damps the
-overshoot of many agents moving at once toward the same target.
+overshoot of many agents moving at once toward the same target.  On a planar arm on a
+fixed base a trial (and staying) is judged *aimed*: by the distance once the nearest joint
+before mine seen to move on the blackboard has turned the chain towards the goal, by up to
+``aim`` ticks of its speed and within its limits (``_aimed``); judged as it is, the joints
+crawl along curved valleys coordinate by coordinate.
 
 **Stuck -> explore** (both modes).  The distance function has local minima: with
 locked joints, near the workspace boundary, and above all where the arm has wrapped
 the wrong way round and a joint is pinned at its limit while the goal needs it on
 the other side.  Each agent watches the same shared distance: when it has not
 improved by 1% for ``patience`` ticks while the goal is not reached, the agent
-explores.  A model agent drives its joint to a set-point drawn uniformly over its
+explores (on a fixed base a model agent counts no tick while some joint moves at nearly
+its full speed, ``busy``: another agent travelling to its set-point).  A model agent drives its joint to a set-point drawn uniformly over its
 own range (it knows its joint and limits); a blind agent, which has neither, sweeps
 its joint in a random direction for a random number of ticks at full speed.  Then
 descent resumes from wherever the arm is.  Together these are random restarts of the
