@@ -103,7 +103,10 @@ class MsmaParams:
     # model mode, planar arm on a fixed base, position goals: my trial is judged as if the nearest joint before mine seen
     # to move turned the chain beyond it towards the goal, by up to this many ticks of its speed (0: judged as it is)
     aim: float = 30.0
-    busy: float = 0.9  # model mode, fixed base: while a joint moves faster than this share of its speed, no tick counts as stuck
+    # model mode, fixed base: while a joint moves at more than this share of its speed (and not faster than its speed: a
+    # noisy motor's jolts are not a joint travelling), no tick counts as stuck, and (``sync``) no exploration ends
+    busy: float = 0.9
+    sync: bool = True
     seed: int = 0
 
 
@@ -255,7 +258,9 @@ class ModelJointAgent(Foresight, JointAgent):
         self.q_seen = q.copy()
         if not self.params.busy:
             return False
-        return (np.abs(step) > self.params.busy * self.arm.max_speed * self.dt).any(axis=1)
+        speed = self.arm.max_speed * self.dt
+        size = np.abs(step)
+        return ((size > self.params.busy * speed) & (size <= speed * (1 + 1e-9))).any(axis=1)
 
     def _aims(self, obs: Observation) -> bool:
         """Whether my trials are judged aimed (``_aimed``): a planar arm on a fixed base, a position goal."""
@@ -451,6 +456,8 @@ class ModelJointAgent(Foresight, JointAgent):
         if exploring.any():
             away = self.target - qj
             arrived = np.abs(away) <= ms  # False where not exploring (nan)
+            if p.sync and np.ndim(busy):  # at my set-point, I wait for the joints still travelling to theirs
+                arrived = arrived & ~self._mine(busy)
             move = np.where(exploring, clip(away, -ms, ms), move)
             self.idle = np.where(exploring, 0, self.idle)
             if arrived.any():

@@ -141,8 +141,11 @@ class ScalarModelAgent:
             steps = [a - b for a, b in zip(row, self.q_seen, strict=True)]
             self.stirred = [was or step != 0 for was, step in zip(self.stirred, steps, strict=True)]
             self.q_seen = row
-            if p.busy:
-                busy = any(abs(step) > p.busy * v * self.dt for step, v in zip(steps, self.speeds, strict=True))
+            if p.busy:  # a joint travelling at nearly its speed, not a noisy motor's jolt beyond it
+                busy = any(
+                    p.busy * (v * self.dt) < abs(step) <= (v * self.dt) * (1 + 1e-9)
+                    for step, v in zip(steps, self.speeds, strict=True)
+                )
         goal = tuple(goal)
         moved = self.seen is not None and goal != self.seen
         self.seen = goal
@@ -206,7 +209,7 @@ class ScalarModelAgent:
         if exploring:
             move = _clip(self.target - qj, -ms, ms)
             self.idle = 0
-            if abs(self.target - qj) <= ms:  # arrived
+            if abs(self.target - qj) <= ms and not (p.sync and busy):  # arrived (once no joint travels: ``sync``)
                 self.target, self.mark, self.step = NAN, INF, p.step0 * ms
 
         # fall back (_fall_back), then hold on the goal
