@@ -35,7 +35,8 @@ the wrong way round and a joint is pinned at its limit while the goal needs it o
 the other side.  Each agent watches the same shared distance: when it has not
 improved by 1% for ``patience`` ticks while the goal is not reached, the agent
 explores (on a fixed base a model agent counts no tick while some joint moves at nearly
-its full speed, ``busy``: another agent travelling to its set-point).  A model agent drives its joint to a set-point drawn uniformly over its
+its full speed, ``busy``: another agent travelling to its set-point; and, at its set-point, it
+waits until no joint travels, ``sync``, so the descent starts from the whole restart).  A model agent drives its joint to a set-point drawn uniformly over its
 own range (it knows its joint and limits); a blind agent, which has neither, sweeps
 its joint in a random direction for a random number of ticks at full speed.  Then
 descent resumes from wherever the arm is.  Together these are random restarts of the
