@@ -23,14 +23,20 @@ does the same and simply has no effect.
 model).  The agent evaluates its own joint at +step and -step with the others held,
 moves the better way if it beats staying, else holds.  Its step grows while it keeps
 its direction and halves when it reverses or holds (as in Rprop), which damps the
-overshoot of many agents moving at once toward the same target.
+overshoot of many agents moving at once toward the same target.  On a planar arm on a
+fixed base a trial (and staying) is judged *aimed*: by the distance once the nearest joint
+before mine seen to move on the blackboard has turned the chain towards the goal, by up to
+``aim`` ticks of its speed and within its limits (``_aimed``); judged as it is, the joints
+crawl along curved valleys coordinate by coordinate.
 
 **Stuck -> explore** (both modes).  The distance function has local minima: with
 locked joints, near the workspace boundary, and above all where the arm has wrapped
 the wrong way round and a joint is pinned at its limit while the goal needs it on
 the other side.  Each agent watches the same shared distance: when it has not
 improved by 1% for ``patience`` ticks while the goal is not reached, the agent
-explores.  A model agent drives its joint to a set-point drawn uniformly over its
+explores (on a fixed base a model agent counts no tick while some joint moves at nearly
+its full speed, ``busy``: another agent travelling to its set-point; and, at its set-point, it
+waits until no joint travels, ``sync``, so the descent starts from the whole restart).  A model agent drives its joint to a set-point drawn uniformly over its
 own range (it knows its joint and limits); a blind agent, which has neither, sweeps
 its joint in a random direction for a random number of ticks at full speed.  Then
 descent resumes from wherever the arm is.  Together these are random restarts of the
@@ -95,6 +101,13 @@ class MsmaParams:
     stopped_ticks: int = 3  # model mode: a goal that moved, then stood still this long, has stopped (less: a late goal)
     clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
     wait_m: float = 0.45  # mobile arms: a still goal farther than this from the arm's foot waits out a turn in place
+    # model mode, planar arm on a fixed base, position goals: my trial is judged as if the nearest joint before mine seen
+    # to move turned the chain beyond it towards the goal, by up to this many ticks of its speed (0: judged as it is)
+    aim: float = 30.0
+    # model mode, fixed base: while a joint moves at more than this share of its speed (and not faster than its speed: a
+    # noisy motor's jolts are not a joint travelling), no tick counts as stuck, and (``sync``) no exploration ends
+    busy: float = 0.9
+    sync: bool = True
     seed: int = 0
 
 
@@ -135,7 +148,7 @@ class JointAgent(StateArrays):
         self.seen = obs.goal.copy()
         return moved
 
-    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False) -> np.ndarray:
+    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False, busy=False) -> np.ndarray:
         """Update the stuck watch with the shared distance; True where stuck: no 1%
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
         narrow valley still makes progress and keeps a step; a local minimum does not).
@@ -144,7 +157,7 @@ class JointAgent(StateArrays):
         p = self.params
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
-        self.idle = np.where(better, 0, self.idle + 1)
+        self.idle = np.where(better, 0, self.idle + 1) if busy is False else np.where(better, 0, self.idle + ~busy)
         waiting = self.idle > p.patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
@@ -174,7 +187,7 @@ class ModelJointAgent(Foresight, JointAgent):
 
     _fields = (
         "step", "last", "velocity", "mark", "idle", "explored", "target", "best", "best_q", "seen", "base_prev", "q_prev",
-        "follows", "unmoved",
+        "follows", "unmoved", "q_seen", "stirred",
     )  # fmt: skip
 
     def __init__(self, *args, **kwargs):
@@ -197,6 +210,8 @@ class ModelJointAgent(Foresight, JointAgent):
         self.q_prev = np.zeros((batch, 0))
         self.follows = np.zeros((batch, 0))  # how far each joint has been seen to carry out its command
         self.unmoved = np.full(batch, UNSEEN)  # ticks since the goal last moved
+        self.q_seen = np.zeros((batch, 0))  # the blackboard last tick (``_aimed``)
+        self.stirred = np.zeros((batch, 0), dtype=bool)  # the joints seen to move since my reset (``_aimed``)
         self.goal_rot = (None, None)  # pose goals: the goals array seen last and its rotations
 
     def _distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray], base) -> list[np.ndarray]:
@@ -226,8 +241,72 @@ class ModelJointAgent(Foresight, JointAgent):
         delta = np.empty((len(values),) + np.shape(values[0]))
         for t, v in zip(delta, values, strict=True):
             np.subtract(v, ahead[:, at], out=t)  # my joint's turn from where it is in ``ahead``
-        trials = distance_of(chain.swing(hinges, at, delta), goal[..., None] if self.group else goal)
+        swung = chain.swing(hinges, at, delta)
+        if self._aims(obs):
+            return [self._mine(now), *self._aimed(obs, hinges, swung)]
+        trials = distance_of(swung, goal[..., None] if self.group else goal)
         return [self._mine(now), *trials]
+
+    def _see(self, q: np.ndarray) -> np.ndarray | bool:
+        """Note which joints the blackboard shows moving (``stirred``, for ``_aimed``); (B,) True where a joint
+        moved by more than ``busy`` of its tick's speed since last tick (fixed base only; False elsewhere)."""
+        if self.body is not None or not (self.params.busy or self.params.aim):
+            return False
+        if self.q_seen.shape != q.shape:
+            self.q_seen, self.stirred = q.copy(), np.zeros(q.shape, dtype=bool)
+        step = q - self.q_seen
+        self.stirred = self.stirred | (step != 0)
+        self.q_seen = q.copy()
+        if not self.params.busy:
+            return False
+        speed = self.arm.max_speed * self.dt
+        size = np.abs(step)
+        return ((size > self.params.busy * speed) & (size <= speed * (1 + 1e-9))).any(axis=1)
+
+    def _aims(self, obs: Observation) -> bool:
+        """Whether my trials are judged aimed (``_aimed``): a planar arm on a fixed base, a position goal."""
+        return self.params.aim > 0 and self.body is None and self.arm.chain.dim == 2 and not pose.is_pose(obs.goal)
+
+    def _aimed(self, obs: Observation, hinges, swung) -> list[np.ndarray]:
+        """Each trial's distance once the nearest joint before mine that has been seen to move (since my reset:
+        nobody is told which joints are broken, the blackboard shows which ones move) turns the chain beyond
+        it, mine included, towards the goal, by up to ``aim`` ticks of its speed and within its limits.  A step
+        of mine that mends the reach but spoils the aim is then judged by the reach, which the joint before me
+        sets right after: judged as it is, each joint crawls along a curved valley, coordinate by coordinate
+        (near the edge of the workspace above all), for the aim it spoils outweighs the reach it mends.  The
+        first joint seen to move judges by the distance as it is.  Planar: the turn about a pivot is one
+        angle, ``atan2`` of the cross and dot products of the lever and the way to the goal."""
+        q = obs.q
+        n = q.shape[1]
+        seen = np.maximum.accumulate(np.where(self.stirred, np.arange(n), -1), axis=1)  # (B, n): last stirred up to j
+        gx, gy = self._mine(obs.goal[:, 0]), self._mine(obs.goal[:, 1])
+        pivot = self._pivot(seen, np.atleast_1d(self.joint) - 1)
+        return [self._turned(q, hinges, pivot, x, y, gx, gy) for x, y in zip(*swung, strict=True)]
+
+    def _pivot(self, seen: np.ndarray, before: np.ndarray) -> np.ndarray:
+        """The nearest joint at or before ``before`` (mine: (K,) or (1,); or per episode) seen to move: -1 where none."""
+        b = np.broadcast_to(before, (len(seen), len(self.joint)) if self.group else (len(seen),))
+        at = np.maximum(b, 0)
+        idx = np.take_along_axis(seen, at, axis=1) if self.group else np.take_along_axis(seen, at[:, None], axis=1)[:, 0]
+        return np.where(b >= 0, idx, -1)
+
+    def _turned(self, q, hinges, pivot, x, y, gx, gy) -> np.ndarray:
+        """The distance of the trial end effector (x, y) once joint ``pivot`` turns it towards the goal within
+        ``aim`` ticks of its speed and its limits (as it is where ``pivot`` is -1)."""
+        k = np.maximum(pivot, 0)
+        kk = k if self.group else k[:, None]
+        px, py, qk = (np.take_along_axis(c, kk, axis=1) for c in (hinges.pivot[0], hinges.pivot[1], q))
+        if not self.group:
+            px, py, qk = px[:, 0], py[:, 0], qk[:, 0]
+        reach = self.params.aim * self.arm.max_speed[k] * self.dt
+        below, above = self.arm.lower[k] - qk, self.arm.upper[k] - qk
+        wx, wy = gx - px, gy - py
+        rx, ry = x - px, y - py
+        want = np.arctan2(rx * wy - ry * wx, rx * wx + ry * wy)
+        turn = np.where(pivot >= 0, np.minimum(np.maximum(want, np.maximum(below, -reach)), np.minimum(above, reach)), 0.0)
+        c, s = np.cos(turn), np.sin(turn)
+        ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy
+        return np.sqrt(ax * ax + ay * ay)
 
     def _pose_distances(self, obs: Observation, ahead: np.ndarray, values: list[np.ndarray]) -> list[np.ndarray]:
         """``_distances`` of a pose goal, each the ``pose.weighed`` error: turning my joint turns the end effector's
@@ -266,6 +345,7 @@ class ModelJointAgent(Foresight, JointAgent):
         (``_rprop``), explore when stuck (``_explore``), go back to my best once the exploration budget is
         spent (``_fall_back``), and hold on the goal."""
         qj = obs.q[:, self.columns]
+        busy = self._see(obs.q)
         # A moving goal (tracking): keep going at the speed that worked, and correct that by
         # +-step (the paper's "keep going", a velocity rather than a position to hold).  A goal that
         # stops (``stopped_ticks``) is a new task: my step starts afresh, for tracking had shrunk it to the corrections of a
@@ -280,7 +360,7 @@ class ModelJointAgent(Foresight, JointAgent):
         center, up, down, d0, d_plus, d_minus, d_center, d_explore = self._trials(obs, qj, moved, moved_ep, tracking)
         move, better, side = self._choose(obs, qj, center, up, down, d_plus, d_minus, d_center)
         self._rprop(center, side, better, moved, tracking)
-        move, exploring = self._explore(obs, qj, d0, moved, move, d_explore)
+        move, exploring = self._explore(obs, qj, d0, moved, move, d_explore, busy)
         move = self._fall_back(qj, d0, exploring, move)
         if self.body is not None:  # the platform turning in place to a still goal away from my foot: it brings it round
             waits = self._turning_to_far_goal(obs, self.unmoved >= self.params.stopped_ticks)
@@ -299,7 +379,9 @@ class ModelJointAgent(Foresight, JointAgent):
         center = clip(qj + (np.where(moved, self.velocity, 0.0) if tracking else 0.0), lo, hi)
         up, down = np.minimum(center + self.step, hi), np.maximum(center - self.step, lo)
         ahead = self._others_ahead(obs, moved_ep, tracking)
-        values = [up, down, center] if tracking else [up, down]
+        aims = self._aims(obs)  # the centre then judged aimed too, as the sides
+        judged = tracking or aims
+        values = [up, down, center] if judged else [up, down]
         roaming = self.keep_clear is not None and (self.target == self.target).any()
         if roaming:
             ms = self.max_step
@@ -308,7 +390,7 @@ class ModelJointAgent(Foresight, JointAgent):
         d_explore = d_moved.pop() if roaming else None
         self.best_q = np.where(d0 < self.best, qj, self.best_q)
         self.best = np.minimum(self.best, d0)
-        d_center = np.where(moved, d_moved[0], d0) if tracking else d0
+        d_center = (d_moved[0] if aims else np.where(moved, d_moved[0], d0)) if judged else d0
         return center, up, down, d0, d_plus, d_minus, d_center, d_explore
 
     def _choose(self, obs: Observation, qj, center, up, down, d_plus, d_minus, d_center) -> tuple[np.ndarray, ...]:
@@ -351,7 +433,7 @@ class ModelJointAgent(Foresight, JointAgent):
         self.step = clip(self.step * factor, p.min_step, self.max_step)
         self.last = direction
 
-    def _explore(self, obs: Observation, qj, d0, moved, move, d_explore=None) -> tuple[np.ndarray, np.ndarray]:
+    def _explore(self, obs: Observation, qj, d0, moved, move, d_explore=None, busy=False) -> tuple[np.ndarray, np.ndarray]:
         """Stuck (the stuck watch): head for a random value of my range, then take up the rule there.
         Each ``if`` only skips work that would change nothing (most ticks nobody starts or explores):
         numpy's cost per call is most of a tick at small B.  In a room, an exploration whose next step
@@ -360,7 +442,7 @@ class ModelJointAgent(Foresight, JointAgent):
         p, ms, lo, hi = self.params, self.max_step, self.lo, self.hi
         drives = [x for x in (obs.base_cmd, obs.vw) if x is not None]  # what the base is commanded, and does
         carried = self._mine(np.any(np.concatenate(drives, axis=-1) != 0, axis=-1)) if drives else False
-        stuck = self._watch(d0, moved | carried)  # a base that moves carries me: no exploring, as while the goal moves
+        stuck = self._watch(d0, moved | carried, busy=self._mine(busy) if np.ndim(busy) else busy)  # a base that moves carries me: no exploring, as while the goal moves
         start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
@@ -375,6 +457,8 @@ class ModelJointAgent(Foresight, JointAgent):
         if exploring.any():
             away = self.target - qj
             arrived = np.abs(away) <= ms  # False where not exploring (nan)
+            if p.sync and np.ndim(busy):  # at my set-point, I wait for the joints still travelling to theirs
+                arrived = arrived & ~self._mine(busy)
             move = np.where(exploring, clip(away, -ms, ms), move)
             self.idle = np.where(exploring, 0, self.idle)
             if arrived.any():
