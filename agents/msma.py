@@ -36,15 +36,16 @@ the other side.  Each agent watches the same shared distance: when it has not
 improved by 1% for ``patience`` ticks while the goal is not reached, the agent
 explores (on a fixed base a model agent counts no tick while some joint moves at nearly
 its full speed, ``busy``: another agent travelling to its set-point; and, at its set-point, it
-waits until no joint travels, ``sync``, so the descent starts from the whole restart).  A model agent drives its joint to a set-point drawn uniformly over its
-own range (it knows its joint and limits); a blind agent, which has neither, sweeps
-its joint in a random direction for a random number of ticks at full speed.  Then
-descent resumes from wherever the arm is.  Together these are random restarts of the
-free joints, so the team escapes any basin with a probability that does not shrink,
-and the chance of never finding the goal's basin falls geometrically with each
-exploration.  Explorations per goal are capped (``max_explorations``); when the
-budget is spent a model agent returns to its joint value at the best distance seen,
-so an unreachable goal ends as close as the team got, not mid-sweep.
+waits until no joint travels, ``sync``, so the descent starts from the whole restart).  A
+model agent drives its joint to a set-point drawn uniformly over its own range (it knows
+its joint and limits); a blind agent, which has neither, sweeps its joint in a random
+direction for a random number of ticks at full speed.  Then descent resumes from wherever
+the arm is.  Together these are random restarts of the free joints, so the team escapes
+any basin with a probability that does not shrink, and the chance of never finding the
+goal's basin falls geometrically with each exploration.  Explorations per goal are capped
+(``max_explorations``); when the budget is spent a model agent returns to its joint value
+at the best distance seen, so an unreachable goal ends as close as the team got, not
+mid-sweep.
 
 **Blind exploration spends its ticks where the distance falls**, from the shared distance
 and the agent's own state alone.  A sweep ends where the arm comes nearer the goal
@@ -157,7 +158,7 @@ class JointAgent(StateArrays):
         p = self.params
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
-        self.idle = np.where(better, 0, self.idle + 1) if busy is False else np.where(better, 0, self.idle + ~busy)
+        self.idle = np.where(better, 0, self.idle + 1 if busy is False else np.where(busy, self.idle, self.idle + 1))
         waiting = self.idle > p.patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
@@ -442,7 +443,8 @@ class ModelJointAgent(Foresight, JointAgent):
         p, ms, lo, hi = self.params, self.max_step, self.lo, self.hi
         drives = [x for x in (obs.base_cmd, obs.vw) if x is not None]  # what the base is commanded, and does
         carried = self._mine(np.any(np.concatenate(drives, axis=-1) != 0, axis=-1)) if drives else False
-        stuck = self._watch(d0, moved | carried, busy=self._mine(busy) if np.ndim(busy) else busy)  # a base that moves carries me: no exploring, as while the goal moves
+        # a base that moves carries me: no exploring, as while the goal moves
+        stuck = self._watch(d0, moved | carried, busy=self._mine(busy) if np.ndim(busy) else busy)
         start = stuck & np.isnan(self.target) if stuck.any() else stuck
         if start.any():  # counter-based: drawing only when needed changes no draw
             self.target = np.where(start, lo + (hi - lo) * self._draw(obs, 0), self.target)
