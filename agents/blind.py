@@ -28,7 +28,7 @@ class BlindJointAgent(JointAgent):
 
     _fields = (
         "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",
-        "origin",
+        "origin", "pos", "target",
     )  # fmt: skip
 
     def reset(self, batch: int) -> None:
@@ -45,6 +45,8 @@ class BlindJointAgent(JointAgent):
         self.seen = np.zeros((batch, 0))
         self.best = np.full(batch, np.inf)  # the least distance seen this episode
         self.origin = np.full(batch, np.inf)  # the distance where the present descent began
+        self.pos = np.full(batch, np.nan)  # where I reckon my joint stands, from a stop homed to and my steps since; nan: not homed
+        self.target = np.full(batch, np.nan)  # a sweep's set-point, reckoned; nan: none (or a sweep that homes)
 
     def act(self, obs: Observation) -> np.ndarray:
         p = self.params
@@ -70,6 +72,8 @@ class BlindJointAgent(JointAgent):
         # Success or fresh: (re)measure here and probe on; failure: go back, measure next tick.
         self.accepted = np.where(failure, np.inf, d)
         probe = np.clip(self.direction * self.step, -self.max_step, self.max_step)
+        if p.blind_clean:  # homed, I know my stop: a probe into it is only as long as my joint can go, and its return exact
+            probe = np.where(np.isfinite(self.pos), np.clip(self.pos + probe, self.lo, self.hi) - self.pos, probe)
         move = np.where(failure, -self.offset, probe)
         self.offset = np.where(failure, 0.0, probe)
 
@@ -82,14 +86,24 @@ class BlindJointAgent(JointAgent):
         start = stuck & (self.sweep == 0)
         home = int(np.ceil(self.span / self.max_step))
         back = np.floor(self._draw(obs, 2) * self.span / self.max_step).astype(int)
-        self.sweep = np.where(start, home + back, self.sweep)
-        self.back = np.where(start, back, self.back)
+        # Homed once, I reckon where my joint stands: the next sweeps head straight for a set-point uniform over my
+        # range, a third of the range on average instead of the range to the stop and half of it back.
+        direct = start & np.isfinite(self.pos) & p.blind_reckon
+        target = self.lo + self._draw(obs, 2) * self.span
+        aim_ticks = np.maximum(np.ceil(np.abs(target - self.pos) / self.max_step), 1).astype(int)
+        self.sweep = np.where(start, np.where(direct, aim_ticks, home + back), self.sweep)
+        self.back = np.where(start, np.where(direct, 0, back), self.back)
+        self.target = np.where(direct, target, np.where(start, np.nan, self.target))
         self.explored = self.explored + start
-        cut = record & ~start & (self.sweep > 0)  # a sweep nearer the goal than ever ends with this tick
+        cut = record & ~start & (self.sweep > 0) & ((self.sweep <= self.back) | (not p.blind_cut_home))  # a sweep nearer the goal than ever ends with this tick
         self.sweep = np.where(cut, 1, self.sweep)
         sweeping = self.sweep > 0
         toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
         move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
+        aim = sweeping & np.isfinite(self.target)
+        if aim.any():
+            move = np.where(aim, np.clip(self.target - self.pos, -self.max_step, self.max_step), move)
+        homed = sweeping & ~aim & (self.sweep == self.back + 1)  # this tick's step is the last toward my stop
         if obs.clearance is not None:
             move = self._step_back(clearance.within(d) & ~start & sweeping, toward, move)
         self.sweep = np.maximum(self.sweep - 1, 0)
@@ -97,12 +111,16 @@ class BlindJointAgent(JointAgent):
         # After a sweep: start afresh from wherever the arm now is.
         self.idle = np.where(sweeping, 0, self.idle)
         self.mark = np.where(ended, np.inf, self.mark)
+        self.target = np.where(ended, np.nan, self.target)
         self.step = np.where(ended, p.step0 * self.max_step, self.step)
 
         hold = d <= p.hold_m
         move = np.where(hold, 0.0, move)
         self.offset = np.where(hold | sweeping, 0.0, self.offset)
         self.accepted = np.where(hold | sweeping, np.inf, self.accepted)
+        self.pos = np.clip(self.pos + move, self.lo, self.hi)  # nan (not homed) stays nan
+        homed &= move == toward * self.max_step  # (not where a sweep in a room stepped back instead)
+        self.pos = np.where(homed, np.where(toward > 0, self.hi, self.lo), self.pos)
         return move
 
     def _step_back(self, breach: np.ndarray, toward: np.ndarray, move: np.ndarray) -> np.ndarray:

@@ -85,6 +85,9 @@ class MsmaParams:
     blind_grow: float = 1.5  # blind mode: on success ...
     blind_shrink: float = 0.85  # ... and on failure (the 1/5 rule)
     spread: float = 2.0  # blind mode: each probe's length is my step times 2**U(-spread, spread)
+    blind_reckon: bool = False  # blind mode: once homed, a sweep heads straight for a set-point it reckons
+    blind_clean: bool = False  # blind mode: once homed, a probe stops at my stop, so its return is exact
+    blind_cut_home: bool = True  # blind mode: a sweep may end on a record while it is still homing
     learn: float = 0.3  # blind mode: how fast an agent learns which way tends to help
     patience: int = 40  # ticks without a 1% improvement before exploring
     progress: float = 0.99
