@@ -28,7 +28,7 @@ class BlindJointAgent(JointAgent):
 
     _fields = (
         "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",
-        "origin", "pos", "target",
+        "origin", "pos", "target", "legs",
     )  # fmt: skip
 
     def reset(self, batch: int) -> None:
@@ -47,6 +47,7 @@ class BlindJointAgent(JointAgent):
         self.origin = np.full(batch, np.inf)  # the distance where the present descent began
         self.pos = np.full(batch, np.nan)  # where I reckon my joint stands, from a stop homed to and my steps since; nan: not homed
         self.target = np.full(batch, np.nan)  # a sweep's set-point, reckoned; nan: none (or a sweep that homes)
+        self.legs = np.zeros(batch, dtype=int)  # legs of the present exploration still to go, each to a fresh set-point
 
     def act(self, obs: Observation) -> np.ndarray:
         p = self.params
@@ -54,7 +55,7 @@ class BlindJointAgent(JointAgent):
             d = pose.distance(obs.ee, obs.goal) if pose.is_pose(obs.goal) else np.linalg.norm(obs.ee - obs.goal, axis=1)
         if obs.clearance is not None:
             d = clearance.judged(d, obs.clearance, p.clear_m)
-        record = d < self.best
+        record = d < self.best * p.blind_cut_ratio
         self.best = np.minimum(self.best, d)
         judged = np.isfinite(self.accepted) & (self.offset != 0)
         success = judged & (d < self.accepted)
@@ -82,21 +83,32 @@ class BlindJointAgent(JointAgent):
         # set-point uniform over my range, found with no encoder and no model.
         moved = self._goal_moved(obs)
         self.origin = np.where((self.mark == np.inf) | moved, d, self.origin)  # a descent begins here
-        stuck = self._watch(d, moved, d < self.origin * p.closing)
+        stuck = self._watch(d, moved, d < self.origin * p.closing, p.blind_patience)
         start = stuck & (self.sweep == 0)
         home = int(np.ceil(self.span / self.max_step))
-        back = np.floor(self._draw(obs, 2) * self.span / self.max_step).astype(int)
+        share = 0.5 + (self._draw(obs, 2) - 0.5) * p.blind_width  # where in my range a sweep leaves me
+        back = np.floor(share * self.span / self.max_step).astype(int)
         # Homed once, I reckon where my joint stands: the next sweeps head straight for a set-point uniform over my
         # range, a third of the range on average instead of the range to the stop and half of it back.
-        direct = start & np.isfinite(self.pos) & p.blind_reckon
-        target = self.lo + self._draw(obs, 2) * self.span
-        aim_ticks = np.maximum(np.ceil(np.abs(target - self.pos) / self.max_step), 1).astype(int)
-        self.sweep = np.where(start, np.where(direct, aim_ticks, home + back), self.sweep)
-        self.back = np.where(start, np.where(direct, 0, back), self.back)
+        relaunch = (self.sweep == 0) & (self.legs > 0) & np.isfinite(self.pos) & ~start  # a leg ended, no record met
+        self.legs = np.where(start, p.blind_legs - 1, np.where(relaunch, self.legs - 1, self.legs))
+        direct = (start & np.isfinite(self.pos) & p.blind_reckon) | relaunch
+        start_leg = start | relaunch
+        target = self.lo + share * self.span
+        if p.blind_flip:  # stuck against a stop: set off for the far half of my range
+            share = (self.pos - self.lo) / self.span
+            u = self._draw(obs, 2)
+            target = np.where(share > 1 - p.blind_flip, self.lo + 0.5 * u * self.span,
+                              np.where(share < p.blind_flip, self.hi - 0.5 * u * self.span, target))
+        away = np.where(direct, np.abs(target - self.pos), 0.0)  # (nan where not homed: not cast)
+        aim_ticks = np.maximum(np.ceil(away / self.max_step), 1).astype(int)
+        self.sweep = np.where(start_leg, np.where(direct, aim_ticks, home + back), self.sweep)
+        self.back = np.where(start_leg, np.where(direct, 0, back), self.back)
         self.target = np.where(direct, target, np.where(start, np.nan, self.target))
         self.explored = self.explored + start
-        cut = record & ~start & (self.sweep > 0) & ((self.sweep <= self.back) | (not p.blind_cut_home))  # a sweep nearer the goal than ever ends with this tick
+        cut = record & ~start_leg & (self.sweep > 0) & ((self.sweep <= self.back) | p.blind_cut_home)  # a sweep nearer the goal than ever ends with this tick
         self.sweep = np.where(cut, 1, self.sweep)
+        self.legs = np.where(cut, 0, self.legs)
         sweeping = self.sweep > 0
         toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
         move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)

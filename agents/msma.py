@@ -85,11 +85,16 @@ class MsmaParams:
     blind_grow: float = 1.5  # blind mode: on success ...
     blind_shrink: float = 0.85  # ... and on failure (the 1/5 rule)
     spread: float = 2.0  # blind mode: each probe's length is my step times 2**U(-spread, spread)
-    blind_reckon: bool = False  # blind mode: once homed, a sweep heads straight for a set-point it reckons
+    blind_reckon: bool = True  # blind mode: once homed, a sweep heads straight for a set-point it reckons
     blind_clean: bool = False  # blind mode: once homed, a probe stops at my stop, so its return is exact
     blind_cut_home: bool = True  # blind mode: a sweep may end on a record while it is still homing
+    blind_flip: float = 0.0  # blind mode, reckoned: stuck within this share of my range from a stop, a sweep heads for the far half
+    blind_legs: int = 1  # blind mode, reckoned: an exploration that meets no record goes on to this many set-points in all
+    blind_cut_ratio: float = 1.0  # blind mode: a sweep ends where the distance falls below this share of the least yet
+    blind_width: float = 1.0  # blind mode: a sweep leaves my joint uniform over this share of my range, about its middle
     learn: float = 0.3  # blind mode: how fast an agent learns which way tends to help
     patience: int = 40  # ticks without a 1% improvement before exploring
+    blind_patience: int = 20  # blind mode's patience (a blind sweep is dearer to wait for, not to start)
     progress: float = 0.99
     collapse: float = 0.01  # a step below this fraction of the speed limit has collapsed
     crawl: int = 10  # a crawl without collapse is given this many times the patience
@@ -138,7 +143,9 @@ class JointAgent(StateArrays):
         self.seen = obs.goal.copy()
         return moved
 
-    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False) -> np.ndarray:
+    def _watch(
+        self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False, patience: int | None = None
+    ) -> np.ndarray:
         """Update the stuck watch with the shared distance; True where stuck: no 1%
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
         narrow valley still makes progress and keeps a step; a local minimum does not).
@@ -148,13 +155,14 @@ class JointAgent(StateArrays):
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
         self.idle = np.where(better, 0, self.idle + 1)
-        waiting = self.idle > p.patience
+        patience = p.patience if patience is None else patience
+        waiting = self.idle > patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
         collapsed = (self.step < self.collapsed_below) & ~closing
         return (
             waiting
-            & (collapsed | (self.idle > p.patience * p.crawl))
+            & (collapsed | (self.idle > patience * p.crawl))
             & (d > p.hold_m)
             & (self.explored < p.max_explorations)
         )
