@@ -20,7 +20,8 @@ from arph.sim.arm import Arm
 class BlindJointAgent(JointAgent):
     """Sees only the measured end effector; probes, keeps what helped, returns from what did not.
 
-    It knows its own motor (speed limit, range of motion) but nothing of the arm."""
+    It knows its own motor (speed limit, range of motion) but nothing of the arm; once it has homed
+    against a stop, it knows where its joint stands from the steps it commanded since."""
 
     def __init__(self, arm: Arm, joint: int, dt: float, params: MsmaParams, body=None, room=None):
         self.span = float(arm.upper[joint] - arm.lower[joint])
@@ -28,7 +29,7 @@ class BlindJointAgent(JointAgent):
 
     _fields = (
         "step", "direction", "bias", "offset", "accepted", "mark", "idle", "explored", "sweep", "back", "seen", "best",
-        "origin", "pos", "target", "legs",
+        "origin", "pos", "target", "floor", "missed",
     )  # fmt: skip
 
     def reset(self, batch: int) -> None:
@@ -45,9 +46,10 @@ class BlindJointAgent(JointAgent):
         self.seen = np.zeros((batch, 0))
         self.best = np.full(batch, np.inf)  # the least distance seen this episode
         self.origin = np.full(batch, np.inf)  # the distance where the present descent began
-        self.pos = np.full(batch, np.nan)  # where I reckon my joint stands, from a stop homed to and my steps since; nan: not homed
-        self.target = np.full(batch, np.nan)  # a sweep's set-point, reckoned; nan: none (or a sweep that homes)
-        self.legs = np.zeros(batch, dtype=int)  # legs of the present exploration still to go, each to a fresh set-point
+        self.pos = np.full(batch, np.nan)  # my joint as I reckon it, from the stop I homed to and my steps since; nan: not homed
+        self.target = np.full(batch, np.nan)  # a reckoned sweep's set-point; nan: none (or a sweep that homes)
+        self.floor = np.full(batch, np.inf)  # the distance a failed probe was judged against, till its return is measured
+        self.missed = np.zeros(batch)  # how often lately a return did not come back to that distance
 
     def act(self, obs: Observation) -> np.ndarray:
         p = self.params
@@ -55,7 +57,7 @@ class BlindJointAgent(JointAgent):
             d = pose.distance(obs.ee, obs.goal) if pose.is_pose(obs.goal) else np.linalg.norm(obs.ee - obs.goal, axis=1)
         if obs.clearance is not None:
             d = clearance.judged(d, obs.clearance, p.clear_m)
-        record = d < self.best * p.blind_cut_ratio
+        record = d < self.best
         self.best = np.minimum(self.best, d)
         judged = np.isfinite(self.accepted) & (self.offset != 0)
         success = judged & (d < self.accepted)
@@ -71,48 +73,46 @@ class BlindJointAgent(JointAgent):
         shrunk = np.maximum(self.step * p.blind_shrink, p.min_step)
         self.step = np.where(success, grown, np.where(failure, shrunk, self.step))
         # Success or fresh: (re)measure here and probe on; failure: go back, measure next tick.
+        # A return measured off the distance its probe set out from: some joint's probe ran into its stop and came
+        # back by more than it went (the team shares the distance and returns as one, so every agent sees it).
+        returned = np.isfinite(self.floor)
+        miss = np.abs(d - self.floor) > 1e-9 * self.floor
+        self.missed = np.where(returned, (1 - p.wall_learn) * self.missed + p.wall_learn * miss, self.missed)
+        self.floor = np.where(failure, self.accepted, np.inf)
         self.accepted = np.where(failure, np.inf, d)
         probe = np.clip(self.direction * self.step, -self.max_step, self.max_step)
-        if p.blind_clean:  # homed, I know my stop: a probe into it is only as long as my joint can go, and its return exact
-            probe = np.where(np.isfinite(self.pos), np.clip(self.pos + probe, self.lo, self.hi) - self.pos, probe)
         move = np.where(failure, -self.offset, probe)
         self.offset = np.where(failure, 0.0, probe)
 
         # Explore like a robot without encoders homes: drive my joint against one of its hard
         # stops (a full range at full speed), then back by a random share of the range: a
-        # set-point uniform over my range, found with no encoder and no model.
+        # set-point uniform over my range, found with no encoder and no model.  Homed once, I
+        # know where my joint stands from my own steps since (dead reckoning: I know my stops and
+        # what I commanded), so a later sweep heads straight for its set-point, a third of my range
+        # on average rather than the whole of it to the stop and half of it back.
         moved = self._goal_moved(obs)
         self.origin = np.where((self.mark == np.inf) | moved, d, self.origin)  # a descent begins here
-        stuck = self._watch(d, moved, d < self.origin * p.closing, p.blind_patience)
+        # Wandering along a stop, the team's step never collapses: the crawl's wait is then the blind patience's.
+        stuck = self._watch(d, moved, d < self.origin * p.closing, p.blind_patience, self.missed > p.wall)
         start = stuck & (self.sweep == 0)
         home = int(np.ceil(self.span / self.max_step))
-        share = 0.5 + (self._draw(obs, 2) - 0.5) * p.blind_width  # where in my range a sweep leaves me
+        share = self._draw(obs, 2)  # where in my range the sweep leaves my joint
         back = np.floor(share * self.span / self.max_step).astype(int)
-        # Homed once, I reckon where my joint stands: the next sweeps head straight for a set-point uniform over my
-        # range, a third of the range on average instead of the range to the stop and half of it back.
-        relaunch = (self.sweep == 0) & (self.legs > 0) & np.isfinite(self.pos) & ~start  # a leg ended, no record met
-        self.legs = np.where(start, p.blind_legs - 1, np.where(relaunch, self.legs - 1, self.legs))
-        direct = (start & np.isfinite(self.pos) & p.blind_reckon) | relaunch
-        start_leg = start | relaunch
+        direct = start & np.isfinite(self.pos) & p.blind_reckon
         target = self.lo + share * self.span
-        if p.blind_flip:  # stuck against a stop: set off for the far half of my range
-            share = (self.pos - self.lo) / self.span
-            u = self._draw(obs, 2)
-            target = np.where(share > 1 - p.blind_flip, self.lo + 0.5 * u * self.span,
-                              np.where(share < p.blind_flip, self.hi - 0.5 * u * self.span, target))
-        away = np.where(direct, np.abs(target - self.pos), 0.0)  # (nan where not homed: not cast)
-        aim_ticks = np.maximum(np.ceil(away / self.max_step), 1).astype(int)
-        self.sweep = np.where(start_leg, np.where(direct, aim_ticks, home + back), self.sweep)
-        self.back = np.where(start_leg, np.where(direct, 0, back), self.back)
+        away = np.where(direct, np.abs(target - self.pos), 0.0)  # (nan where not homed, and not cast)
+        self.sweep = np.where(start, np.where(direct, np.maximum(np.ceil(away / self.max_step), 1).astype(int), home + back), self.sweep)
+        self.back = np.where(start & ~direct, back, np.where(direct, 0, self.back))
         self.target = np.where(direct, target, np.where(start, np.nan, self.target))
         self.explored = self.explored + start
-        cut = record & ~start_leg & (self.sweep > 0) & ((self.sweep <= self.back) | p.blind_cut_home)  # a sweep nearer the goal than ever ends with this tick
+        cut = record & ~start & (self.sweep > 0)  # a sweep nearer the goal than ever ends with this tick
         self.sweep = np.where(cut, 1, self.sweep)
-        self.legs = np.where(cut, 0, self.legs)
         sweeping = self.sweep > 0
         toward = chance.sign(p.seed, self.joint, obs.episode, self.explored, 3)
-        move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
         aim = sweeping & np.isfinite(self.target)
+        if aim.any():  # a reckoned sweep heads one way, to its set-point (toward: that way, for a step back in a room)
+            toward = np.where(aim, np.where(self.target > self.pos, 1.0, -1.0), toward)
+        move = np.where(sweeping, np.where(self.sweep > self.back, toward, -toward) * self.max_step, move)
         if aim.any():
             move = np.where(aim, np.clip(self.target - self.pos, -self.max_step, self.max_step), move)
         homed = sweeping & ~aim & (self.sweep == self.back + 1)  # this tick's step is the last toward my stop
@@ -130,6 +130,8 @@ class BlindJointAgent(JointAgent):
         move = np.where(hold, 0.0, move)
         self.offset = np.where(hold | sweeping, 0.0, self.offset)
         self.accepted = np.where(hold | sweeping, np.inf, self.accepted)
+        self.floor = np.where(hold | sweeping, np.inf, self.floor)
+        self.missed = np.where(ended, 0.0, self.missed)
         self.pos = np.clip(self.pos + move, self.lo, self.hi)  # nan (not homed) stays nan
         homed &= move == toward * self.max_step  # (not where a sweep in a room stepped back instead)
         self.pos = np.where(homed, np.where(toward > 0, self.hi, self.lo), self.pos)

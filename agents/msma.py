@@ -32,7 +32,11 @@ the other side.  Each agent watches the same shared distance: when it has not
 improved by 1% for ``patience`` ticks while the goal is not reached, the agent
 explores.  A model agent drives its joint to a set-point drawn uniformly over its
 own range (it knows its joint and limits); a blind agent, which has neither, sweeps
-its joint in a random direction for a random number of ticks at full speed.  Then
+its joint in a random direction for a random number of ticks at full speed: against
+a stop first, then back by a random share of its range.  Having homed so, it knows
+where its joint stands from its own steps since (dead reckoning), and its later
+sweeps head straight for a set-point uniform over its range, a third of it on
+average rather than the range and half of it again.  Then
 descent resumes from wherever the arm is.  Together these are random restarts of the
 free joints, so the team escapes any basin with a probability that does not shrink,
 and the chance of never finding the goal's basin falls geometrically with each
@@ -47,7 +51,10 @@ sweep would take the arm away again) and descent starts afresh there.  And once 
 has cut the distance below ``closing`` of where it began, a collapsed step is no sign of a
 local minimum: the 1/5-rule step shrinks with the distance left, so a few millimetres from
 the goal it collapses while the team still converges; there only the crawl's patience starts
-an exploration, which would otherwise throw a nearly finished goal away.
+an exploration, which would otherwise throw a nearly finished goal away.  Stuck against a stop,
+the blind team's step does not collapse at all (a probe into a stop moves the joint less than
+the return undoes, so the team wanders along it); the crawl's patience is then all the wait, and
+the blind agent's patience is ``blind_patience``, half the model agent's.
 
 Every agent moves at once at a step of the same size, so the motion is spread over all joints
 rather than done link by link (contrast ``agents/md.py``); on a mobile base they decide in turn
@@ -85,16 +92,12 @@ class MsmaParams:
     blind_grow: float = 1.5  # blind mode: on success ...
     blind_shrink: float = 0.85  # ... and on failure (the 1/5 rule)
     spread: float = 2.0  # blind mode: each probe's length is my step times 2**U(-spread, spread)
-    blind_reckon: bool = True  # blind mode: once homed, a sweep heads straight for a set-point it reckons
-    blind_clean: bool = False  # blind mode: once homed, a probe stops at my stop, so its return is exact
-    blind_cut_home: bool = True  # blind mode: a sweep may end on a record while it is still homing
-    blind_flip: float = 0.0  # blind mode, reckoned: stuck within this share of my range from a stop, a sweep heads for the far half
-    blind_legs: int = 1  # blind mode, reckoned: an exploration that meets no record goes on to this many set-points in all
-    blind_cut_ratio: float = 1.0  # blind mode: a sweep ends where the distance falls below this share of the least yet
-    blind_width: float = 1.0  # blind mode: a sweep leaves my joint uniform over this share of my range, about its middle
+    blind_reckon: bool = True  # blind mode: once homed, an agent reckons its joint, and its next sweeps head straight for their set-point
     learn: float = 0.3  # blind mode: how fast an agent learns which way tends to help
     patience: int = 40  # ticks without a 1% improvement before exploring
-    blind_patience: int = 20  # blind mode's patience (a blind sweep is dearer to wait for, not to start)
+    wall_learn: float = 0.1  # blind mode: the share of each return in the estimate of how often a return misses
+    wall: float = 0.2  # blind mode: returns missing more often than this: the team wanders along a stop
+    blind_patience: int = 20  # blind mode's patience: a wait the blind team spends wandering along a stop, not closing in
     progress: float = 0.99
     collapse: float = 0.01  # a step below this fraction of the speed limit has collapsed
     crawl: int = 10  # a crawl without collapse is given this many times the patience
@@ -144,7 +147,12 @@ class JointAgent(StateArrays):
         return moved
 
     def _watch(
-        self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False, patience: int | None = None
+        self,
+        d: np.ndarray,
+        moved: np.ndarray,
+        closing: np.ndarray | bool = False,
+        patience: int | None = None,
+        wander: np.ndarray | bool = True,
     ) -> np.ndarray:
         """Update the stuck watch with the shared distance; True where stuck: no 1%
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
@@ -155,7 +163,7 @@ class JointAgent(StateArrays):
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
         self.idle = np.where(better, 0, self.idle + 1)
-        patience = p.patience if patience is None else patience
+        patience = p.patience if patience is None else np.where(wander, patience, p.patience)
         waiting = self.idle > patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
