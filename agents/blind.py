@@ -76,7 +76,8 @@ class BlindJointAgent(JointAgent):
         # A return measured off the distance its probe set out from: some joint's probe ran into its stop and came
         # back by more than it went (the team shares the distance and returns as one, so every agent sees it).
         returned = np.isfinite(self.floor)
-        miss = np.abs(d - self.floor) > 1e-9 * self.floor
+        with np.errstate(invalid="ignore"):  # inf - inf: no return to judge (nan compares False)
+            miss = np.abs(d - self.floor) > 1e-9 * self.floor
         self.missed = np.where(returned, (1 - p.wall_learn) * self.missed + p.wall_learn * miss, self.missed)
         self.floor = np.where(failure, self.accepted, np.inf)
         self.accepted = np.where(failure, np.inf, d)

@@ -53,8 +53,10 @@ local minimum: the 1/5-rule step shrinks with the distance left, so a few millim
 the goal it collapses while the team still converges; there only the crawl's patience starts
 an exploration, which would otherwise throw a nearly finished goal away.  Stuck against a stop,
 the blind team's step does not collapse at all (a probe into a stop moves the joint less than
-the return undoes, so the team wanders along it); the crawl's patience is then all the wait, and
-the blind agent's patience is ``blind_patience``, half the model agent's.
+the return undoes, so the team wanders along it); the crawl's patience is then all the wait.
+Every agent sees such a wander in the shared distance (a return that does not come back to the
+distance its probe left from), and while more than ``wall`` of the recent returns miss, a blind
+agent's patience is ``blind_patience``, half the model agent's; a clean crawl keeps the whole.
 
 Every agent moves at once at a step of the same size, so the motion is spread over all joints
 rather than done link by link (contrast ``agents/md.py``); on a mobile base they decide in turn
@@ -97,7 +99,7 @@ class MsmaParams:
     patience: int = 40  # ticks without a 1% improvement before exploring
     wall_learn: float = 0.1  # blind mode: the share of each return in the estimate of how often a return misses
     wall: float = 0.2  # blind mode: returns missing more often than this: the team wanders along a stop
-    blind_patience: int = 20  # blind mode's patience: a wait the blind team spends wandering along a stop, not closing in
+    blind_patience: int = 20  # blind mode: the patience while the team wanders along a stop (``wall``)
     progress: float = 0.99
     collapse: float = 0.01  # a step below this fraction of the speed limit has collapsed
     crawl: int = 10  # a crawl without collapse is given this many times the patience
@@ -158,7 +160,8 @@ class JointAgent(StateArrays):
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
         narrow valley still makes progress and keeps a step; a local minimum does not).
         Where ``closing``, a collapsed step is no sign of a local minimum (the blind agent's
-        step shrinks with the distance left): only the crawl's longer patience applies."""
+        step shrinks with the distance left): only the crawl's longer patience applies.  A given ``patience``
+        (the blind agent's) holds only where ``wander``; elsewhere the params' own."""
         p = self.params
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
