@@ -39,13 +39,16 @@ its full speed, ``busy``: another agent travelling to its set-point; and, at its
 waits until no joint travels, ``sync``, so the descent starts from the whole restart).  A
 model agent drives its joint to a set-point drawn uniformly over its own range (it knows
 its joint and limits); a blind agent, which has neither, sweeps its joint in a random
-direction for a random number of ticks at full speed.  Then descent resumes from wherever
-the arm is.  Together these are random restarts of the free joints, so the team escapes
-any basin with a probability that does not shrink, and the chance of never finding the
-goal's basin falls geometrically with each exploration.  Explorations per goal are capped
-(``max_explorations``); when the budget is spent a model agent returns to its joint value
-at the best distance seen, so an unreachable goal ends as close as the team got, not
-mid-sweep.
+direction for a random number of ticks at full speed: against a stop first, then back by
+a random share of its range.  Having homed so, it knows where its joint stands from its
+own steps since (dead reckoning), and its later sweeps head straight for a set-point
+uniform over its range, a third of it on average rather than the range and half of it
+again.  Then descent resumes from wherever the arm is.  Together these are random
+restarts of the free joints, so the team escapes any basin with a probability that does
+not shrink, and the chance of never finding the goal's basin falls geometrically with each
+exploration.  Explorations per goal are capped (``max_explorations``); when the budget is
+spent a model agent returns to its joint value at the best distance seen, so an
+unreachable goal ends as close as the team got, not mid-sweep.
 
 **Blind exploration spends its ticks where the distance falls**, from the shared distance
 and the agent's own state alone.  A sweep ends where the arm comes nearer the goal
@@ -54,7 +57,12 @@ sweep would take the arm away again) and descent starts afresh there.  And once 
 has cut the distance below ``closing`` of where it began, a collapsed step is no sign of a
 local minimum: the 1/5-rule step shrinks with the distance left, so a few millimetres from
 the goal it collapses while the team still converges; there only the crawl's patience starts
-an exploration, which would otherwise throw a nearly finished goal away.
+an exploration, which would otherwise throw a nearly finished goal away.  Stuck against a stop,
+the blind team's step does not collapse at all (a probe into a stop moves the joint less than
+the return undoes, so the team wanders along it); the crawl's patience is then all the wait.
+Every agent sees such a wander in the shared distance (a return that does not come back to the
+distance its probe left from), and while more than ``wall`` of the recent returns miss, a blind
+agent's patience is ``blind_patience``, half the model agent's; a clean crawl keeps the whole.
 
 Every agent moves at once at a step of the same size, so the motion is spread over all joints
 rather than done link by link (contrast ``agents/md.py``); on a mobile base they decide in turn
@@ -92,8 +100,12 @@ class MsmaParams:
     blind_grow: float = 1.5  # blind mode: on success ...
     blind_shrink: float = 0.85  # ... and on failure (the 1/5 rule)
     spread: float = 2.0  # blind mode: each probe's length is my step times 2**U(-spread, spread)
+    blind_reckon: bool = True  # blind mode: once homed, an agent reckons its joint, and its next sweeps head straight for their set-point
     learn: float = 0.3  # blind mode: how fast an agent learns which way tends to help
     patience: int = 40  # ticks without a 1% improvement before exploring
+    wall_learn: float = 0.1  # blind mode: the share of each return in the estimate of how often a return misses
+    wall: float = 0.2  # blind mode: returns missing more often than this: the team wanders along a stop
+    blind_patience: int = 20  # blind mode: the patience while the team wanders along a stop (``wall``)
     progress: float = 0.99
     collapse: float = 0.01  # a step below this fraction of the speed limit has collapsed
     crawl: int = 10  # a crawl without collapse is given this many times the patience
@@ -149,23 +161,33 @@ class JointAgent(StateArrays):
         self.seen = obs.goal.copy()
         return moved
 
-    def _watch(self, d: np.ndarray, moved: np.ndarray, closing: np.ndarray | bool = False, busy=False) -> np.ndarray:
+    def _watch(
+        self,
+        d: np.ndarray,
+        moved: np.ndarray,
+        closing: np.ndarray | bool = False,
+        patience: int | None = None,
+        wander: np.ndarray | bool = True,
+        busy: np.ndarray | bool = False,
+    ) -> np.ndarray:
         """Update the stuck watch with the shared distance; True where stuck: no 1%
         progress for ``patience`` ticks while my step has collapsed (a crawl along a
         narrow valley still makes progress and keeps a step; a local minimum does not).
         Where ``closing``, a collapsed step is no sign of a local minimum (the blind agent's
-        step shrinks with the distance left): only the crawl's longer patience applies."""
+        step shrinks with the distance left): only the crawl's longer patience applies.  A given ``patience``
+        (the blind agent's) holds only where ``wander``; elsewhere the params' own."""
         p = self.params
         better = (d < self.mark * p.progress) | moved  # a moving goal restarts the watch: no exploring while tracking
         self.mark = np.where(better, d, self.mark)
         self.idle = np.where(better, 0, self.idle + 1 if busy is False else np.where(busy, self.idle, self.idle + 1))
-        waiting = self.idle > p.patience
+        patience = p.patience if patience is None else np.where(wander, patience, p.patience)
+        waiting = self.idle > patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
         collapsed = (self.step < self.collapsed_below) & ~closing
         return (
             waiting
-            & (collapsed | (self.idle > p.patience * p.crawl))
+            & (collapsed | (self.idle > patience * p.crawl))
             & (d > p.hold_m)
             & (self.explored < p.max_explorations)
         )
