@@ -102,7 +102,8 @@ class BlindJointAgent(JointAgent):
         direct = start & np.isfinite(self.pos) & p.blind_reckon
         target = self.lo + share * self.span
         away = np.where(direct, np.abs(target - self.pos), 0.0)  # (nan where not homed, and not cast)
-        self.sweep = np.where(start, np.where(direct, np.maximum(np.ceil(away / self.max_step), 1).astype(int), home + back), self.sweep)
+        straight = np.maximum(np.ceil(away / self.max_step), 1).astype(int)  # ticks to the set-point, reckoned
+        self.sweep = np.where(start, np.where(direct, straight, home + back), self.sweep)
         self.back = np.where(start & ~direct, back, np.where(direct, 0, self.back))
         self.target = np.where(direct, target, np.where(start, np.nan, self.target))
         self.explored = self.explored + start

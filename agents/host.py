@@ -201,7 +201,7 @@ def run(spec: AgentSpec) -> None:
     arm, body = load_robot(spec.arm)
     dt = spec.clock.dt
     try:  # the supervisor (or `arph agent`) checked it first: a file gone since is one line, and no agent
-        room = None if body is None else Room(body, scene_for(spec.scene or None, arm, body))
+        room = None if body is None else Room(body, scene_for(spec.scene or None, arm, body, drivable=False))
     except SceneError as exc:
         raise SystemExit(f"{spec.name}: {exc}") from None
     policy = policy_for(arm, body, spec.name, spec.mode, dt, MsmaParams(seed=spec.seed), room)

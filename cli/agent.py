@@ -67,7 +67,7 @@ def agent(
         if name not in joints:
             raise ValueError(f"unknown agent {name!r}; valid: {', '.join(joints)}")
         scene = scene or str(status.get("scene") or "empty")  # the swarm's, unless its file is elsewhere: --scene
-        scene_for(scene, model, body)
+        scene_for(scene, model, body, drivable=False)  # the swarm's supervisor refuses the goals it cannot take
         mode = mode or status["mode"]
         if mode not in AGENTS:
             raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(sorted(AGENTS))}")

@@ -8,7 +8,8 @@ stands within its half width of the cell's centre, less a cell (a platform squar
 half width fits); the cells open and joined to the platform's, 4-neighbour, are where its axle can go.  A goal
 is within reach where one of them lies within the gripper's farthest horizontal reach of the axle
 (``MobileArm.horizontal_reach``), plus a cell.  Beyond the grid (the shapes' extent, and that reach) the floor
-is open.  Worked out once per scene and start cell: a breadth-first search and one distance pass.
+is open.  Worked out once per scene (the clearance of every cell) and once per floor the platform is found on
+(a breadth-first search from its cell, then the reach's disk swept row by row).
 """
 
 from __future__ import annotations

@@ -17,19 +17,22 @@ from arph.sim.mobile import MobileArm
 from arph.sim.scene import Scene, SceneError, load_scene
 
 
-def scene_for(name: str | None, arm: Arm, body: MobileArm | None, start: Sequence[float] | None = None) -> Scene:
+def scene_for(name: str | None, arm: Arm, body: MobileArm | None, start: Sequence[float] | None = None,
+              drivable: bool = True) -> Scene:  # fmt: skip
     """Scene ``name`` (a built-in or a file; None: the empty room) checked for this robot, started at ``start``
-    (x, y, heading rad; None: the scene's start pose, else the robot's home)."""
+    (x, y, heading rad; None: the scene's start pose, else the robot's home).  With ``drivable``, each of its goals
+    one the platform can take the gripper near from there (``sim/floor.py``): what takes goals checks that (the
+    swarm's launch, supervisor and simulator), an agent, which takes none, need not build the floor."""
     scene = load_scene(name)
     if body is None:
         if name not in (None, "", "empty"):
             raise SceneError(f"scene {scene.name}: a room is where a mobile platform drives; {arm.name} has a fixed "
                              f"base (--arm mobile-manus)")  # fmt: skip
         return scene
-    room = Room(body, scene)
-    check_start(room, start_pose(scene, body, start))
+    room, base = Room(body, scene), start_pose(scene, body, start)
+    check_start(room, base)
     for where, p in zip(scene.goal_names, scene.goals, strict=True):
-        check_goal(room, p, f"scene {scene.name}: goal {where!r}", start_pose(scene, body, start))
+        check_goal(room, p, f"scene {scene.name}: goal {where!r}", base if drivable else None)
     return scene
 
 
@@ -62,18 +65,22 @@ def check_goal(room: Room, p: Sequence[float], where: str = "goal", base: Sequen
     point = np.array(p, dtype=float)
     radius = room.body.footprint.link_radius
     d = float(room.scene.distance(point))
-    shown = [round(float(v), 4) for v in point]
     if d > radius:
         if base is not None and not room.floor.within_reach(np.asarray(base, dtype=float), point):
             at = ", ".join(f"{float(v):.2f}" for v in base[:2])
-            raise SceneError(f"{where} {shown} is walled off: nowhere the platform can drive from ({at}) brings the "
-                             f"gripper within reach of it")  # fmt: skip
+            raise SceneError(f"{where} {_shown(point)} is walled off: nowhere the platform can drive from ({at}) "
+                             f"brings the gripper within reach of it")  # fmt: skip
         return
+    shown = _shown(point)
     if d <= 0:
         what = "below the floor" if point[2] <= 0 else f"inside {_shape_at(room.scene, point)}"
         raise SceneError(f"{where} {shown} is {what}")
     near = "the floor" if float(point[2]) <= d + 1e-12 else _shape_at(room.scene, point)
     raise SceneError(f"{where} {shown} is {d:.3f} m from {near}: the gripper ({radius:g} m) cannot be there clear")
+
+
+def _shown(point: np.ndarray) -> list[float]:
+    return [round(float(v), 4) for v in point]
 
 
 def _nearest(room: Room, clearance) -> str:

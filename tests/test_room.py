@@ -16,7 +16,9 @@ from typer.testing import CliRunner
 from arph.agents.base import BaseAgent
 from arph.agents.clearway import Clearway
 from arph.agents.go_round import GoRound
+from arph.agents.msma import MsmaParams
 from arph.agents.policy import Observation
+from arph.agents.team import msma_team
 from arph.bench.room import run_room
 from arph.cli.app import full
 from arph.sim.belt import BeltGeometry, ranges, true_ranges
@@ -210,9 +212,6 @@ def test_a_batch_episode_stops_at_contact_and_counts_it():
 def test_an_arm_near_something_does_not_wait_out_a_turn_in_place(clearance, waits):
     """While the platform turns in place toward a far goal the model agents hold their joints (``agents/ahead.py``),
     but not with the arm within twice its margin of something: the turn would sweep the arm into it."""
-    from arph.agents.msma import MsmaParams
-    from arph.agents.team import msma_team
-
     arm, body = load_robot("mobile-manus")
     team = msma_team(arm, "model", 0.01, MsmaParams(), body=body, room=Room(body, load_scene("room-table")))
     team.reset(1)
