@@ -6,9 +6,10 @@ goal in effect), runs the pure policy with a batch of one, and answers each tick
 ``cmd/<joint>``.  A blind agent asks the simulator's ``goal`` queryable for the goal when a
 tick says the goal changed.  The model agent's policy is the scalar twin of the batch rule
 (``agents/scalar.py``, bit-identical, ~4x cheaper at one episode); anything else runs the
-batch rule itself (``agents/msma.py``).  A model agent of a mobile arm is first shown the commands of
+batch rule itself (``agents/msma.py``, through ``agents/policies.py``).  A planar arm's agent (either mode)
+reads its arm as floats (``sim/planar.py``) and runs without numpy: a third less memory, a quicker start.  A model agent of a mobile arm is first shown the commands of
 the tick of the agents that answer before it (the base, the joints before it: ``TurnWatch``), then
-goes round again (``ROUNDS``), revising its answer shown the other joints' newer steps.
+goes round again (``team.ROUNDS``), revising its answer shown the other joints' newer steps.
 
 One thread answers: it blocks on the newest tick (only the latest unread one is kept, so an
 agent that fell behind answers the present tick, which lockstep needs to take it back),
@@ -25,119 +26,56 @@ import signal
 import threading
 import time
 from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import msgspec
-import numpy as np
 
-from arph.agents.base import BaseAgent
-from arph.agents.msma import ModelJointAgent, MsmaParams
-from arph.agents.policy import Observation
-from arph.agents.scalar import ScalarModelAgent
-from arph.agents.team import AGENTS, ROUNDS, agent_for
+from arph.agents.params import MsmaParams
+from arph.agents.scalar import ScalarPolicy
+from arph.agents.scalar_blind import ScalarBlindPolicy
 from arph.agents.watches import LinkWatch, TurnWatch
 from arph.bus import keys, realtime
 from arph.bus.limits import check_orientation
 from arph.bus.messages import BaseCommand, Command, EePose, Goal, State, decode_or_drop
 from arph.bus.node import Node
 from arph.bus.process import AgentSpec
-from arph.sim import pose
-from arph.sim.arm import Arm, ArmError
-from arph.sim.contact import Room
-from arph.sim.mobile import MobileArm
-from arph.sim.placement import scene_for
-from arph.sim.robots import load_robot
-from arph.sim.scene import SceneError
-from arph.sim.world import posable
+from arph.sim.model_text import ArmError
+from arph.sim.planar import load_planar
 
 GOAL_QUERY_S = 0.5
 
-
-class BatchOfOne:
-    """A batch policy asked about one episode: blind mode, holding joints, mobile arms, the base."""
-
-    def __init__(self, agent):
-        self.agent = agent
-
-    def reset(self) -> None:
-        self.agent.reset(1)
-
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False,
-            vw=None, belt=None, clearance=None):  # fmt: skip
-        """A joint's step (float), or the base agent's (v, w); ``again``: a revised answer to the same tick;
-        ``belt`` and ``clearance`` what the simulator says of the room (mobile arms)."""
-        obs = Observation(
-            goal=np.array([goal]), episode=np.array([episode]), tick=np.array([tick]),
-            ee=None if ee is None else np.array([ee]), q=None if q is None else np.array([q]),
-            base=None if not base else np.array([base]), vw=None if not vw else np.array([vw], dtype=float),
-            belt=None if not belt else np.array([belt], dtype=float),
-            clearance=None if clearance is None else np.array([clearance], dtype=float),
-        )  # fmt: skip
-        if shown is not None:
-            base_cmd, dq_cmd, dq_last = shown
-            obs.base_cmd = None if base_cmd is None else np.array([base_cmd])
-            obs.dq_cmd, obs.dq_last = np.array([dq_cmd], dtype=float), np.array([dq_last], dtype=float)
-        out = (self.agent.again if again else self.agent.act)(obs)[0]
-        return float(out) if np.ndim(out) == 0 else tuple(float(x) for x in out)
-
-    def telemetry(self) -> dict:
-        a = self.agent
-        if isinstance(a, BaseAgent):
-            return {"v": float(a.v[0]), "w": float(a.w[0])} if len(a.v) else {}
-        if not len(a.step):  # no state before the first goal
-            return {}
-        return {"step": float(a.step[0]), "explored": int(a.explored[0])}
+TWINS = {"model": ScalarPolicy, "blind": ScalarBlindPolicy}  # each mode's rule for one episode, in floats
 
 
-class Scalar(ScalarModelAgent):
-    """The scalar model agent behind the same face as ``BatchOfOne``."""
+class Setup(NamedTuple):
+    """What an agent process runs: its arm (an ``Arm``, or a planar arm's ``PlanarModel``), the arm's base (a
+    ``MobileArm``, or None), its policy, whether pose goals are the arm's, and the rounds a mobile arm's model-mode
+    joint agent answers in, shown the others' commands (0: it answers once, shown nothing)."""
 
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, ee=None, base=None, shown=None, again=False,
-            **room):  # fmt: skip
-        return super().act(goal, episode, tick, q)
-
-    def telemetry(self) -> dict:
-        return {"step": self.step, "explored": self.explored}
-
-
-class PositionOrPose:
-    """The scalar twin for position goals, the batch rule for pose goals (the twin has none): each episode is
-    one or the other, and a new goal resets both."""
-
-    def __init__(self, scalar: Scalar, batch: BatchOfOne):
-        self.scalar, self.batch, self.last = scalar, batch, scalar
-
-    def reset(self) -> None:
-        self.scalar.reset()
-        self.batch.reset()
-
-    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, **more):
-        self.last = self.batch if len(goal) == pose.POSE else self.scalar
-        return self.last.act(goal, episode, tick, q=q, **more)
-
-    def telemetry(self) -> dict:
-        return self.last.telemetry()
+    arm: Any
+    body: Any
+    policy: Any
+    posable: bool
+    rounds: int
 
 
-def policy_for(arm: Arm, body: MobileArm | None, name: str, mode: str, dt: float, params: MsmaParams,
-               room: Room | None = None):  # fmt: skip
-    """The policy of agent ``name``: a joint's MSMA agent (its scalar twin where it has one), or the base's; a
-    joint agent is told ``room`` (the scene it keeps the arm clear of)."""
-    if name == keys.BASE:
-        if body is None:
-            raise ArmError(f"{arm.name} has no mobile base: no agent {name!r}")
-        return BatchOfOne(BaseAgent(body, dt))
-    agent = agent_for(arm, arm.index(name), mode, dt, params, body, room)
-    if not ScalarModelAgent.covers(agent):
-        return BatchOfOne(agent)
-    if arm.dim == 3:
-        return PositionOrPose(Scalar(agent), BatchOfOne(agent_for(arm, arm.index(name), mode, dt, params, body, room)))
-    return Scalar(agent)
+def setup(spec: AgentSpec) -> Setup:
+    """A planar arm's joint agent: the scalar twin of its mode's rule on its arm as floats, no numpy; any other agent:
+    the batch rule (``agents/policies.py``, imported only then)."""
+    twin = TWINS.get(spec.mode)
+    if twin is not None and spec.name != keys.BASE:
+        arm = load_planar(spec.arm)
+        if arm is not None and arm.index(spec.name) in arm.positions():
+            return Setup(arm, None, twin(arm, arm.index(spec.name), spec.clock.dt, MsmaParams(seed=spec.seed)), False, 0)
+    from arph.agents import policies
+
+    return Setup(*policies.setup(spec))
 
 
 class Episode:
     """The goal in effect and the policy's answer to each tick, for one agent."""
 
-    def __init__(self, arm: Arm, policy, posable: bool = False):
+    def __init__(self, arm, policy, posable: bool = False):
         self.arm, self.policy, self.posable = arm, policy, posable  # posable: pose goals are this arm's too
         self.goal: Goal | None = None
 
@@ -176,9 +114,8 @@ class Episode:
         if (q is not None and len(q) != self.arm.n) or (ee is not None and len(ee) != sees):
             return None
         more = ({} if vw is None else {"vw": vw}) | room  # the base's: the platform's (v, w) now; the room's signals
-        with np.errstate(over="ignore", invalid="ignore"):  # absurd readings' overflow is caught below, not news in my log
-            out = self.policy.act(goal.p + goal.quat, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown,
-                                  again=again, **more)  # fmt: skip
+        out = self.policy.act(goal.p + goal.quat, goal.seq, tick - goal.since, q=q, ee=ee, base=base, shown=shown,
+                              again=again, **more)  # fmt: skip
         finite = all(map(math.isfinite, out)) if isinstance(out, tuple) else math.isfinite(out)  # plain floats: numpy costs more per call
         return out if finite else None
 
@@ -198,14 +135,12 @@ STUCK_S = 0.5  # an answer that has taken this long is stuck: the heartbeat fall
 
 
 def run(spec: AgentSpec) -> None:
-    arm, body = load_robot(spec.arm)
+    try:
+        arm, body, policy, can_pose, rounds = setup(spec)
+    except ArmError as exc:  # a name or file the supervisor (or `arph agent`) would have refused: one line
+        raise SystemExit(f"arph-agent: error: {exc}") from None
     dt = spec.clock.dt
-    try:  # the supervisor (or `arph agent`) checked it first: a file gone since is one line, and no agent
-        room = None if body is None else Room(body, scene_for(spec.scene or None, arm, body, drivable=False))
-    except SceneError as exc:
-        raise SystemExit(f"{spec.name}: {exc}") from None
-    policy = policy_for(arm, body, spec.name, spec.mode, dt, MsmaParams(seed=spec.seed), room)
-    episode = Episode(arm, policy, posable=posable(arm, body))
+    episode = Episode(arm, policy, posable=can_pose)
     is_base = spec.name == keys.BASE
     s = spec.swarm
     # Fault injection (`arph hang`): SIGUSR1 makes the agent stop answering while the process
@@ -225,11 +160,8 @@ def run(spec: AgentSpec) -> None:
         blind = spec.mode == "blind" and not is_base
         # the fields of each tick, read only (``view``: the codec's struct of them, no message built)
         read = node.newest(keys.ee(s), EePose) if blind else node.newest(keys.state(s), State)
-        # a model joint agent of a mobile arm judges its step against the commands of the base and of the joints
-        # before it (holding ones need not)
-        judges = isinstance(getattr(episode.policy, "agent", None), ModelJointAgent) and body is not None
         wait_s = min(BASE_WAIT_LOCKSTEP_S, BASE_WAIT * spec.clock.deadline) if spec.clock.lockstep else BASE_WAIT * dt
-        watch = TurnWatch(node, body, arm.index(spec.name), dt, wait_s) if judges else None
+        watch = TurnWatch(node, body, arm.index(spec.name), dt, wait_s) if rounds else None
 
         said = [0.0]  # the step answered last, for the next heartbeat's telemetry
 
@@ -255,11 +187,11 @@ def run(spec: AgentSpec) -> None:
                 send.put(Command, dq=dq, tick=m.tick)
             else:  # in rounds, each revising the last, shown the others' newer steps
                 shown = watch.shown(m.tick, m.vw)
-                for r in range(ROUNDS):
+                for r in range(rounds):
                     shown = watch.again(m.tick, r) if r else shown
                     dq = episode.answer(m.tick, m.seq, q=m.q, base=m.base, shown=shown, again=r > 0, vw=m.vw,
                                         **room) or 0.0  # fmt: skip
-                    send.put(Command, dq=dq, tick=m.tick, round=r, final=r == ROUNDS - 1)
+                    send.put(Command, dq=dq, tick=m.tick, round=r, final=r == rounds - 1)
             last[0], last[1] = m.tick, time.monotonic()
             said[0] = dq
             node.heartbeat(m.tick, "running", report)
@@ -307,17 +239,14 @@ def fetch_goal(node: Node, seq: int) -> Goal | None:
 
 def telemetry(episode: Episode, mode: str, dq: float) -> dict:
     """What the dashboard shows of an agent: its last step, direction, step size, explorations."""
-    info = {"mode": mode, "dq": dq, "direction": int(np.sign(dq))}
+    info = {"mode": mode, "dq": dq, "direction": (dq > 0) - (dq < 0)}
     if episode.goal is not None:  # no state before the first goal; a non-finite value would not encode
         info |= {k: v for k, v in episode.policy.telemetry().items() if math.isfinite(v)}
     return info
 
 
 def main(argv: list[str] | None = None) -> None:
-    spec = AgentSpec.parse(argv, __doc__.splitlines()[0])
-    if spec.mode not in AGENTS:
-        raise SystemExit(f"arph-agent: error: unknown mode {spec.mode!r}; valid: {', '.join(sorted(AGENTS))}")
-    run(spec)
+    run(AgentSpec.parse(argv, __doc__.splitlines()[0]))
 
 
 if __name__ == "__main__":

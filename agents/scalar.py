@@ -5,10 +5,11 @@ an agent process B = 1, and numpy's cost per call on 1-element arrays is most of
 some 60 calls).  This is the same rule, line for line, on floats.  It stays bit-identical to the batch
 path because every operation is one IEEE operation in the same order, and the forward model is the
 arm's own: a planar chain's ``fk_one`` and, for the trials (my joint turned, the others held: a rotation
-of the end effector about my joint, ``kinematics.Hinges``), its ``hinge_one`` (its ``fk``, ``hinges`` and
-``swing`` in Python floats, the same operations in the same order; the batch's sum each row on its own
-and its swings are elementwise, so a row's result does not depend on the rows computed with it); any
-other chain's own on a (1, n) array (``Arm.hinge_model``).
+of the end effector about my joint, ``kinematics.Hinges``), its ``hinge_one`` (``sim/planar.py``: its
+``fk``, ``hinges`` and ``swing`` in Python floats, the same operations in the same order; the batch's sum
+each row on its own and its swings are elementwise, so a row's result does not depend on the rows computed
+with it); any other chain's own on a (1, n) array (``Arm.hinge_model``).  This module imports no numpy: a
+planar arm's agent process reads its arm as floats (``sim/planar.py``) and runs without it.
 ``tests/test_scalar_agent.py`` checks the two against each other on random episodes, so a change to the
 rule in ``msma.py`` that is not made here too fails there.
 """
@@ -18,10 +19,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
-from arph.agents import chance
-from arph.agents.msma import UNSEEN, ModelJointAgent
+from arph.agents import chance_one
+from arph.agents.params import UNSEEN, MsmaParams
 
 INF, NAN = math.inf, math.nan
 
@@ -37,36 +36,46 @@ def _sign(x: float) -> float:
 class ScalarModelAgent:
     """The state and rule of a ``ModelJointAgent`` for a batch of one, as floats."""
 
-    def __init__(self, agent: ModelJointAgent, column: int | None = None):
-        """The agent ``agent`` is, or in a group (``ModelTeam``) the agent of its ``column``."""
-        if not self.covers(agent):
-            raise TypeError("the scalar path covers the fixed-base model-mode agent only")
-        at = () if column is None else (column,)
-        self.fk = agent.arm.forward_model()
-        self.hinge = agent.arm.hinge_model()
-        self.joint = int(np.asarray(agent.joint)[at])
-        self.params = agent.params
-        self.max_step = float(np.asarray(agent.max_step)[at])
-        self.lo = float(agent.lo[at])
-        self.hi = float(agent.hi[at])
-        self.dt = agent.dt
-        self.speeds = [float(v) for v in agent.arm.max_speed]  # every joint's (``busy``, ``_turned``)
-        self.lowers = [float(v) for v in agent.arm.lower]
-        self.uppers = [float(v) for v in agent.arm.upper]
-        chain = agent.arm.chain
-        self.aims = self.params.aim > 0 and chain.dim == 2  # ModelJointAgent._aims (the scalar path: position goals)
-        self.sums = chain._sums_one if self.aims else None  # the end effector and one joint's pivot, in floats
+    def __init__(self, arm, joint: int, dt: float, params: MsmaParams):
+        """The agent of ``joint`` of a fixed-base ``arm``: an ``Arm`` or a ``PlanarModel`` (``sim/planar.py``), whose
+        numbers it reads as floats (a numpy float64's are the same)."""
+        self.fk = arm.forward_model()
+        self.hinge = arm.hinge_model()
+        self.joint = joint
+        self.params = params
+        self.max_step = float(arm.max_speed[joint] * dt)  # JointAgent.max_step
+        self.lo = float(arm.lower[joint])
+        self.hi = float(arm.upper[joint])
+        self.dt = dt
+        self.speeds = [float(v) for v in arm.max_speed]  # every joint's (``busy``, ``_turned``)
+        self.lowers = [float(v) for v in arm.lower]
+        self.uppers = [float(v) for v in arm.upper]
+        self.aims = params.aim > 0 and arm.dim == 2  # ModelJointAgent._aims (the scalar path: position goals)
+        # the end effector and one joint's pivot, in floats (a PlanarChain's, or a PlanarModel's own floats)
+        self.sums = getattr(arm.chain, "floats", arm.chain).sums_one if self.aims else None
         self.reset()
 
-    @classmethod
-    def covers(cls, agent: object) -> bool:
+    @staticmethod
+    def covers(agent: object) -> bool:
+        """Whether ``agent`` is one this twin follows: a fixed-base model-mode joint agent (not a subclass)."""
+        from arph.agents.msma import ModelJointAgent  # numpy's: only where a batch agent exists already
+
         return type(agent) is ModelJointAgent and agent.body is None
 
     @classmethod
-    def taking_over(cls, agent: ModelJointAgent, row: int, column: int | None = None) -> ScalarModelAgent:
+    def of(cls, agent, column: int | None = None) -> ScalarModelAgent:
+        """The twin of ``agent`` (a ``ModelJointAgent`` that ``covers``), or in a group (``ModelTeam``) of its
+        ``column``'s agent."""
+        if not cls.covers(agent):
+            raise TypeError("the scalar path covers the fixed-base model-mode agent only")
+        joint = int(agent.joint[column]) if column is not None else int(agent.joint)
+        return cls(agent.arm, joint, agent.dt, agent.params)
+
+    @classmethod
+    def taking_over(cls, agent, row: int, column: int | None = None) -> ScalarModelAgent:
         """The scalar twin of ``agent`` (its ``column`` in a group) that goes on with episode ``row`` of
         its batch from where it stands: the same state, as floats, so the same steps from here on."""
-        twin = cls(agent, column)
+        twin = cls.of(agent, column)
         at = (row,) if column is None else (row, column)
         for name in ("step", "last", "velocity", "mark", "target", "best", "best_q"):
             setattr(twin, name, float(getattr(agent, name)[at]))
@@ -202,7 +211,7 @@ class ScalarModelAgent:
             and self.explored < p.max_explorations
         )
         if stuck and math.isnan(self.target):
-            draw = float(chance.uniform(p.seed, j, np.array([episode]), np.array([tick]), 0)[0])
+            draw = chance_one.uniform(p.seed, j, episode, tick, 0)
             self.target = lo + (hi - lo) * draw
             self.explored += 1
         exploring = not math.isnan(self.target)
@@ -220,3 +229,14 @@ class ScalarModelAgent:
             move = 0.0
         self.velocity = move
         return move
+
+
+class ScalarPolicy(ScalarModelAgent):
+    """The twin behind the agent host's face (``agents/host.py``): a fixed-base arm's joint sees the blackboard only,
+    so what the host hands a mobile arm's or a blind agent's policy besides is not its concern."""
+
+    def act(self, goal: Sequence[float], episode: int, tick: int, q=None, **more) -> float:
+        return super().act(goal, episode, tick, q)
+
+    def telemetry(self) -> dict:
+        return {"step": self.step, "explored": self.explored}

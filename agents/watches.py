@@ -9,12 +9,14 @@ import math
 import threading
 import time
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from arph.bus import keys
 from arph.bus.messages import BaseCommand, Command
 from arph.bus.node import Node
-from arph.sim.mobile import MobileArm
+
+if TYPE_CHECKING:
+    from arph.sim.mobile import MobileArm
 
 
 def _turn(cmd: Command | BaseCommand) -> tuple[int, int]:

@@ -13,20 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.sim.kinematics import PlanarChain, SpatialChain
+from arph.sim.model_text import ArmError
 
 
 def clip(x, lo, hi) -> np.ndarray:
     """``np.clip`` without its Python layers, which cost more than the clip at a small batch
     (tens of calls a tick).  Equal values; only a zero on a zero bound may come out with the other sign."""
     return np.minimum(np.maximum(x, lo), hi)
-
-
-class ArmError(ValueError):
-    """A robot model that cannot be used, with a message meant for people: one line, always (a name read
-    from a file may hold a line break or a control character; they are shown escaped)."""
-
-    def __init__(self, message: str):
-        super().__init__("".join(c if c.isprintable() else repr(c)[1:-1] for c in str(message)))
 
 
 @dataclass(frozen=True)
@@ -65,8 +58,8 @@ class Arm:
         """The end effector of one configuration of floats, for a process that asks about one at a time:
         a planar chain's ``fk_one`` (``fk``'s row bit for bit, without numpy's cost per call), else ``fk``
         on a (1, n) array."""
-        one = getattr(self.chain, "fk_one", None)
-        return one if one is not None else (lambda q: self.fk(np.array([q], dtype=float))[0].tolist())
+        floats = getattr(self.chain, "floats", None)
+        return floats.fk_one if floats is not None else (lambda q: self.fk(np.array([q], dtype=float))[0].tolist())
 
     def hinge_model(self) -> Callable[[Sequence[float], int], tuple[Sequence[float], Callable]]:
         """``forward_model``'s counterpart for a model agent's trials (``chain.hinges`` and ``swing``): for one
@@ -74,9 +67,9 @@ class Arm:
         turned by a delta.  A planar chain's ``hinge_one`` (the same bits, without numpy's cost per call),
         else the chain's own on a (1, n) array."""
         chain = self.chain
-        one = getattr(chain, "hinge_one", None)
-        if one is not None:
-            return one
+        floats = getattr(chain, "floats", None)
+        if floats is not None:
+            return floats.hinge_one
 
         def hinge(q: Sequence[float], joint: int) -> tuple[list[float], Callable]:
             h = chain.hinges(np.array([q], dtype=float))

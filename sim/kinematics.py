@@ -12,7 +12,6 @@ harness over thousands of goals and inside one agent process.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -20,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from arph.sim.planar import PlanarFloats
 from arph.sim.pose import quat_from_matrix
 
 # From about this many rows (the size over the last axis) on, ``scan``'s loop over the columns beats
@@ -125,30 +125,12 @@ class PlanarChain:
         return out
 
     @cached_property
-    def _floats(self) -> tuple[tuple[float, ...], float, float]:
-        return tuple(float(v) for v in self.lengths), float(self.origin[0]), float(self.origin[1])
+    def floats(self) -> PlanarFloats:
+        """This chain in Python floats, for one configuration at a time (``sim/planar.py``: bit for bit ``fk``'s row)."""
+        return PlanarFloats(tuple(float(v) for v in self.lengths), (float(self.origin[0]), float(self.origin[1])))
 
     def fk_one(self, q: Sequence[float]) -> tuple[float, float]:
-        """``fk`` of one configuration (floats) in plain Python: the same IEEE operations in the same order,
-        so bit for bit ``fk``'s row (numpy's float64 cos and sin are libm's, as ``math``'s are;
-        ``tests/test_kinematics.py`` checks it).  An agent process asks about one configuration at a time,
-        where numpy's cost per call is most of the work."""
-        ex, ey, _, _ = self._sums_one(q, 0)
-        return ex, ey
-
-    def _sums_one(self, q: Sequence[float], joint: int) -> tuple[float, float, float, float]:
-        """The end effector and ``joint``'s position for one configuration: ``_joints``' sums in floats."""
-        lengths, ox, oy = self._floats
-        px, py = 0.0 + ox, 0.0 + oy
-        theta = q[0]
-        x, y = math.cos(theta) * lengths[0], math.sin(theta) * lengths[0]
-        for i in range(1, len(lengths)):
-            if i == joint:
-                px, py = x + ox, y + oy
-            theta += q[i]
-            x += math.cos(theta) * lengths[i]
-            y += math.sin(theta) * lengths[i]
-        return x + ox, y + oy, px, py
+        return self.floats.fk_one(q)
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Base, every joint and the end effector: shape ``(..., n + 1, 2)``."""
@@ -184,17 +166,7 @@ class PlanarChain:
         return px + (c * rx - s * ry), py + (s * rx + c * ry)
 
     def hinge_one(self, q: Sequence[float], joint: int) -> tuple[tuple[float, float], Callable]:
-        """``hinges`` and ``swing`` of one configuration and one joint in Python floats, the same operations
-        in the same order (as ``fk_one`` is ``fk``): the end effector, and a function that gives it with
-        ``joint`` turned by a delta."""
-        ex, ey, px, py = self._sums_one(q, joint)
-        rx, ry = ex - px, ey - py
-
-        def turned(delta: float) -> tuple[float, float]:
-            c, s = math.cos(delta), math.sin(delta)
-            return px + (c * rx - s * ry), py + (s * rx + c * ry)
-
-        return (ex, ey), turned
+        return self.floats.hinge_one(q, joint)
 
     def reach(self) -> float:
         return float(np.sum(self.lengths))

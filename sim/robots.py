@@ -16,27 +16,20 @@ from pathlib import Path
 import numpy as np
 
 from arph.bus.limits import GOAL_BOUND_M
-from arph.sim.arm import Arm, ArmError
+from arph.sim.arm import Arm
 from arph.sim.mobile import BaseLimits, MobileArm
-from arph.sim.model_files import (
+from arph.sim.model_files import arm_from_toml
+from arph.sim.model_text import (
     MAX_OFFSET_M,
     MAX_SPEED_RAD_S,
+    MODELS,
+    ArmError,
     Fields,
-    arm_from_toml,
+    builtin_arms,
     check_label,
     parse_toml,
     read_model,
 )  # fmt: skip
-
-# The built-in arms' files, found beside this module: importlib.resources would load tempfile and shutil into
-# every process that reads an arm.
-MODELS = Path(__file__).with_name("models")
-
-
-def builtin_arms() -> list[str]:
-    folder = MODELS
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
-
 
 CHAIN = "#"  # a URDF arm's spec: ``robot.urdf#base=LINK&tip=LINK`` names the chain's ends (``chain_spec``)
 

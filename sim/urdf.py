@@ -41,7 +41,8 @@ import numpy as np
 
 from arph.sim.arm import Arm, ArmError
 from arph.sim.kinematics import SpatialChain
-from arph.sim.model_files import MAX_TURN_RAD, check_arm, check_transform, one_line, speed_or_default, unit_axis
+from arph.sim.model_files import check_arm, check_transform, unit_axis
+from arph.sim.model_text import MAX_TURN_RAD, one_line, speed_or_default
 
 TURNING = ("revolute", "continuous")
 REFUSED = ("prismatic", "planar", "floating")

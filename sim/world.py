@@ -58,7 +58,7 @@ class World:
         self.arm = arm
         self.dt = dt
         self.body = body
-        self._fk_one = getattr(arm.chain, "fk_one", None) if body is None else None  # planar: floats
+        self._fk_one = arm.forward_model() if body is None and arm.dim == 2 else None  # planar: floats
         home_q, self.base = body.home() if body is not None else (arm.zero(), None)
         if body is not None and base is not None:
             self.base = np.array(base, dtype=float)

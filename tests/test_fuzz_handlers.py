@@ -20,8 +20,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from arph.agents.host import Episode, goal_of, policy_for, telemetry
+from arph.agents.host import Episode, goal_of, telemetry
 from arph.agents.msma import MsmaParams
+from arph.agents.policies import policy_for
 from arph.agents.supervisor import Supervisor
 from arph.bus import keys
 from arph.bus.messages import (

@@ -24,7 +24,9 @@ from arph.bus.limits import MAX_JOINTS, MAX_NAME
 from arph.bus.session import free_port
 from arph.sim.arm import Arm, ArmError
 from arph.sim.mobile import MobileArm
-from arph.sim.model_files import MAX_OFFSET_M, MAX_TURN_RAD, arm_from_toml
+from arph.sim.model_files import arm_from_toml
+from arph.sim.model_text import MAX_OFFSET_M, MAX_TURN_RAD
+from arph.sim.planar import load_planar
 from arph.sim.robots import load_arm, mobile_from_toml
 
 yourdfpy = pytest.importorskip("yourdfpy")
@@ -191,6 +193,44 @@ def test_a_valid_toml_file_loads(tmp_path, model):
     f = tmp_path / "valid.toml"
     f.write_text(toml_text(model))
     assert load_or_refuse(f) is not None
+
+
+def same_as_floats(f) -> None:
+    """A planar arm's agent process reads its file as floats (``sim/planar.py``): the same refusal, word for word,
+    or the same numbers as ``load_arm``'s; a file of another kind is not its to read (None)."""
+    try:
+        arm = load_arm(str(f))
+    except ArmError as exc:
+        try:
+            model = load_planar(str(f))
+        except ArmError as mine:
+            assert str(mine) == str(exc)
+        else:
+            assert model is None  # not a planar file: load_arm's refusal is the one the process gives
+        return
+    model = load_planar(str(f))
+    if arm.dim != 2:
+        assert model is None
+        return
+    assert (model.name, model.joints, model.position_joints) == (arm.name, arm.joints, arm.position_joints)
+    for mine, theirs in ((model.lower, arm.lower), (model.upper, arm.upper), (model.max_speed, arm.max_speed),
+                         (model.chain.lengths, arm.chain.lengths)):  # fmt: skip
+        assert all(type(x) is float for x in mine) and list(mine) == theirs.tolist()
+
+
+@EXAMPLES
+@given(st.data())
+def test_a_planar_file_read_as_floats_is_the_arm_or_the_same_refusal(tmp_path, data):
+    model = data.draw(st.one_of(toml_models(), toml_models().flatmap(toml_mutations)))
+    f = tmp_path / "hostile.toml"
+    f.write_text(toml_text(model))
+    same_as_floats(f)
+
+
+def test_the_built_in_arms_read_as_floats():
+    assert load_planar("planar5") is not None
+    for name in ("manus", "mobile-manus", "no-such-arm", "robot.urdf", "robot.urdf#base=a&tip=b"):
+        assert load_planar(name) is None, name  # ``load_arm`` reads them, or says why not
 
 
 # --- URDF -------------------------------------------------------------------------------------------------
@@ -454,7 +494,7 @@ def test_bad_toml_names_the_file_the_joint_and_the_problem(tmp_path, text, messa
 
 
 def test_a_zero_toml_speed_is_the_default_and_an_absent_one_too(tmp_path):
-    from arph.sim.model_files import DEFAULT_SPEED
+    from arph.sim.model_text import DEFAULT_SPEED
 
     for text in (planar(max_speed_deg_s=0), planar(max_speed_deg_s=MISSING)):
         assert arm_from_toml(text, "x").max_speed.tolist() == [DEFAULT_SPEED]

@@ -1,4 +1,4 @@
-"""The agent process's scalar fast path is the batch rule, bit for bit.
+"""The agent process's scalar fast paths (model and blind) are the batch rule, bit for bit.
 
 Closed-loop episodes (each team's moves drive its own arm) from random starts and goals, with locked
 joints and short patience so that the stuck watch, exploration, the spent budget and the hold all
@@ -14,19 +14,23 @@ import pytest
 from arph.agents.msma import ModelJointAgent, MsmaParams
 from arph.agents.policy import Observation
 from arph.agents.scalar import ScalarModelAgent
+from arph.agents.scalar_blind import ScalarBlindAgent
 from arph.agents.team import agent_for
 from arph.sim.joints import advance
+from arph.sim.planar import load_planar
 from arph.sim.robots import load_arm
 
 DT = 0.01
 BRANCHY = MsmaParams(patience=5, crawl=2, max_explorations=3, seed=5)  # explores and spends its budget quickly
 
 
-def _episode(arm, params, rng, ticks=400, locked=(), moving=False):
-    """Run a batch team and a scalar team side by side on one arm; every step and state must agree."""
+def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False):
+    """Run a batch team and a scalar team side by side on one arm; every step and state must agree.  ``floats``: the
+    scalar team reads the arm as an agent process of a planar arm does, as floats from its file (no numpy)."""
     joints = arm.positions()
     batch = {j: agent_for(arm, j, "model", DT, params) for j in joints}
-    scalar = {j: ScalarModelAgent(batch[j]) for j in joints}
+    model = load_planar(arm.name) if floats else None
+    scalar = {j: ScalarModelAgent(model, j, DT, params) if floats else ScalarModelAgent.of(batch[j]) for j in joints}
     for j in joints:
         batch[j].reset(1)
     q = arm.clip(rng.uniform(arm.lower, arm.upper))
@@ -54,18 +58,19 @@ def _episode(arm, params, rng, ticks=400, locked=(), moving=False):
     return counts
 
 
+@pytest.mark.parametrize("floats", [False, True], ids=["batch-arm", "arm-as-floats"])
 @pytest.mark.parametrize("seed", range(6))
-def test_scalar_equals_batch_planar(seed):
+def test_scalar_equals_batch_planar(seed, floats):
     rng = np.random.default_rng(seed)
     locked = tuple(rng.choice(5, size=seed % 3, replace=False))
-    _episode(load_arm("planar5"), MsmaParams(seed=seed), rng, locked=locked)
+    _episode(load_arm("planar5"), MsmaParams(seed=seed), rng, locked=locked, floats=floats)
 
 
 def test_scalar_equals_batch_through_exploration_and_spent_budget():
     rng = np.random.default_rng(100)
     seen = {"explored": 0, "held": 0}
     for _ in range(6):
-        counts = _episode(load_arm("planar5"), BRANCHY, rng, ticks=500, locked=(1, 3))
+        counts = _episode(load_arm("planar5"), BRANCHY, rng, ticks=500, locked=(1, 3), floats=_ % 2 == 1)
         seen = {k: seen[k] + counts[k] for k in seen}
     assert seen["explored"] > 0 and seen["held"] > 0  # the branches under test were taken
 
@@ -85,7 +90,7 @@ def test_reset_restarts_the_episode():
     arm = load_arm("planar5")
     agent = agent_for(arm, 2, "model", DT, MsmaParams())
     agent.reset(1)
-    scalar = ScalarModelAgent(agent)
+    scalar = ScalarModelAgent.of(agent)
     goal, q = (0.5, 0.3), (0.1, 0.2, 0.3, 0.4, 0.5)
     for tick in range(5):
         scalar.act(goal, 1, tick, q)
@@ -100,5 +105,68 @@ def test_only_the_fixed_base_model_agent_is_covered():
     assert ScalarModelAgent.covers(agent_for(arm, 0, "model", DT, MsmaParams()))
     assert not ScalarModelAgent.covers(agent_for(arm, 0, "blind", DT, MsmaParams()))
     with pytest.raises(TypeError):
-        ScalarModelAgent(agent_for(arm, 0, "blind", DT, MsmaParams()))
+        ScalarModelAgent.of(agent_for(arm, 0, "blind", DT, MsmaParams()))
     assert isinstance(agent_for(arm, 0, "model", DT, MsmaParams()), ModelJointAgent)
+
+
+def _blind_episode(arm, params, rng, ticks=800, locked=(), moving=False, floats=False):
+    """A blind batch team and its scalar twins side by side, each seeing only the end effector the joints put where
+    they are; every step and state must agree."""
+    joints = arm.positions()
+    batch = {j: agent_for(arm, j, "blind", DT, params) for j in joints}
+    model = load_planar(arm.name) if floats else None
+    scalar = {j: ScalarBlindAgent(model, j, DT, params) if floats else ScalarBlindAgent.of(batch[j]) for j in joints}
+    for j in joints:
+        batch[j].reset(1)
+    q = arm.clip(rng.uniform(arm.lower, arm.upper))
+    goal = arm.fk(arm.clip(rng.uniform(arm.lower, arm.upper)))
+    episode = int(rng.integers(1, 2**31))
+    mask = np.isin(np.arange(arm.n), list(locked))
+    velocity = rng.normal(0, 0.002, arm.dim)
+    for tick in range(ticks):
+        if moving and tick % 3:
+            goal = goal + velocity
+        ee = arm.fk(q)
+        obs = Observation(goal=goal[None], episode=np.array([episode]), tick=np.array([tick]), ee=ee[None])
+        dq = np.zeros(arm.n)
+        for j in joints:
+            want = batch[j].act(obs)[0]
+            got = scalar[j].act(tuple(goal.tolist()), episode, tick, tuple(ee.tolist()))
+            assert type(got) is float
+            assert got == want, f"joint {j} tick {tick}: scalar {got!r} != batch {want!r}"
+            b, s = batch[j], scalar[j]
+            assert (s.step, s.explored, s.sweep, s.idle) == (b.step[0], b.explored[0], b.sweep[0], b.idle[0])
+            assert s.pos == b.pos[0] or (np.isnan(s.pos) and np.isnan(b.pos[0]))
+            dq[j] = got
+        q = advance(arm, q, dq, DT, mask, q.copy())
+    return max(a.explored for a in scalar.values()), sum(np.isfinite(a.pos) for a in scalar.values())
+
+
+@pytest.mark.parametrize("floats", [False, True], ids=["batch-arm", "arm-as-floats"])
+@pytest.mark.parametrize("seed", range(3))
+def test_blind_scalar_equals_batch_planar(seed, floats):
+    rng = np.random.default_rng(400 + seed)
+    locked = tuple(rng.choice(5, size=1 + seed % 2, replace=False))
+    _blind_episode(load_arm("planar5"), MsmaParams(seed=seed), rng, locked=locked, floats=floats)
+
+
+def test_blind_scalar_equals_batch_through_homing_and_reckoned_sweeps():
+    rng = np.random.default_rng(500)
+    explored = homed = 0
+    for _ in range(3):
+        e, h = _blind_episode(load_arm("planar5"), BRANCHY, rng, ticks=1500, locked=(1, 3))
+        explored, homed = explored + e, homed + h
+    assert explored > 0 and homed > 0  # the sweeps, the homing and the reckoning were taken
+
+
+def test_blind_scalar_equals_batch_tracking_and_spatial():
+    _blind_episode(load_arm("planar5"), MsmaParams(seed=3), np.random.default_rng(600), moving=True)
+    _blind_episode(load_arm("manus"), BRANCHY, np.random.default_rng(601), locked=(1,))
+
+
+def test_only_the_fixed_base_blind_agent_is_covered():
+    arm = load_arm("planar5")
+    assert ScalarBlindAgent.covers(agent_for(arm, 0, "blind", DT, MsmaParams()))
+    assert not ScalarBlindAgent.covers(agent_for(arm, 0, "model", DT, MsmaParams()))
+    with pytest.raises(TypeError):
+        ScalarBlindAgent.of(agent_for(arm, 0, "model", DT, MsmaParams()))

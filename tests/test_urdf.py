@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from arph.cli.app import app
 from arph.sim.arm import ArmError
-from arph.sim.model_files import DEFAULT_SPEED
+from arph.sim.model_text import DEFAULT_SPEED
 from arph.sim.robots import load_arm
 from arph.sim.urdf import cache_dir
 
