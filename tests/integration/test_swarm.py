@@ -20,6 +20,12 @@ pytestmark = pytest.mark.integration
 ARM = load_arm("planar5")
 
 
+def _loads_numpy(pid: int) -> bool:
+    """Whether process ``pid`` has numpy's compiled core mapped: it imported numpy."""
+    with open(f"/proc/{pid}/maps") as f:
+        return "_multiarray_umath" in f.read()
+
+
 def _goal(locked: dict[int, float], seed: int) -> np.ndarray:
     """A goal reachable with these joints locked, from random values of the others."""
     return random_reachable_goals(ARM, locked, 1, seed=seed)[0]
@@ -30,6 +36,9 @@ def _goal(locked: dict[int, float], seed: int) -> np.ndarray:
 def test_goal_break_kill_freeze_down(swarm_factory, mode):
     swarm = swarm_factory("--mode", mode, "--lockstep")
     s = swarm.reach(_goal({}, seed=1))
+    # A planar arm's agents run their rule's scalar twin, without numpy (the simulator has it: the check sees it).
+    assert not any(_loads_numpy(swarm.agent(s, j)["pid"]) for j in ARM.joints)
+    assert _loads_numpy(swarm.processes()["simulator"].pid)
 
     # Break joint2 at 60 deg: it goes there and stays, and a goal reachable without it is reached.
     swarm.call("break", joint="joint2", kind="locked", deg=60.0)
@@ -48,7 +57,7 @@ def test_goal_break_kill_freeze_down(swarm_factory, mode):
         10, "joint3 back", period=0.01,
     )  # fmt: skip
     back = time.monotonic() - t0
-    assert swarm.agent(s, "joint3")["restarts"] == 1
+    assert swarm.agent(s, "joint3")["restarts"] == 1 and not _loads_numpy(swarm.agent(s, "joint3")["pid"])
     assert not psutil.pid_exists(old) or psutil.Process(old).status() == psutil.STATUS_ZOMBIE
     print(f"\n[{mode}] kill -9 detected in {detected * 1000:.0f} ms, back in {back * 1000:.0f} ms")
 
