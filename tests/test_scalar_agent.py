@@ -8,6 +8,8 @@ agent's at B = 1, not close: the lockstep swarm must give the batch harness's ti
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -24,13 +26,22 @@ DT = 0.01
 BRANCHY = MsmaParams(patience=5, crawl=2, max_explorations=3, seed=5)  # explores and spends its budget quickly
 
 
-def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False):
-    """Run a batch team and a scalar team side by side on one arm; every step and state must agree.  ``floats``: the
-    scalar team reads the arm as an agent process of a planar arm does, as floats from its file (no numpy)."""
+# Each mode's twin, what it is shown of a tick, and the state that must agree with its batch agent's.
+TWINS = {
+    "model": (ScalarModelAgent, lambda q, ee: q, ("step", "explored", "idle", "velocity")),
+    "blind": (ScalarBlindAgent, lambda q, ee: ee, ("step", "explored", "idle", "sweep", "pos")),
+}
+
+
+def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False, mode="model"):
+    """Run a batch team and a scalar team side by side on one arm, the model team reading the blackboard, the blind
+    one the end effector; every step and state must agree.  ``floats``: the scalar team reads the arm as an agent
+    process of a planar arm does, as floats from its file (no numpy)."""
+    twin, shown, state = TWINS[mode]
     joints = arm.positions()
-    batch = {j: agent_for(arm, j, "model", DT, params) for j in joints}
+    batch = {j: agent_for(arm, j, mode, DT, params) for j in joints}
     model = load_planar(arm.name) if floats else None
-    scalar = {j: ScalarModelAgent(model, j, DT, params) if floats else ScalarModelAgent.of(batch[j]) for j in joints}
+    scalar = {j: twin(model, j, DT, params) if floats else twin.of(batch[j]) for j in joints}
     for j in joints:
         batch[j].reset(1)
     q = arm.clip(rng.uniform(arm.lower, arm.upper))
@@ -38,23 +49,27 @@ def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False)
     episode = int(rng.integers(1, 2**31))
     mask = np.isin(np.arange(arm.n), list(locked))
     velocity = rng.normal(0, 0.002, arm.dim)
-    counts = {"explored": 0, "held": 0}
+    counts = {"explored": 0, "held": 0, "homed": 0}
     for tick in range(ticks):
         if moving and tick % 3:
             goal = goal + velocity
-        obs = Observation(goal=goal[None], episode=np.array([episode]), tick=np.array([tick]), q=q[None])
+        ee = arm.fk(q)
+        obs = Observation(goal=goal[None], episode=np.array([episode]), tick=np.array([tick]),
+                          **({"q": q[None]} if mode == "model" else {"ee": ee[None]}))  # fmt: skip
         dq = np.zeros(arm.n)
         for j in joints:
             want = batch[j].act(obs)[0]
-            got = scalar[j].act(tuple(goal.tolist()), episode, tick, tuple(q.tolist()))
+            got = scalar[j].act(tuple(goal.tolist()), episode, tick, tuple(shown(q, ee).tolist()))
             assert type(got) is float
             assert got == want, f"joint {j} tick {tick}: scalar {got!r} != batch {want!r}"
-            assert scalar[j].step == batch[j].step[0] and scalar[j].explored == batch[j].explored[0]
-            assert scalar[j].idle == batch[j].idle[0] and scalar[j].velocity == batch[j].velocity[0]
+            for name in state:  # nan (a blind agent not homed yet) equals nan here
+                mine, theirs = getattr(scalar[j], name), getattr(batch[j], name)[0]
+                assert mine == theirs or (np.isnan(mine) and np.isnan(theirs)), f"joint {j} tick {tick}: {name}"
             dq[j] = got
         counts["held"] += not dq.any()
         q = advance(arm, q, dq, DT, mask, q.copy())
     counts["explored"] = max(a.explored for a in scalar.values())
+    counts["homed"] = sum(math.isfinite(getattr(a, "pos", math.nan)) for a in scalar.values())
     return counts
 
 
@@ -109,59 +124,23 @@ def test_only_the_fixed_base_model_agent_is_covered():
     assert isinstance(agent_for(arm, 0, "model", DT, MsmaParams()), ModelJointAgent)
 
 
-def _blind_episode(arm, params, rng, ticks=800, locked=(), moving=False, floats=False):
-    """A blind batch team and its scalar twins side by side, each seeing only the end effector the joints put where
-    they are; every step and state must agree."""
-    joints = arm.positions()
-    batch = {j: agent_for(arm, j, "blind", DT, params) for j in joints}
-    model = load_planar(arm.name) if floats else None
-    scalar = {j: ScalarBlindAgent(model, j, DT, params) if floats else ScalarBlindAgent.of(batch[j]) for j in joints}
-    for j in joints:
-        batch[j].reset(1)
-    q = arm.clip(rng.uniform(arm.lower, arm.upper))
-    goal = arm.fk(arm.clip(rng.uniform(arm.lower, arm.upper)))
-    episode = int(rng.integers(1, 2**31))
-    mask = np.isin(np.arange(arm.n), list(locked))
-    velocity = rng.normal(0, 0.002, arm.dim)
-    for tick in range(ticks):
-        if moving and tick % 3:
-            goal = goal + velocity
-        ee = arm.fk(q)
-        obs = Observation(goal=goal[None], episode=np.array([episode]), tick=np.array([tick]), ee=ee[None])
-        dq = np.zeros(arm.n)
-        for j in joints:
-            want = batch[j].act(obs)[0]
-            got = scalar[j].act(tuple(goal.tolist()), episode, tick, tuple(ee.tolist()))
-            assert type(got) is float
-            assert got == want, f"joint {j} tick {tick}: scalar {got!r} != batch {want!r}"
-            b, s = batch[j], scalar[j]
-            assert (s.step, s.explored, s.sweep, s.idle) == (b.step[0], b.explored[0], b.sweep[0], b.idle[0])
-            assert s.pos == b.pos[0] or (np.isnan(s.pos) and np.isnan(b.pos[0]))
-            dq[j] = got
-        q = advance(arm, q, dq, DT, mask, q.copy())
-    return max(a.explored for a in scalar.values()), sum(np.isfinite(a.pos) for a in scalar.values())
-
-
 @pytest.mark.parametrize("floats", [False, True], ids=["batch-arm", "arm-as-floats"])
 @pytest.mark.parametrize("seed", range(3))
 def test_blind_scalar_equals_batch_planar(seed, floats):
     rng = np.random.default_rng(400 + seed)
     locked = tuple(rng.choice(5, size=1 + seed % 2, replace=False))
-    _blind_episode(load_arm("planar5"), MsmaParams(seed=seed), rng, locked=locked, floats=floats)
+    _episode(load_arm("planar5"), MsmaParams(seed=seed), rng, ticks=800, locked=locked, floats=floats, mode="blind")
 
 
 def test_blind_scalar_equals_batch_through_homing_and_reckoned_sweeps():
     rng = np.random.default_rng(500)
-    explored = homed = 0
-    for _ in range(3):
-        e, h = _blind_episode(load_arm("planar5"), BRANCHY, rng, ticks=1500, locked=(1, 3))
-        explored, homed = explored + e, homed + h
-    assert explored > 0 and homed > 0  # the sweeps, the homing and the reckoning were taken
+    counts = [_episode(load_arm("planar5"), BRANCHY, rng, ticks=1500, locked=(1, 3), mode="blind") for _ in range(3)]
+    assert sum(c["explored"] for c in counts) > 0 and sum(c["homed"] for c in counts) > 0  # sweeps, homing, reckoning
 
 
 def test_blind_scalar_equals_batch_tracking_and_spatial():
-    _blind_episode(load_arm("planar5"), MsmaParams(seed=3), np.random.default_rng(600), moving=True)
-    _blind_episode(load_arm("manus"), BRANCHY, np.random.default_rng(601), locked=(1,))
+    _episode(load_arm("planar5"), MsmaParams(seed=3), np.random.default_rng(600), ticks=800, moving=True, mode="blind")
+    _episode(load_arm("manus"), BRANCHY, np.random.default_rng(601), ticks=800, locked=(1,), mode="blind")
 
 
 def test_only_the_fixed_base_blind_agent_is_covered():
