@@ -85,10 +85,9 @@ class ScalarBlindAgent:
         reward = _sign(self.direction) if success else -_sign(self.direction)
         if judged:
             self.bias = (1 - p.learn) * self.bias + p.learn * reward
-        drawn = self._draw(episode, tick, 1) < 0.5 * (1 + self.bias)
-        spread = 2.0 ** (p.spread * (2 * self._draw(episode, tick, 4) - 1))
-        if fresh:
-            self.direction = (1.0 if drawn else -1.0) * spread
+        if fresh:  # (counter-based draws: drawing only when used changes none)
+            drawn = self._draw(episode, tick, 1) < 0.5 * (1 + self.bias)
+            self.direction = (1.0 if drawn else -1.0) * 2.0 ** (p.spread * (2 * self._draw(episode, tick, 4) - 1))
         if success:
             self.step = min(self.step * p.blind_grow, ms)
         elif failure:
@@ -111,8 +110,8 @@ class ScalarBlindAgent:
             self.origin = d  # a descent begins here
         stuck = self._watch(d, moved, d < self.origin * p.closing, self.missed > p.wall)
         start = stuck and self.sweep == 0
-        share = self._draw(episode, tick, 2)
         if start:
+            share = self._draw(episode, tick, 2)  # where in my range the sweep leaves my joint
             direct = math.isfinite(self.pos) and p.blind_reckon
             back = math.floor(share * self.span / ms)
             if direct:

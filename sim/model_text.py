@@ -88,7 +88,11 @@ def read_arm_table(text: str, name: str, source: str | None = None) -> ArmTable:
     """The facts of the arm a TOML model file describes; ``name`` is its name if the file gives none, ``source`` names
     the file in errors (default: ``arm <name>``)."""
     source = source or f"arm {name}"
-    data = parse_toml(text, source)
+    return arm_table(parse_toml(text, source), name, source)
+
+
+def arm_table(data: Fields, name: str, source: str) -> ArmTable:
+    """``read_arm_table`` of a file already parsed (``parse_toml``)."""
     kind = data.text("kind", "planar")
     if kind == "mobile":  # a robot file naming its arm, not an arm: say so, not "no joints"
         arm = data.raw.get("arm")

@@ -18,13 +18,13 @@ from pathlib import Path
 from arph.sim.model_text import (
     MODELS,
     ArmError,
+    arm_table,
     builtin_arms,
     check_joint,
     check_link,
     check_names,
     check_position_joints,
     parse_toml,
-    read_arm_table,
     read_model,
 )  # fmt: skip
 
@@ -106,9 +106,10 @@ def planar_from_toml(text: str, name: str, source: str | None = None) -> PlanarM
     """The planar arm a TOML model file describes, checked as ``model_files.check_arm`` checks it; None for a file
     of another kind (spatial, mobile: ``sim/robots.py`` reads those)."""
     source = source or f"arm {name}"  # as read_arm_table names it
-    if parse_toml(text, source).raw.get("kind", "planar") != "planar":
+    data = parse_toml(text, source)
+    if data.raw.get("kind", "planar") != "planar":
         return None
-    table = read_arm_table(text, name, source)
+    table = arm_table(data, name, source)
     links = table.links()
     check_names(table.name, table.names, table.source)
     for i, joint in enumerate(table.names):
