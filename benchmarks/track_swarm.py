@@ -15,7 +15,7 @@ import numpy as np
 
 from arph.bench.launcher import START_S, LocalSwarm
 from arph.bench.track import DT, STEPS, TrackResult
-from arph.bus import keys
+from arph.bus import keys, realtime
 from arph.bus.client import Client
 from arph.bus.messages import DropCounter, Goal, State, decode_or_drop, encode
 from arph.bus.session import fast_publisher
@@ -54,6 +54,7 @@ def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int) -> TrackR
         elif j >= steps + 2:
             done.set()
 
+    realtime.freeze_heap()  # each goal is due within a tick of its state: no full collection of a test runner's heap
     sub = client.session.declare_subscriber(keys.state(swarm), on_state)
     if not done.wait(steps * DT * 3 + 10):
         raise RuntimeError(f"the swarm's ticks stopped (got {len(states)} of {steps + 3})")

@@ -159,6 +159,7 @@ class Node:
         _announce(self.zid)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(self.swarm, self.name)))
         self._status = fast_publisher(self.session, keys.status(self.swarm, self.name))
+        realtime.freeze_heap()
         return self
 
     def __exit__(self, *exc: object) -> None:

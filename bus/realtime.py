@@ -15,6 +15,7 @@ each tick (a tick that did not block sleeps ``MIN_PAUSE_S``), and the kernel's R
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 from collections.abc import Iterator
@@ -63,6 +64,14 @@ def during(priority: int, who: str) -> Iterator[bool]:
     finally:
         if granted and before is not None:
             os.sched_setscheduler(0, *before)
+
+
+def freeze_heap() -> None:
+    """Take every object made so far out of the cyclic collector's reach (``gc.freeze``), as a loop starts:
+    a full collection then walks only what the loop made since, not the interpreter's modules and the
+    set-up.  In a process holding a big heap (a client inside a test runner) one such pass lasted longer
+    than a tick, and the ticks it covered went unanswered."""
+    gc.freeze()
 
 
 def is_fifo(pid: int) -> bool:
