@@ -33,7 +33,7 @@ from arph.bus.feed import StateFeed
 from arph.bus.messages import Goal, encode
 from arph.bus.node import stop_on_signals
 from arph.bus.session import fast_publisher
-from arph.cli.drive import SPEEDS, START_SPEED, Drive, keys_of, reach_of
+from arph.cli.drive import KEY_EVENTS, KEY_EVENTS_OFF, SPEEDS, START_SPEED, Drive, KeyReader, reach_of
 from arph.cli.errors import fail
 from arph.cli.options import SwarmAddress, client_options
 from arph.sim.arm import ArmError
@@ -102,12 +102,25 @@ def cbreak(fd: int) -> Iterator[None]:
         termios.tcsetattr(fd, termios.TCSADRAIN, saved)
 
 
+@contextlib.contextmanager
+def key_events(out: int) -> Iterator[None]:
+    """Ask the terminal on ``out`` for key releases (the kitty keyboard protocol) and give back its keyboard
+    after: a terminal that speaks it reports every key with its event, one that does not ignores the ask."""
+    os.write(out, KEY_EVENTS.encode())
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):  # the terminal already gone
+            os.write(out, KEY_EVENTS_OFF.encode())
+
+
 class Teleop:
     """The loop: keys -> ``Drive`` -> follow goals, while the swarm's ticks arrive."""
 
     def __init__(self, swarm: str, drive: Drive, feed: StateFeed, publisher, arm: str, rate: float):
         self.swarm, self.drive, self.feed, self.publisher, self.arm = swarm, drive, feed, publisher, arm
         self.period, self.sent, self.connected = 1.0 / rate, 0, False
+        self.reader = KeyReader()
 
     def put(self, p: np.ndarray, follow: bool) -> None:
         self.publisher.put(encode(Goal(p=tuple(float(x) for x in p), follow=follow)))
@@ -115,6 +128,7 @@ class Teleop:
 
     def tick(self, typed: str, now: float) -> bool:
         """One pass: the keys typed since the last, the goal moved and sent; True to leave."""
+        typed_keys = self.reader.feed(typed)
         state = self.feed.fresh(STALE_S)
         if state is not None and len(state.ee) != self.drive.dim:  # another robot under this swarm's name
             state = None
@@ -122,12 +136,12 @@ class Teleop:
         if state is None:
             self.connected = False
             self.drive.goal = None  # back: a new episode at the gripper
-            return "q" in keys_of(typed)
+            return "q" in typed_keys
         if not self.connected or self.drive.goal is None:
             self.connected = True
             self.drive.start(state.ee, base, now)
             self.put(self.drive.goal, follow=False)
-        for key in keys_of(typed):
+        for key in typed_keys:
             if self.drive.press(key, now, state.ee, base):
                 return True
             if key == "space":
@@ -267,7 +281,7 @@ def teleop_command(at: SwarmAddress, speed: float, frame: str) -> None:
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc), code=1) from None
     fd = sys.stdin.fileno()
-    with client, contextlib.suppress(KeyboardInterrupt), cbreak(fd):
+    with client, contextlib.suppress(KeyboardInterrupt), cbreak(fd), key_events(sys.stdout.fileno()):
         feed = StateFeed(client.session, at.swarm)
         publisher = fast_publisher(client.session, keys.goal(at.swarm))
         loop = Teleop(at.swarm, drive, feed, publisher, str(status.get("arm")), rate)

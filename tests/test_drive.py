@@ -6,9 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+from arph.bench.terminal import PRESS, RELEASE, REPEAT, kitty_key
 from arph.bus.messages import Goal, State, decode
-from arph.cli.drive import DEADMAN_S, EDGE, MIN_DEADMAN_S, REPEATS, SPEEDS, Drive, Reach, keys_of, reach_of
+from arph.cli.drive import DEADMAN_S, EDGE, MIN_DEADMAN_S, REPEATS, SPEEDS, Drive, KeyReader, Reach, keys_of, reach_of
 from arph.cli.options import SwarmAddress
 from arph.cli.teleop import Teleop, View, render
 from arph.sim.arm import ArmError
@@ -28,6 +31,50 @@ def test_terminal_input_becomes_key_tokens():
         "up", "down", "right", "left", "w", "a", "space", "up", "pgup", "pgdn", "+", "-", "q"]  # fmt: skip
     assert keys_of("\x1b[1;5C\x1b[99~x") == ["x"]  # an unknown sequence is dropped whole, not read as letters
     assert keys_of("\x1b") == [] and keys_of("") == []
+
+
+def test_the_kitty_protocol_gives_each_key_with_its_release():
+    assert keys_of("\x1b[A\x1b[1;1:2A\x1b[1;1:3A\x1b[119u\x1b[119;1:2u\x1b[119;1:3u\x1b[5;1:3~") == [
+        "up", "up", "~up", "w", "w", "~w", "~pgup"]  # fmt: skip
+    assert keys_of("\x1b[99;5u\x1b[61;2u\x1b[32u\x1b[119;65u") == ["q", "=", "space", "w"]  # Ctrl-C, shift, caps lock
+    assert keys_of("\x1b[119;3u\x1b[1;5C\x1b[119;0u\x1b[99999999999u\x1b[\u00b2u\x1b[1;1;1;1u") == []  # Alt, Ctrl, nonsense
+
+
+def test_a_sequence_cut_by_a_read_waits_for_its_end():
+    r = KeyReader()
+    assert r.feed("w\x1b[1;1:") == ["w"] and r.feed("3A") == ["~up"]
+    assert r.feed("\x1b") == [] and r.feed("[C") == ["right"]
+    assert r.feed("\x1b[" + "1" * 40) == [] and r.feed("u") == ["u"]  # too long to be a key: dropped
+
+
+@given(st.text())
+def test_any_input_gives_tokens_and_never_raises(text):
+    assert all(isinstance(k, str) and k for k in keys_of(text))
+    r = KeyReader()
+    assert all(isinstance(k, str) for k in r.feed(text) + r.feed(text))
+
+
+KEYS = st.sampled_from(["\x1b[A", "\x1b[B", "\x1b[C", "\x1b[D", "w", "a", "s", "d", "r", "f", "W"])
+
+
+@given(st.lists(st.tuples(KEYS, st.sampled_from([PRESS, REPEAT, RELEASE])), max_size=20), st.data())
+def test_kitty_events_read_in_any_pieces_are_the_same_keys(events, data):
+    text = "".join(kitty_key(k, e) for k, e in events)
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(text)), max_size=5)))
+    r = KeyReader()
+    pieces = [text[a:b] for a, b in zip([0, *cuts], [*cuts, len(text)], strict=True)]
+    assert [k for piece in pieces for k in r.feed(piece)] == keys_of(text) and len(keys_of(text)) == len(events)
+
+
+def test_a_release_stops_the_goal_where_it_is():
+    d = started()
+    d.press("right", 0.0, ee=(0.5, 0.3))
+    d.press("right", 0.03, ee=(0.5, 0.3))
+    d.press("~up", 0.05, ee=(0.5, 0.3))  # another key's release: still moving
+    assert d.moving(0.06)
+    d.press("~right", 0.1, ee=(0.5, 0.3))
+    assert not d.moving(0.1) and d.goal == pytest.approx([0.5 + SPEEDS[2] * 0.1, 0.3])
+    assert not d.advance(1.0)  # no deadman's coast after a release
 
 
 def test_a_held_key_moves_the_goal_at_the_speed_and_stops_after_the_deadman():

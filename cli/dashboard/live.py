@@ -24,7 +24,7 @@ from arph.cli.dashboard.render import natural_height, render
 from arph.cli.dashboard.store import DashStore
 from arph.cli.errors import fail
 from arph.cli.options import Scene, SwarmAddress, client_options
-from arph.cli.teleop import REDRAW_S, DriveMode
+from arph.cli.teleop import REDRAW_S, DriveMode, key_events
 from arph.sim.scene import Scene as Room
 from arph.sim.scene import load_scene
 
@@ -47,15 +47,19 @@ def _quit_key(stop: threading.Event, drive: DriveMode | None = None) -> Iterator
     done = threading.Event()
 
     def read() -> None:
-        while not done.is_set() and not stop.is_set():
-            if select.select([fd], [], [], 0.1)[0]:
-                data = os.read(fd, 64)
-                if data and drive is not None and drive.active:
-                    drive.keys(data.decode(errors="replace"))
-                elif data and drive is not None and b"g" in data.lower():
-                    drive.start()
-                elif not data or b"q" in data.lower():
-                    stop.set()
+        with contextlib.ExitStack() as releases:  # key releases asked for while drive mode lasts
+            while not done.is_set() and not stop.is_set():
+                if drive is not None and not drive.active:
+                    releases.close()
+                if select.select([fd], [], [], 0.1)[0]:
+                    data = os.read(fd, 64)
+                    if data and drive is not None and drive.active:
+                        drive.keys(data.decode(errors="replace"))
+                    elif data and drive is not None and b"g" in data.lower():
+                        drive.start()
+                        releases.enter_context(key_events(sys.stdout.fileno()))
+                    elif not data or b"q" in data.lower():
+                        stop.set()
 
     tty.setcbreak(fd)
     reader = threading.Thread(target=read, name="dash-keys", daemon=True)

@@ -3,14 +3,16 @@ moving the way the keys say, and nothing more sent once the keys stop."""
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
 import numpy as np
 import pytest
 
+from arph.bench.drive_square import run_square
 from arph.bench.launcher import wait_for
-from arph.bench.terminal import RIGHT, UP, Terminal
+from arph.bench.terminal import EVENT_TYPES, LEFT, RIGHT, UP, Terminal
 from arph.bus import keys
 from arph.bus.messages import Goal, decode
 from arph.cli.drive import DEADMAN_S
@@ -82,6 +84,26 @@ def test_keys_move_the_gripper_and_stop_after_the_last(planar):
     assert code == 0, term.text()
 
 
+def test_a_terminal_that_reports_releases_stops_the_goal_at_the_release(planar):
+    swarm, goals = planar
+    term = Terminal("teleop", "--connect", swarm.endpoint, "--swarm", swarm.name, "--speed", "10", kitty=True)
+    try:
+        start = wait_for(lambda: next((g for _, g in goals.all() if not g.follow), None), 30, "teleop's first goal")
+        wait_for(lambda: term.key_flags & EVENT_TYPES, 10, "key releases asked for")
+        began = time.monotonic()
+        released = term.hold(RIGHT, 0.6)
+        wait_for(lambda: goals.quiet_for(0.5), 10, "the goals to stop")
+        p = np.array([g.p for _, g in goals.all() if g.follow])
+        moved = p[-1, 0] - start.p[0]
+        assert 0.1 * 0.3 < moved <= 0.1 * (released - began + READ_S)  # up to the release, no deadman after it
+        term.type("q")
+        term.proc.wait(10)
+        wait_for(lambda: term.key_flags == 0, 5, "the keyboard given back")
+    finally:
+        code = term.close()
+    assert code == 0, term.text()
+
+
 def test_a_lost_swarm_is_waited_for(swarm_factory):
     swarm = swarm_factory("--lockstep", "--mode", "model")
     term = Terminal("teleop", "--connect", swarm.endpoint, "--swarm", swarm.name)
@@ -94,13 +116,16 @@ def test_a_lost_swarm_is_waited_for(swarm_factory):
         term.close()
 
 
-def test_g_in_the_dashboard_drives_the_gripper_and_q_comes_back(planar):
+@pytest.mark.parametrize("kitty", [False, True], ids=["repeats", "releases"])
+def test_g_in_the_dashboard_drives_the_gripper_and_q_comes_back(planar, kitty):
     swarm, goals = planar
-    term = Terminal("dash", "--connect", swarm.endpoint, "--swarm", swarm.name)
+    term = Terminal("dash", "--connect", swarm.endpoint, "--swarm", swarm.name, kitty=kitty)
     try:
         wait_for(lambda: "g drives" in term.text(), 30, "the dashboard drawn")
         term.type("g")
         start = wait_for(lambda: next((g for _, g in goals.all() if not g.follow), None), 30, "drive mode's first goal")
+        if kitty:
+            wait_for(lambda: term.key_flags & EVENT_TYPES, 10, "key releases asked for in drive mode")
         term.hold(UP, 0.4)
         wait_for(lambda: goals.quiet_for(0.3) and any(g.follow for _, g in goals.all()), 10, "the goals to stop")
         p = np.array([g.p for _, g in goals.all() if g.follow])
@@ -108,6 +133,7 @@ def test_g_in_the_dashboard_drives_the_gripper_and_q_comes_back(planar):
         drawn = len(term.text())
         term.type("q")  # out of drive mode, the dashboard goes on
         wait_for(lambda: "g drives" in term.text()[drawn:], 10, "the dashboard again")
+        wait_for(lambda: term.key_flags == 0, 5, "the keyboard given back with drive mode")
         assert term.proc.poll() is None
     finally:
         code = term.close()
@@ -130,3 +156,14 @@ def test_r_raises_a_spatial_arms_goal_and_the_gripper_follows(swarm_factory):
         code = term.close()
         goals.sub.undeclare()
     assert code == 0, term.text()
+
+
+@pytest.mark.slow
+def test_keys_drive_mobile_manus_in_real_time_within_3_mm():
+    """The issue's tracking target through real processes at 100 Hz: forward, then left (the base turns), 0.3 m
+    each at 5 cm/s from a terminal that reports key releases; the gripper follows the keys and stops."""
+    result = run_square(side=0.3, speed_cm_s=5, sides=(UP, LEFT))
+    print(json.dumps(result, indent=1))
+    for side in result["sides"]:
+        assert side["rms_mm"] < 3.0 and side["samples"] > 100
+        assert side["moved_m"] == pytest.approx(0.3, abs=0.02)
