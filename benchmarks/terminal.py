@@ -65,7 +65,7 @@ class Terminal:
             return 0
         return int(pushed[-1].group(1) or 0)
 
-    def hold(self, key: str, seconds: float) -> float:
+    def hold(self, key: str, seconds: float, repeat_s: float = REPEAT_S) -> float:
         """``key`` repeated as a terminal repeats a held key, then released where the terminal reports it; the
         time of the last key event (the release, or the last repeat)."""
         flags = self.key_flags
@@ -74,7 +74,7 @@ class Terminal:
         self.type(kitty_key(key, PRESS) if events else key)
         while True:
             last = time.monotonic()
-            time.sleep(REPEAT_S)
+            time.sleep(repeat_s)
             if time.monotonic() >= end:
                 if not events:
                     return last

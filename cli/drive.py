@@ -30,6 +30,8 @@ SPEEDS = (0.01, 0.02, 0.05, 0.1, 0.2)  # m/s, the speed steps
 START_SPEED = 2  # index into SPEEDS: 5 cm/s
 DEADMAN_S = 0.15  # the goal stops at most this long after the last key (repeat) ...
 MIN_DEADMAN_S = 0.05  # ... and at least this long (a repeat read late by a busy terminal is not a stop)
+RELEASE_GUARD_S = 0.7  # a terminal that reports releases: the goal moves until the release, or this long at most
+# after the last key event (longer than a keyboard's repeat delay: a held key does not pause before it repeats)
 REPEATS = 3  # ... a held key's deadman: this many of its longest recent repeat intervals
 KEPT_REPEATS = 4  # the repeat intervals that count
 FLOOR_M = 0.02  # a mobile arm's gripper stays this high above the floor
@@ -49,7 +51,11 @@ RELEASED = "~"  # a key's release is its token after this ("~up")
 KEY_EVENTS, KEY_EVENTS_OFF = "\x1b[>11u", "\x1b[<u"
 ARROWS = {"A": "up", "B": "down", "C": "right", "D": "left"}
 TILDE_KEYS = {"5": "pgup", "6": "pgdn"}
-NAMED_CODES = {32: "space", 13: "enter", 9: "tab", 27: "esc", 127: "backspace"}
+NAMED_CODES = {  # and the keypad's keys (the protocol's codes from 57399 on) as the keys they copy
+    32: "space", 13: "enter", 9: "tab", 27: "esc", 127: "backspace",
+    57412: "-", 57413: "+", 57415: "=", 57417: "left", 57418: "right", 57419: "up", 57420: "down",
+    57421: "pgup", 57422: "pgdn",
+}  # fmt: skip
 SHIFT, CTRL, LOCKS = 1, 4, 64 | 128  # modifier bits (caps and num lock change no key here)
 RELEASE_EVENT = 3
 
@@ -87,16 +93,16 @@ def _tokens(data: str) -> tuple[list[str], str]:
                 return out, data[i:]
             if data[j] in "[O":
                 j += 1
-                while j < len(data) and not (data[j].isalpha() or data[j] == "~"):
+                while data[i + 1] == "[" and j < len(data) and " " <= data[j] <= "?":  # parameter bytes
                     j += 1
                 if j == len(data):
                     return out, data[i:]
-                token = _escape(data[i + 1], data[i + 2 : j], data[j])
-                if token is not None:
-                    out.append(token)
-                i = j + 1
-            else:
-                i = j
+                if "@" <= data[j] <= "~":  # the final byte
+                    token = _escape(data[i + 1], data[i + 2 : j], data[j])
+                    if token is not None:
+                        out.append(token)
+                    j += 1
+            i = j  # a sequence cut short (by another escape, say) is dropped, what cut it is read
             continue
         out.append("q" if c == "\x03" else "space" if c == " " else c.lower())
         i += 1
@@ -193,6 +199,7 @@ class Drive:
         self.homing = False
         self.last_key: float | None = None
         self.repeats: list[float] = []  # the held key's last few repeat intervals (s)
+        self.releases = False  # has the terminal reported a key's release?
         self.t = 0.0  # the goal is where it is at this instant
         self.note = ""  # what the display says about the goal (held at the edge, ...)
 
@@ -218,6 +225,7 @@ class Drive:
         if key == "q":
             return True
         if key.startswith(RELEASED) and key[1:] in MOVES:
+            self.releases = True
             if self.motion is not None and np.array_equal(np.array(MOVES[key[1:]], dtype=float), self.motion):
                 self.motion, self.last_key = None, None  # released: the goal stays where it is now
             return False
@@ -244,7 +252,10 @@ class Drive:
 
     @property
     def deadman(self) -> float:
-        """How long after the last key the goal stops: a few repeat intervals of a key that repeats, else the most."""
+        """How long after the last key the goal stops: a few repeat intervals of a key that repeats, else the most;
+        where releases are reported, only a guard against one that never comes."""
+        if self.releases:
+            return RELEASE_GUARD_S
         if not self.repeats:
             return DEADMAN_S
         return min(max(REPEATS * max(self.repeats), MIN_DEADMAN_S), DEADMAN_S)

@@ -99,6 +99,7 @@ def cbreak(fd: int) -> Iterator[None]:
     try:
         yield
     finally:
+        termios.tcflush(fd, termios.TCIFLUSH)  # keys typed after the last read are not the shell's
         termios.tcsetattr(fd, termios.TCSADRAIN, saved)
 
 
@@ -281,13 +282,13 @@ def teleop_command(at: SwarmAddress, speed: float, frame: str) -> None:
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc), code=1) from None
     fd = sys.stdin.fileno()
-    with client, contextlib.suppress(KeyboardInterrupt), cbreak(fd), key_events(sys.stdout.fileno()):
+    with client, contextlib.suppress(KeyboardInterrupt), cbreak(fd):
         feed = StateFeed(client.session, at.swarm)
         publisher = fast_publisher(client.session, keys.goal(at.swarm))
         loop = Teleop(at.swarm, drive, feed, publisher, str(status.get("arm")), rate)
         try:
             with Live(render(loop.view()), console=Console(highlight=False, emoji=False), auto_refresh=False,
-                      transient=False) as live:  # fmt: skip
+                      transient=False) as live, key_events(sys.stdout.fileno()):  # fmt: skip
                 loop.run(fd, stop, live)
         finally:
             feed.close()

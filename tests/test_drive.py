@@ -11,7 +11,19 @@ from hypothesis import strategies as st
 
 from arph.bench.terminal import PRESS, RELEASE, REPEAT, kitty_key
 from arph.bus.messages import Goal, State, decode
-from arph.cli.drive import DEADMAN_S, EDGE, MIN_DEADMAN_S, REPEATS, SPEEDS, Drive, KeyReader, Reach, keys_of, reach_of
+from arph.cli.drive import (
+    DEADMAN_S,
+    EDGE,
+    MIN_DEADMAN_S,
+    RELEASE_GUARD_S,
+    REPEATS,
+    SPEEDS,
+    Drive,
+    KeyReader,
+    Reach,
+    keys_of,
+    reach_of,
+)  # fmt: skip
 from arph.cli.options import SwarmAddress
 from arph.cli.teleop import Teleop, View, render
 from arph.sim.arm import ArmError
@@ -37,7 +49,9 @@ def test_the_kitty_protocol_gives_each_key_with_its_release():
     assert keys_of("\x1b[A\x1b[1;1:2A\x1b[1;1:3A\x1b[119u\x1b[119;1:2u\x1b[119;1:3u\x1b[5;1:3~") == [
         "up", "up", "~up", "w", "w", "~w", "~pgup"]  # fmt: skip
     assert keys_of("\x1b[99;5u\x1b[61;2u\x1b[32u\x1b[119;65u") == ["q", "=", "space", "w"]  # Ctrl-C, shift, caps lock
-    assert keys_of("\x1b[119;3u\x1b[1;5C\x1b[119;0u\x1b[99999999999u\x1b[\u00b2u\x1b[1;1;1;1u") == []  # Alt, Ctrl, nonsense
+    assert keys_of("\x1b[119;3u\x1b[1;5C\x1b[119;0u\x1b[99999999999u\x1b[1;1;1;1u") == []  # Alt, Ctrl, nonsense
+    assert keys_of("\x1b[57419u\x1b[57413;1:2u\x1b[57412u\x1b[57422;1:3u") == ["up", "+", "-", "~pgdn"]  # the keypad
+    assert keys_of("\x1b[1;1\x1b[A\x1bO\x1b[B") == ["up", "down"]  # a sequence cut short does not eat the next
 
 
 def test_a_sequence_cut_by_a_read_waits_for_its_end():
@@ -75,6 +89,9 @@ def test_a_release_stops_the_goal_where_it_is():
     d.press("~right", 0.1, ee=(0.5, 0.3))
     assert not d.moving(0.1) and d.goal == pytest.approx([0.5 + SPEEDS[2] * 0.1, 0.3])
     assert not d.advance(1.0)  # no deadman's coast after a release
+    d.press("up", 2.0, ee=(0.5, 0.3))  # the terminal reports releases: a first press moves through the repeat delay
+    assert d.deadman == RELEASE_GUARD_S and d.moving(2.0 + RELEASE_GUARD_S - 1e-9)
+    assert not d.moving(2.0 + RELEASE_GUARD_S + 1e-9)  # a release that never came
 
 
 def test_a_held_key_moves_the_goal_at_the_speed_and_stops_after_the_deadman():

@@ -22,6 +22,7 @@ from rich.live import Live
 
 from arph.cli.dashboard.render import natural_height, render
 from arph.cli.dashboard.store import DashStore
+from arph.cli.drive import keys_of
 from arph.cli.errors import fail
 from arph.cli.options import Scene, SwarmAddress, client_options
 from arph.cli.teleop import REDRAW_S, DriveMode, key_events
@@ -47,19 +48,16 @@ def _quit_key(stop: threading.Event, drive: DriveMode | None = None) -> Iterator
     done = threading.Event()
 
     def read() -> None:
-        with contextlib.ExitStack() as releases:  # key releases asked for while drive mode lasts
-            while not done.is_set() and not stop.is_set():
-                if drive is not None and not drive.active:
-                    releases.close()
-                if select.select([fd], [], [], 0.1)[0]:
-                    data = os.read(fd, 64)
-                    if data and drive is not None and drive.active:
-                        drive.keys(data.decode(errors="replace"))
-                    elif data and drive is not None and b"g" in data.lower():
-                        drive.start()
-                        releases.enter_context(key_events(sys.stdout.fileno()))
-                    elif not data or b"q" in data.lower():
-                        stop.set()
+        while not done.is_set() and not stop.is_set():
+            if select.select([fd], [], [], 0.1)[0]:
+                data = os.read(fd, 64)
+                typed = keys_of(data.decode(errors="replace"))  # the keyboard protocol's too, as drive mode ends
+                if data and drive is not None and drive.active:
+                    drive.keys(data.decode(errors="replace"))
+                elif data and drive is not None and "g" in typed:
+                    drive.start()
+                elif not data or "q" in typed:
+                    stop.set()
 
     tty.setcbreak(fd)
     reader = threading.Thread(target=read, name="dash-keys", daemon=True)
@@ -104,12 +102,21 @@ def run_dashboard(
         store.start()
         store.answered.wait(0.5)  # a running swarm answers in milliseconds: no flash of "waiting"
         try:
-            with Live(picture(), console=console, screen=True, auto_refresh=False, refresh_per_second=refresh) as live:
-                due = time.monotonic()
+            with (
+                Live(picture(), console=console, screen=True, auto_refresh=False, refresh_per_second=refresh) as live,
+                contextlib.ExitStack() as releases,  # key releases asked for while drive mode lasts, on this screen
+            ):
+                due, asked = time.monotonic(), False
                 while not stop.is_set():
                     due = max(due + (min(period, REDRAW_S) if drive.active else period), time.monotonic())
                     if stop.wait(due - time.monotonic()):
                         break
+                    if drive.active != asked:  # written between frames, by the thread that draws them
+                        if drive.active:
+                            releases.enter_context(key_events(sys.stdout.fileno()))
+                        else:
+                            releases.close()
+                        asked = drive.active
                     live.update(picture(), refresh=True)
         finally:
             drive.stop()

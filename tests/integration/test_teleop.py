@@ -21,6 +21,7 @@ pytestmark = pytest.mark.integration
 
 
 READ_S = 0.05  # how much later than this process teleop may read a key, at most
+RT_PRIORITY = 50  # a real-time swarm keeps its ticks beside the other tests (refused: the normal scheduler)
 
 
 class Goals:
@@ -91,7 +92,7 @@ def test_a_terminal_that_reports_releases_stops_the_goal_at_the_release(planar):
         start = wait_for(lambda: next((g for _, g in goals.all() if not g.follow), None), 30, "teleop's first goal")
         wait_for(lambda: term.key_flags & EVENT_TYPES, 10, "key releases asked for")
         began = time.monotonic()
-        released = term.hold(RIGHT, 0.6)
+        released = term.hold(RIGHT, 0.6, repeat_s=0.05)  # repeats-only, the deadman would run 150 ms after the last
         wait_for(lambda: goals.quiet_for(0.5), 10, "the goals to stop")
         p = np.array([g.p for _, g in goals.all() if g.follow])
         moved = p[-1, 0] - start.p[0]
@@ -160,9 +161,9 @@ def test_r_raises_a_spatial_arms_goal_and_the_gripper_follows(swarm_factory):
 
 @pytest.mark.slow
 def test_keys_drive_mobile_manus_in_real_time_within_3_mm():
-    """The issue's tracking target through real processes at 100 Hz: forward, then left (the base turns), 0.3 m
-    each at 5 cm/s from a terminal that reports key releases; the gripper follows the keys and stops."""
-    result = run_square(side=0.3, speed_cm_s=5, sides=(UP, LEFT))
+    """The issue's tracking target through real processes at 100 Hz, under SCHED_FIFO as a robot's controller
+    runs: forward, then left (the base turns), 0.3 m each at 5 cm/s from a terminal that reports key releases."""
+    result = run_square(side=0.3, speed_cm_s=5, sides=(UP, LEFT), rt_priority=RT_PRIORITY)
     print(json.dumps(result, indent=1))
     for side in result["sides"]:
         assert side["rms_mm"] < 3.0 and side["samples"] > 100
