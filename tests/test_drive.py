@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from arph.bench.terminal import PRESS, RELEASE, REPEAT, kitty_key
+from arph.bus.limits import GOAL_BOUND_M
 from arph.bus.messages import Goal, State, decode
 from arph.cli.drive import (
     DEADMAN_S,
@@ -278,3 +279,33 @@ def test_teleop_and_viz_refuse_in_one_line(args, says):
 
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 2 and says in result.output and "Traceback" not in result.output, result.output
+
+
+TOKENS = st.sampled_from(["up", "down", "left", "right", "w", "a", "s", "d", "r", "f", "pgup", "pgdn", "+", "-",
+                          "space", "h", "t", "~up", "~left", "~r", "x", "~", "q"])  # fmt: skip
+MOBILE = load_mobile("mobile-manus")
+MOBILE_REACH = reach_of(MOBILE.arm, MOBILE)
+
+
+@pytest.mark.parametrize("mobile", [False, True], ids=["planar", "mobile-manus"])
+@given(stream=st.lists(st.tuples(st.one_of(TOKENS, st.text(max_size=8).map(lambda t: t or "x")), st.floats(0, 2),
+                                 st.floats(-1e3, 1e3), st.floats(-math.pi, math.pi)), max_size=60))  # fmt: skip
+def test_any_key_stream_keeps_the_goal_finite_and_within_reach(mobile, stream):
+    """Keys in any order, at any pace, with the platform anywhere: the goal stays a finite point the robot
+    can be asked for (a fixed arm's within its ball, a mobile arm's between its heights and the goal bound)."""
+    reach = MOBILE_REACH if mobile else PLANAR
+    d = started(reach, ee=(0.0, 0.5, 0.7), base=(0.0, 0.0, 0.0), mobile=True) if mobile else started()
+    now = 0.0
+    for key, gap, x, heading in stream:
+        now += gap
+        base = (x, -x, heading) if mobile else None
+        if d.press(key, now, ee=tuple(d.goal), base=base):
+            assert key == "q"
+            continue
+        d.advance(now + gap / 2, base)
+        assert np.all(np.isfinite(d.goal))
+        if mobile:
+            assert reach.low - 1e-9 <= d.goal[2] <= reach.high + 1e-9
+            assert math.hypot(d.goal[0], d.goal[1]) <= GOAL_BOUND_M + 1e-6
+        else:
+            assert np.linalg.norm(d.goal - reach.centre) <= reach.radius + 1e-9

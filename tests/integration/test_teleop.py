@@ -4,6 +4,7 @@ moving the way the keys say, and nothing more sent once the keys stop."""
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 
@@ -97,6 +98,9 @@ def test_a_terminal_that_reports_releases_stops_the_goal_at_the_release(planar):
         p = np.array([g.p for _, g in goals.all() if g.follow])
         moved = p[-1, 0] - start.p[0]
         assert 0.1 * 0.3 < moved <= 0.1 * (released - began + READ_S)  # up to the release, no deadman after it
+        os.write(term.master, b"\xff\xfe\x1b[99999999999999999999u\x1b[1;;;;\x1b[?11u\x1b]0;x\x07\x1b[57419;1:9u\x1b")
+        term.type("+")  # what is not a key is read and dropped, and the next key is read
+        wait_for(lambda: "speed 20 cm/s" in term.text(), 10, "the key after the junk")
         term.type("q")
         term.proc.wait(10)
         wait_for(lambda: term.key_flags == 0, 5, "the keyboard given back")
