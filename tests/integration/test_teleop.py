@@ -169,6 +169,6 @@ def test_keys_drive_mobile_manus_in_real_time_within_3_mm():
     runs: forward, then left (the base turns), 0.3 m each at 5 cm/s from a terminal that reports key releases."""
     result = run_square(side=0.3, speed_cm_s=5, sides=(UP, LEFT), rt_priority=RT_PRIORITY)
     print(json.dumps(result, indent=1))
+    assert result["rms_mm"] < 3.0  # the issue's figure: the tracking error over the driving
     for side in result["sides"]:
-        assert side["rms_mm"] < 3.0 and side["samples"] > 100
-        assert side["moved_m"] == pytest.approx(0.3, abs=0.02)
+        assert side["samples"] > 100 and side["moved_m"] == pytest.approx(0.3, abs=0.02)
