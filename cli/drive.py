@@ -8,7 +8,7 @@ way the user sits in the wheelchair), ``q`` leaves.  A terminal gives no key-up 
 a key repeats and stops after the last repeat, as a real teleop's deadman does: ``DEADMAN_S`` after a first press,
 and, once the key repeats, a few of its repeat intervals (the terminal's rate: a stop as quick as the keyboard
 allows), never longer.  A terminal that speaks the kitty keyboard protocol (kitty, WezTerm, foot, Ghostty, ...)
-reports the key's release when asked (``KEY_EVENTS``): the goal then stops where it is at the release, and the
+reports the key's release when asked (``arph.cli.keyboard``): the goal then stops where it is at the release, and the
 deadman only guards a release that never comes.  A goal driven beyond what the robot can do is held at the edge
 (``Reach``) and ``Drive.note`` says so.
 """
@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.bus.limits import GOAL_BOUND_M
+from arph.cli.keyboard import RELEASED
 from arph.sim.arm import Arm
 from arph.sim.mobile import MobileArm, to_world
 from arph.sim.workspace import random_configurations
@@ -38,110 +39,13 @@ FLOOR_M = 0.02  # a mobile arm's gripper stays this high above the floor
 SAMPLES = 20000  # random postures whose end effectors bound a spatial arm's reach
 EDGE = "held at the edge of reach"
 
-# Key tokens (``keys_of``) -> a direction in the driving frame: forward, left, up.
+# Key tokens (``arph.cli.keyboard.keys_of``) -> a direction in the driving frame: forward, left, up.
 MOVES = {
     "up": (1, 0, 0), "w": (1, 0, 0), "down": (-1, 0, 0), "s": (-1, 0, 0),
     "left": (0, 1, 0), "a": (0, 1, 0), "right": (0, -1, 0), "d": (0, -1, 0),
     "r": (0, 0, 1), "pgup": (0, 0, 1), "f": (0, 0, -1), "pgdn": (0, 0, -1),
 }  # fmt: skip
 FASTER, SLOWER = ("+", "="), ("-", "_")
-RELEASED = "~"  # a key's release is its token after this ("~up")
-# The kitty keyboard protocol, pushed on entry and popped on exit: escape codes for every key (1 | 8) with
-# their event types (2: press, repeat, release).  A terminal that does not speak it ignores both.
-KEY_EVENTS, KEY_EVENTS_OFF = "\x1b[>11u", "\x1b[<u"
-ARROWS = {"A": "up", "B": "down", "C": "right", "D": "left"}
-TILDE_KEYS = {"5": "pgup", "6": "pgdn"}
-NAMED_CODES = {  # and the keypad's keys (the protocol's codes from 57399 on) as the keys they copy
-    32: "space", 13: "enter", 9: "tab", 27: "esc", 127: "backspace",
-    57412: "-", 57413: "+", 57415: "=", 57417: "left", 57418: "right", 57419: "up", 57420: "down",
-    57421: "pgup", 57422: "pgdn",
-}  # fmt: skip
-SHIFT, CTRL, LOCKS = 1, 4, 64 | 128  # modifier bits (caps and num lock change no key here)
-RELEASE_EVENT = 3
-
-
-def keys_of(data: str) -> list[str]:
-    """Terminal input as key tokens: an arrow's escape sequence is one token ("up"), a letter its lower case,
-    Ctrl-C ``q``; a release reported by the kitty protocol the key's token after ``RELEASED``; an escape
-    sequence nobody knows (or a key with Ctrl, Alt or Super held) is dropped whole, not read as letters."""
-    return _tokens(data)[0]
-
-
-class KeyReader:
-    """``keys_of`` over a stream read in pieces: an escape sequence cut by a read waits for its end (a short
-    one only: anything longer than ``PENDING`` is nobody's key)."""
-
-    PENDING = 32
-
-    def __init__(self) -> None:
-        self.rest = ""
-
-    def feed(self, data: str) -> list[str]:
-        tokens, rest = _tokens(self.rest + data)
-        self.rest = rest if len(rest) <= self.PENDING else ""
-        return tokens
-
-
-def _tokens(data: str) -> tuple[list[str], str]:
-    """The tokens of ``data``, and an escape sequence left unfinished at its end."""
-    out, i = [], 0
-    while i < len(data):
-        c = data[i]
-        if c == "\x1b":
-            j = i + 1
-            if j == len(data):
-                return out, data[i:]
-            if data[j] in "[O":
-                j += 1
-                while data[i + 1] == "[" and j < len(data) and " " <= data[j] <= "?":  # parameter bytes
-                    j += 1
-                if j == len(data):
-                    return out, data[i:]
-                if "@" <= data[j] <= "~":  # the final byte
-                    token = _escape(data[i + 1], data[i + 2 : j], data[j])
-                    if token is not None:
-                        out.append(token)
-                    j += 1
-            i = j  # a sequence cut short (by another escape, say) is dropped, what cut it is read
-            continue
-        out.append("q" if c == "\x03" else "space" if c == " " else c.lower())
-        i += 1
-    return out, ""
-
-
-def _escape(intro: str, params: str, final: str) -> str | None:
-    """One ``ESC [ params final`` (or ``ESC O final``) as a token: legacy arrows and page keys, and the kitty
-    protocol's ``CSI code ; modifiers : event u`` and its arrows and page keys with modifiers and events."""
-    fields = params.split(";")
-    code, _, _ = fields[0].partition(":")
-    mods_text, _, event_text = (fields[1] if len(fields) > 1 else "").partition(":")
-    n, mods, event = _number(code), _number(mods_text or "1"), _number(event_text or "1")
-    if (code and n is None) or mods is None or event is None or len(fields) > 3:
-        return None
-    mods -= 1
-    if intro == "O":
-        name = ARROWS.get(final) if params == "" else None
-    elif final in ARROWS and code in ("", "1"):
-        name = ARROWS[final]
-    elif final == "~":
-        name = TILDE_KEYS.get(code)
-    elif final == "u" and n is not None:
-        name = NAMED_CODES.get(n) or (chr(n).lower() if 33 <= n < 0x110000 and chr(n).isprintable() else None)
-    else:
-        name = None
-    held = mods & ~(SHIFT | LOCKS)
-    if name == "c" and held == CTRL:
-        name, held = "q", 0  # Ctrl-C, which the protocol reports as a key instead of interrupting
-    if name is None or held:
-        return None
-    return RELEASED + name if event == RELEASE_EVENT else name
-
-
-def _number(text: str) -> int | None:
-    """A short run of ASCII digits as its number (None otherwise: no other digits, nothing long)."""
-    return int(text) if 0 < len(text) <= 9 and all("0" <= ch <= "9" for ch in text) else None
-
-
 @dataclass(frozen=True)
 class Reach:
     """Where the goal may go: a ball about the arm's shoulder (fixed arms), or, for a mobile arm whose base

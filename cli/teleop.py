@@ -33,8 +33,9 @@ from arph.bus.feed import StateFeed
 from arph.bus.messages import Goal, encode
 from arph.bus.node import stop_on_signals
 from arph.bus.session import fast_publisher
-from arph.cli.drive import KEY_EVENTS, KEY_EVENTS_OFF, SPEEDS, START_SPEED, Drive, KeyReader, reach_of
+from arph.cli.drive import SPEEDS, START_SPEED, Drive, reach_of
 from arph.cli.errors import fail
+from arph.cli.keyboard import KEY_EVENTS, KEY_EVENTS_OFF, KeyReader
 from arph.cli.options import SwarmAddress, client_options
 from arph.sim.arm import ArmError
 from arph.sim.robots import load_robot

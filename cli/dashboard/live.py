@@ -22,8 +22,8 @@ from rich.live import Live
 
 from arph.cli.dashboard.render import natural_height, render
 from arph.cli.dashboard.store import DashStore
-from arph.cli.drive import keys_of
 from arph.cli.errors import fail
+from arph.cli.keyboard import keys_of
 from arph.cli.options import Scene, SwarmAddress, client_options
 from arph.cli.teleop import REDRAW_S, DriveMode, key_events
 from arph.sim.scene import Scene as Room
