@@ -184,10 +184,19 @@ class Recorder:
             return
 
     def run(self, stop: threading.Event, until: float = math.inf) -> None:
-        """Write until ``stop`` is set or ``time.monotonic()`` passes ``until``, then what had arrived."""
+        """Write until ``stop`` is set or ``time.monotonic()`` passes ``until``, then what had arrived: the bus is
+        left first, or a writer slower than the bus (a loaded machine) would go on writing what came after."""
         while not stop.is_set() and time.monotonic() < until:
             self.drain(min(0.1, max(0.0, until - time.monotonic())), until)
+        self.detach()
         self.drain(0)
+
+    def detach(self) -> None:
+        """Take nothing more from the bus."""
+        for declared in self._declared:
+            with contextlib.suppress(Exception):  # the session already closing
+                declared.undeclare()
+        self._declared.clear()
 
 
 def _describe(recorder: Recorder, endpoint: str, security: dict, stop: threading.Event) -> None:
