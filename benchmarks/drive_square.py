@@ -31,8 +31,8 @@ SQUARE = (UP, LEFT, DOWN, RIGHT)  # one arrow key per side: world +y, -x, -y, +x
 
 
 def run_square(side: float = 1.0, speed_cm_s: int = 5, rate: float = 100.0, releases: bool = True,
-               sides: tuple[str, ...] = SQUARE, rt_priority: int = 0) -> dict:  # fmt: skip
-    """Drive ``sides`` (arrow keys, ``side`` metres each) and measure each as the module says."""
+               rt_priority: int = 0) -> dict:  # fmt: skip
+    """Drive the square's sides (``side`` metres each) and measure each as the module says."""
     samples: list[tuple[float, np.ndarray, np.ndarray]] = []
     lock, drops = threading.Lock(), DropCounter()
 
@@ -50,7 +50,7 @@ def run_square(side: float = 1.0, speed_cm_s: int = 5, rate: float = 100.0, rele
             wait_for(lambda: "gripper" in term.text(), 30, "teleop drawn")
             time.sleep(PAUSE_S)
             driven = []
-            for key in sides:
+            for key in SQUARE:
                 began = time.monotonic()
                 last = term.hold(key, side / (speed_cm_s / 100))
                 time.sleep(PAUSE_S)

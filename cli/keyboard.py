@@ -55,14 +55,15 @@ def _tokens(data: str) -> tuple[list[str], str]:
             j = i + 1
             if j == len(data):
                 return out, data[i:]
-            if data[j] in "[O":
+            intro = data[j]
+            if intro in "[O":
                 j += 1
-                while data[i + 1] == "[" and j < len(data) and " " <= data[j] <= "?":  # parameter bytes
+                while intro == "[" and j < len(data) and " " <= data[j] <= "?":  # parameter bytes
                     j += 1
                 if j == len(data):
                     return out, data[i:]
                 if "@" <= data[j] <= "~":  # the final byte
-                    token = _escape(data[i + 1], data[i + 2 : j], data[j])
+                    token = _escape(intro, data[i + 2 : j], data[j])
                     if token is not None:
                         out.append(token)
                     j += 1

@@ -51,10 +51,12 @@ def _quit_key(stop: threading.Event, drive: DriveMode | None = None) -> Iterator
         while not done.is_set() and not stop.is_set():
             if select.select([fd], [], [], 0.1)[0]:
                 data = os.read(fd, 64)
-                typed = keys_of(data.decode(errors="replace"))  # the keyboard protocol's too, as drive mode ends
+                text = data.decode(errors="replace")
                 if data and drive is not None and drive.active:
-                    drive.keys(data.decode(errors="replace"))
-                elif data and drive is not None and "g" in typed:
+                    drive.keys(text)
+                    continue
+                typed = keys_of(text)  # the keyboard protocol's too, as drive mode ends
+                if data and drive is not None and "g" in typed:
                     drive.start()
                 elif not data or "q" in typed:
                     stop.set()
