@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arph.agents.clearway import ClearParams, Clearway
+from arph.agents.echo_map import EchoMap, MapParams
 from arph.agents.go_round import GoRound, RoundParams
 from arph.agents.policy import Observation, StateArrays
 from arph.sim.jacobian import jacobian
@@ -86,7 +87,8 @@ class BaseParams:
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
     posture_s: float = 2.0  # ... over this time, asked of the reach as the align turn is
     clear: ClearParams = ClearParams()  # in a room: the margin kept from what the belt heard ...
-    round: RoundParams = RoundParams()  # ... and how the platform goes round what it cannot pass
+    round: RoundParams = RoundParams()  # ... how the platform goes round what it cannot pass ...
+    map: MapParams = MapParams()  # ... and the way round what it has mapped
     # the ranked behaviours, highest first: each chooses only among what the ones before it leave equal
     priorities: tuple[str, ...] = ("clear", "reach", "forward", "align")
 
@@ -107,6 +109,7 @@ class BaseAgent(StateArrays):
         self.body, self.dt, self.params = body, dt, params
         self.way = Clearway(body, dt, params.clear)
         self.round = GoRound(body, dt, params.round)
+        self.map = EchoMap(body, dt, params.map)
         if params.posture_deg is not None:
             self._posture_geometry(params.posture_deg)
         self.reset(0)
@@ -115,6 +118,7 @@ class BaseAgent(StateArrays):
         super().keep(mask)
         self.way.keep(mask)
         self.round.keep(mask)
+        self.map.keep(mask)
 
     def _posture_geometry(self, angle_deg: float) -> None:
         """The arm's pitch plane at the wanted elbow angle: the shoulder's height on the deck, the
@@ -145,6 +149,7 @@ class BaseAgent(StateArrays):
         self.arrived = np.zeros(batch, dtype=bool)  # approaching: the gripper was on the goal (the arm reaches it)
         self.way.reset(batch)
         self.round.reset(batch)
+        self.map.reset(batch)
 
     def _goal_velocity(self, goal: np.ndarray) -> np.ndarray:
         """The goal's velocity as the base has seen it move (a goal set anew is not moving)."""
@@ -249,16 +254,18 @@ class BaseAgent(StateArrays):
         out[rows] = err[rows] - reach[..., 0]
         return out
 
-    def _approach(self, obs: Observation, column: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _approach(self, obs: Observation, column: np.ndarray, gap: np.ndarray,
+                  via: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """(v, w) wanted to bring the arm's foot within a comfortable reach of a goal that stands still
         beyond it: turn to face the goal, and drive forward as the heading allows (not at all while the
-        goal is abeam or behind), each at a speed from which the platform can still stop where it
+        goal is abeam or behind; toward ``via`` instead where it is known, the way round what the belt has mapped:
+        ``agents/echo_map.py``), each at a speed from which the platform can still stop where it
         should (the heading on the goal, the foot ``comfort_m`` from it, or the gripper, ``gap`` from the
         goal, on it: an arm that reaches the goal stretched is not pushed past it; once the gripper has been
         on it, the platform stays where it is).  A goal behind is turned to
         the way the platform already turns, so it does not turn back and forth over the goal's bearing."""
         p, lim = self.params, self.body.limits
-        to_goal = bearing(obs.goal, obs.base)
+        to_goal = bearing(obs.goal if via is None else np.where(np.isnan(via), obs.goal[:, :2], via), obs.base)
         behind = np.abs(to_goal) > 0.75 * np.pi
         way = np.where(self.turning != 0, self.turning, np.where(self.w != 0, np.sign(self.w), np.sign(to_goal)))
         self.turning = np.where(behind, way, 0.0)
@@ -326,16 +333,17 @@ class BaseAgent(StateArrays):
         lim = self.body.limits
         return ((cv - v[:, None]) / lim.max_v) ** 2 + ((cw - w[:, None]) / lim.max_w) ** 2
 
-    def _clear_approach(self, obs, v, w, wanted, approach, column, gap, echoes) -> tuple[np.ndarray, np.ndarray]:
+    def _clear_approach(self, obs, v, w, wanted, approach, column, gap, echoes, mapped) -> tuple[np.ndarray, np.ndarray]:
         """The approach's (v, w) under keep clear, the highest priority: the candidate nearest to what the approach
-        wants (or, held back, to going round: ``agents/go_round.py``) among those that keep the platform clear."""
+        wants (or, held back, to going round: ``agents/go_round.py``, where no way round is ``mapped``) among those
+        that keep the platform clear."""
         cv, cw = self._candidates()
         too_close = self._too_close(obs, cv, cw, echoes)
         rows = np.arange(len(v))
         admitted = cv[rows, _ranked([(too_close, 0.0), (self._nearest(cv, cw, v, w), 0.0)])]
         dist, to_goal = np.linalg.norm(obs.goal[:, :2] - column, axis=-1), bearing(obs.goal, obs.base)
         face = self.way.facing(obs.base, echoes)
-        going, rv, rw = self.round.step(obs.belt, to_goal, dist, gap, wanted, admitted, approach, face)
+        going, rv, rw = self.round.step(obs.belt, to_goal, dist, gap, wanted, admitted, approach & ~mapped, face)
         v, w = np.where(going, rv, v), np.where(going, rw, w)
         if (v < 0).any():  # squaring up, backing the little it may
             cv, cw = self._candidates(np.minimum(v, 0.0))
@@ -390,18 +398,20 @@ class BaseAgent(StateArrays):
         # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
         # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
         approach = far & ~moving
-        echoes = None
+        echoes = via = None
         if obs.belt is not None:
             self.way.see(obs.belt, obs.base)
             echoes = self.way.nearest(obs.base)
+            self.map.see(obs.belt, obs.base, obs.goal)
+            via = self.map.way(obs.base, obs.goal)
         self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
         if approach.all():  # the swarm's one episode, approaching: no candidates to weigh (a cheaper tick)
             self._forget_arm(obs, engaged[:, 0])
-            v, w = self._approach(obs, column, d_now)
+            v, w = self._approach(obs, column, d_now, via)
         else:
             v, w = self._reach(obs, ee, err, goal_v, engaged, local, echoes)
             if approach.any():
-                v = np.where(approach, (go := self._approach(obs, column, d_now))[0], v)
+                v = np.where(approach, (go := self._approach(obs, column, d_now, via))[0], v)
                 w = np.where(approach, go[1], w)
             else:
                 self.turning = np.zeros(len(v))
@@ -411,7 +421,7 @@ class BaseAgent(StateArrays):
         v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
         if echoes is not None and approach.any():
-            v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes)
+            v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes, ~np.isnan(via[:, 0]))
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]
