@@ -342,7 +342,7 @@ class BaseAgent(StateArrays):
         rows = np.arange(len(v))
         admitted = cv[rows, _ranked([(too_close, 0.0), (self._nearest(cv, cw, v, w), 0.0)])]
         dist, to_goal = np.linalg.norm(obs.goal[:, :2] - column, axis=-1), bearing(obs.goal, obs.base)
-        face = self.way.facing(obs.base, echoes)
+        face = self.way.facing(obs.base, echoes[:, : self.way.params.near])
         going, rv, rw = self.round.step(obs.belt, to_goal, dist, gap, wanted, admitted, approach & ~mapped, face)
         v, w = np.where(going, rv, v), np.where(going, rw, w)
         if (v < 0).any():  # squaring up, backing the little it may
@@ -401,8 +401,8 @@ class BaseAgent(StateArrays):
         echoes = via = None
         if obs.belt is not None:
             self.way.see(obs.belt, obs.base)
-            echoes = self.way.nearest(obs.base)
             self.map.see(obs.belt, obs.base, obs.goal)
+            echoes = np.concatenate([self.way.nearest(obs.base), self.map.held_near(obs.base)], axis=1)
             via = self.map.way(obs.base, obs.goal)
         self.held = np.where(engaged & ~approach[:, None], self.held + err * dt / (p.horizon_s * p.integral_s), 0.0)
         if approach.all():  # the swarm's one episode, approaching: no candidates to weigh (a cheaper tick)

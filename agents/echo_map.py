@@ -30,28 +30,35 @@ BIG = 1e9  # keeps a sweep's running minimum within one stretch of free cells
 class MapParams:
     cell_m: float = 0.05
     border_m: float = 2.0  # the grid reaches this far beyond the platform and the goal it was laid out for
-    free: float = 0.4  # log-odds taken off a cell a reading passed through ...
+    free: float = 0.4  # log-odds taken off a cell a reading passed through (one with no echo: ``silent``) ...
+    silent: float = 0.1
     occupied: float = 0.9  # ... and added to the cells of its arc, times ``arc_m`` over the arc's length (at most 1)
     arc_m: float = 0.15
     least: float = -2.0  # log-odds are held within these bounds (the map forgets what stopped being true) ...
     most: float = 4.0
     held: float = 0.5  # ... and above this a cell holds something
     free_max_m: float = 2.0  # a reading with no echo frees its cone this far (a dropout reads like one)
-    inner_deg: float = 24.0  # the cone's part taken as read through (its rim is where a surface may hide)
+    inner_deg: float = 30.0  # the cone's part taken as read through (its rim is where a surface may hide)
     every: int = 5  # ticks between readings taken into the map
-    grow_m: float = 0.30  # the platform's centre keeps this far from what is held (its half width and a little) ...
-    sight_m: float = 0.36  # ... and a straight way to the point it heads for this far (its margin besides)
-    dear_m: float = 0.5  # within this of what is held a cell costs more to cross ...
-    dear: float = 4.0  # ... up to this much more, so the way keeps to the middle of a door
-    region_m: float = 1.0  # the way ends within this of the goal (horizontally): the approach brings the arm there
+    grow_m: float = 0.22  # the platform's centre keeps this far from what is held (its half width and a little) ...
+    sight_m: float = 0.28  # ... and a straight way to the point it heads for this far (its margin besides)
+    dear_m: float = 0.6  # within this of what is held a cell costs more to cross ...
+    dear: float = 8.0  # ... up to this much more, so the way keeps to the middle of a door
+    region_m: float = 1.0  # the way ends within this of the goal (horizontally) where no standpoint is known ...
+    stand_m: float = 0.85  # ... else where the arm's foot is this near it, facing it, ``margin_m`` clear
+    margin_m: float = 0.06
+    best_m: float = 0.05  # ... the standpoints that bring it within this of the nearest one (square to a table)
+    arrive: float = 3.0  # cells of cost to go within which the way is done: the approach takes over
     replan: int = 25  # ticks between fresh fields
-    look: int = 40  # cells of the descent looked along for the point to head for
+    nearest: int = 32  # what is held nearest the platform, as points its keep-clear rule judges motions against ...
+    around_m: float = 1.0  # ... looked for this far round it
+    look: int = 12  # cells of the descent looked along for the point to head for (a pure pursuit's lookahead)
 
 
 class EchoMap(StateArrays):
     """The certainty grids of a batch of platforms, and their ways to the goal."""
 
-    _fields = ("odds", "near", "origin", "field", "grown", "ticks", "blocked")
+    _fields = ("odds", "near", "origin", "field", "grown", "ticks", "blocked", "standing")
 
     def __init__(self, body: MobileArm, dt: float, params: MapParams = MapParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -73,7 +80,8 @@ class EchoMap(StateArrays):
         self.field = np.full((batch, h, w), np.inf)  # cost to go, in cells
         self.grown = np.zeros((batch, h, w), dtype=bool)  # what the platform's centre keeps ``sight_m`` from
         self.ticks = np.zeros(batch, dtype=int)
-        self.blocked = np.zeros(batch, dtype=bool)  # the straight way was blocked: this episode has a field
+        self.blocked = np.zeros(batch, dtype=bool)  # the straight way was blocked: this episode has a field ...
+        self.standing = np.zeros(batch, dtype=bool)  # ... to standpoints (not only to within ``region_m``)
 
     def _fit(self, base: np.ndarray, goal: np.ndarray) -> None:
         """Each grid laid out afresh where its platform or goal came within ``border_m / 2`` of its edge (what it had
@@ -98,7 +106,7 @@ class EchoMap(StateArrays):
         h, w = self.shape
         self.origin[rows] = (lo[rows] + hi[rows]) / 2 - np.array([w, h]) * p.cell_m / 2
         self.odds[rows], self.near[rows], self.grown[rows] = 0.0, False, False
-        self.field[rows], self.blocked[rows] = np.inf, False
+        self.field[rows], self.blocked[rows], self.standing[rows] = np.inf, False, False
 
     def _cells(self, x: np.ndarray, y: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Flat cell indices of world points (B, ...) of each episode (``rows``: which), and whether each is on the grid."""
@@ -133,23 +141,55 @@ class EchoMap(StateArrays):
         fx, fy = ox[..., None, None] + r * np.cos(a), oy[..., None, None] + r * np.sin(a)  # (R, S, A, M)
         free, on = self._cells(fx, fy, rows)
         inside = on & (r < reach[..., None, None])
-        # the arc at the range: something, spread over the arc
+        # the arc at the range: something, somewhere on the part of it not known to be free
         a = look[..., None] + self._arc  # (R, S, K)
         hx = ox[..., None] + belt[..., None] * np.cos(a)
         hy = oy[..., None] + belt[..., None] * np.sin(a)
         hit, on = self._cells(hx, hy, rows)
-        arc = on & heard[..., None]
-        weight = np.minimum(1.0, p.arc_m / np.maximum(belt * np.radians(g.cone_deg), 1e-9))
         flat = self.odds.reshape(-1)
-        freed = np.zeros(flat.shape, dtype=bool)
-        freed[free[inside]] = True
+        arc = on & heard[..., None]
+        open_ = arc & (flat[hit] >= 0)
+        n = open_.sum(axis=-1)
+        open_ = np.where((n == 0)[..., None], arc, open_)  # all of it known free: something new, anywhere on it
+        share = np.maximum(open_.sum(axis=-1), 1) / len(self._arc)
+        weight = np.minimum(1.0, p.arc_m / np.maximum(belt * np.radians(g.cone_deg) * share, 1e-9))
         gain = np.zeros(flat.shape, dtype=np.float32)
-        np.maximum.at(gain, hit[arc], np.broadcast_to((p.occupied * weight)[..., None], hit.shape)[arc].astype(np.float32))
-        touched = np.flatnonzero(freed | (gain > 0))
+        np.maximum.at(gain, hit[open_], np.broadcast_to((p.occupied * weight)[..., None], hit.shape)[open_].astype(np.float32))
+        loss = np.zeros(flat.shape, dtype=np.float32)
+        np.maximum.at(loss, free[inside], np.broadcast_to(np.where(heard, p.free, p.silent)[..., None, None],
+                                                          free.shape)[inside].astype(np.float32))  # fmt: skip
+        touched = np.flatnonzero((gain > 0) | (loss > 0))
         flat[touched] = np.clip(
-            flat[touched] + np.where(gain[touched] > 0, gain[touched], -p.free), p.least, p.most
+            flat[touched] + np.where(gain[touched] > 0, gain[touched], -loss[touched]), p.least, p.most
         )
         self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
+
+    def held_near(self, base: np.ndarray) -> np.ndarray:
+        """(B, K, 2) the centres of the held cells nearest each platform's axle, within ``around_m`` (nan where fewer
+        are held): beside and behind it too, where the belt, facing the front, hears nothing now."""
+        p = self.params
+        out = np.full((len(base), p.nearest, 2), np.nan)
+        if self.odds.shape[0] != len(base) or not self.odds.size:
+            return out
+        h, w = self.shape
+        k = int(np.ceil(p.around_m / p.cell_m))
+        d = np.arange(-k, k + 1)
+        j0 = np.floor((base[:, 0] - self.origin[:, 0]) / p.cell_m).astype(int)
+        i0 = np.floor((base[:, 1] - self.origin[:, 1]) / p.cell_m).astype(int)
+        i = np.repeat(i0[:, None] + d, len(d), axis=1)
+        j = np.tile(j0[:, None] + d, (1, len(d)))
+        on = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        cells = (np.arange(len(base))[:, None] * h + np.clip(i, 0, h - 1)) * w + np.clip(j, 0, w - 1)
+        held = on & (self.odds.reshape(-1)[cells] > p.held)
+        x = self.origin[:, 0, None] + (j + 0.5) * p.cell_m
+        y = self.origin[:, 1, None] + (i + 0.5) * p.cell_m
+        dist = np.where(held, np.hypot(x - base[:, 0, None], y - base[:, 1, None]), np.inf)
+        n = min(p.nearest, dist.shape[1])
+        pick = np.argpartition(dist, n - 1, axis=1)[:, :n]
+        near = np.isfinite(np.take_along_axis(dist, pick, axis=1)) & (np.take_along_axis(dist, pick, axis=1) <= p.around_m)
+        out[:, :n, 0] = np.where(near, np.take_along_axis(x, pick, axis=1), np.nan)
+        out[:, :n, 1] = np.where(near, np.take_along_axis(y, pick, axis=1), np.nan)
+        return out
 
     def way(self, base: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """(B, 2) the point each platform heads for instead of its goal (nan: the straight way is open, or no way
@@ -163,15 +203,14 @@ class EchoMap(StateArrays):
         # the straight way, short of the goal's region: blocked by what is held?
         to = goal[:, :2] - base[:, :2]
         length = np.linalg.norm(to, axis=-1)
-        short = np.maximum(length - p.region_m, 0.0)
+        short = np.maximum(length - p.stand_m, 0.0)
         t = np.linspace(0.0, 1.0, int(np.ceil(short.max() / p.cell_m)) + 2 if short.max() > 0 else 2)
         along = to / np.maximum(length, 1e-9)[:, None]
         sx = base[:, 0:1] + along[:, 0:1] * short[:, None] * t
         sy = base[:, 1:2] + along[:, 1:2] * short[:, None] * t
         cells, on = self._cells(sx, sy)
-        blocked = (self.near.reshape(-1)[cells] & on).any(axis=1) & (short > 0)
-        self.blocked |= blocked
-        rows = np.flatnonzero(blocked)
+        self.blocked |= (self.near.reshape(-1)[cells] & on).any(axis=1) & (short > 0)
+        rows = np.flatnonzero(self.blocked)
         if not len(rows):
             return out
         due = rows[(self.ticks[rows] - 1) % p.replan == 0]
@@ -179,7 +218,10 @@ class EchoMap(StateArrays):
         fresh = np.union1d(due, stale)
         if len(fresh):
             self._plan(fresh, self.odds[fresh] > p.held, goal[fresh])
-        out[rows] = self._head_for(rows, base[rows])
+        out[rows], left = self._head_for(rows, base[rows])
+        done = rows[left <= p.arrive]  # there: the approach's from here (and, at a standpoint, for good)
+        self.blocked[done[self.standing[done]]] = False
+        out[done] = np.nan
         return out
 
     def _near(self, held: np.ndarray, radius_m: float) -> np.ndarray:
@@ -207,8 +249,12 @@ class EchoMap(StateArrays):
         h, w = self.shape
         ys = self.origin[rows, 1, None, None] + (np.arange(h)[:, None] + 0.5) * p.cell_m
         xs = self.origin[rows, 0, None, None] + (np.arange(w) + 0.5) * p.cell_m
-        region = np.hypot(xs - goal[:, 0, None, None], ys - goal[:, 1, None, None]) < p.region_m
-        field = np.where(region & ~blocked, 0.0, np.inf)
+        off = np.hypot(xs - goal[:, 0, None, None], ys - goal[:, 1, None, None])
+        region = self._standpoints(held, self.odds[rows] < 0, off, xs, ys, goal, self.origin[rows]) & ~blocked
+        bare = ~region.any(axis=(1, 2))
+        region[bare] = (off[bare] < p.region_m) & ~blocked[bare]
+        self.standing[rows] = ~bare
+        field = np.where(region, 0.0, np.inf)
         cost = np.where(blocked, np.inf, cost)
         for _ in range(8):
             before = field
@@ -220,8 +266,36 @@ class EchoMap(StateArrays):
         self.field[rows] = field
         self.grown[rows] = self._near(held, p.sight_m)
 
-    def _head_for(self, rows: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """(R, 2) the farthest point along the field's descent from each platform that it sees straight, clear."""
+    def _standpoints(self, held, seen, off, xs, ys, goal, origin) -> np.ndarray:
+        """(R, H, W) the cells where the platform, facing the goal, has the arm's foot within ``stand_m`` of it, and
+        within ``best_m`` of the nearest such, and its outline ``margin_m`` clear of what is held; only where the belt
+        has read the floor free (the inside of a table is never heard, and it is not a place to stand)."""
+        p, fp = self.params, self.body.footprint
+        h, w = self.shape
+        r, i, j = np.nonzero(off < p.stand_m + np.hypot(*self.body.mount[:2]) + p.cell_m)
+        x, y = xs[r, 0, j], ys[r, i, 0]
+        heading = np.arctan2(goal[r, 1] - y, goal[r, 0] - x)
+        c, s = np.cos(heading), np.sin(heading)
+        mx, my = self.body.mount[:2]
+        foot = np.hypot(x + c * mx - s * my - goal[r, 0], y + s * mx + c * my - goal[r, 1])
+        ol = fp.outline(spacing=p.cell_m * 2)
+        ox = x[:, None] + c[:, None] * ol[:, 0] - s[:, None] * ol[:, 1]
+        oy = y[:, None] + s[:, None] * ol[:, 0] + c[:, None] * ol[:, 1]
+        oj = np.floor((ox - origin[r, 0, None]) / p.cell_m).astype(int)
+        oi = np.floor((oy - origin[r, 1, None]) / p.cell_m).astype(int)
+        inside = (oi >= 0) & (oi < h) & (oj >= 0) & (oj < w)
+        hold = self._near(held, p.margin_m)
+        hit = hold[r[:, None], np.clip(oi, 0, h - 1), np.clip(oj, 0, w - 1)] & inside
+        ok = (foot <= p.stand_m) & ~hit.any(axis=1) & seen[r, i, j]
+        best = np.full(len(held), np.inf)
+        np.minimum.at(best, r[ok], foot[ok])
+        out = np.zeros(held.shape, dtype=bool)
+        out[r, i, j] = ok & (foot <= best[r] + p.best_m)
+        return out
+
+    def _head_for(self, rows: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R, 2) the farthest point along the field's descent from each platform that it sees straight, clear, and
+        (R,) the cost to go from where it stands."""
         p = self.params
         h, w = self.shape
         field = self.field[rows].reshape(len(rows), -1)
@@ -261,7 +335,7 @@ class EchoMap(StateArrays):
         seen[:, 0] = True
         far = pi.shape[1] - 1 - np.argmax(seen[:, ::-1], axis=1)
         rr = np.arange(len(rows))
-        return np.where(known[:, None], np.stack([px[rr, far], py[rr, far]], -1), np.nan)
+        return np.where(known[:, None], np.stack([px[rr, far], py[rr, far]], -1), np.nan), np.where(known, vals.min(axis=1), np.inf)
 
 
 def _grow(cells: np.ndarray, square: bool) -> np.ndarray:
