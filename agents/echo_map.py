@@ -42,7 +42,7 @@ class MapParams:
     every: int = 5  # ticks between readings taken into the map
     grow_m: float = 0.22  # the platform's centre keeps this far from what is held (its half width and a little) ...
     sight_m: float = 0.28  # ... and a straight way to the point it heads for this far (its margin besides)
-    dear_m: float = 0.6  # within this of what is held a cell costs more to cross ...
+    dear_m: float = 0.8  # within this of what is held a cell costs more to cross ...
     dear: float = 8.0  # ... up to this much more, so the way keeps to the middle of a door
     region_m: float = 1.0  # the way ends within this of the goal (horizontally) where no standpoint is known ...
     stand_m: float = 0.85  # ... else where the arm's foot is this near it, facing it, ``margin_m`` clear
@@ -52,7 +52,7 @@ class MapParams:
     replan: int = 25  # ticks between fresh fields
     nearest: int = 32  # what is held nearest the platform, as points its keep-clear rule judges motions against ...
     around_m: float = 1.0  # ... looked for this far round it
-    look: int = 12  # cells of the descent looked along for the point to head for (a pure pursuit's lookahead)
+    look: int = 6  # cells of the descent looked along for the point to head for (a pure pursuit's lookahead)
 
 
 class EchoMap(StateArrays):
@@ -84,13 +84,14 @@ class EchoMap(StateArrays):
         self.standing = np.zeros(batch, dtype=bool)  # ... to standpoints (not only to within ``region_m``)
 
     def _fit(self, base: np.ndarray, goal: np.ndarray) -> None:
-        """Each grid laid out afresh where its platform or goal came within ``border_m / 2`` of its edge (what it had
-        mapped is forgotten): about both, ``border_m`` beyond; all of them, larger, where one would not fit."""
+        """Each grid moved where its platform or goal came within ``border_m / 2`` of its edge, to cover both with
+        ``border_m`` beyond, keeping what it had mapped there (all of them made larger where one would not fit)."""
         p = self.params
         lo = np.minimum(base[:, :2], goal[:, :2]) - p.border_m
         hi = np.maximum(base[:, :2], goal[:, :2]) + p.border_m
         h, w = self.shape
-        if len(self.origin) == len(base):
+        same = len(self.origin) == len(base) and self.odds.size > 0
+        if same:
             span = np.array([w, h]) * p.cell_m
             out = ((lo + p.border_m / 2 < self.origin) | (hi - p.border_m / 2 > self.origin + span)).any(axis=1)
         else:
@@ -98,15 +99,28 @@ class EchoMap(StateArrays):
         if not out.any():
             return
         size = np.ceil((hi - lo)[out].max(axis=0) / p.cell_m).astype(int) + 1
-        if len(self.origin) != len(base) or size[0] > w or size[1] > h:
-            self.shape = (int(size[1]), int(size[0]))
+        old_odds, old_origin = self.odds, self.origin.copy()
+        if not same or size[0] > w or size[1] > h:
+            self.shape = (int(max(size[1], h if same else 0)), int(max(size[0], w if same else 0)))
             self.reset(len(base))
             out[:] = True
         rows = np.flatnonzero(out)
         h, w = self.shape
-        self.origin[rows] = (lo[rows] + hi[rows]) / 2 - np.array([w, h]) * p.cell_m / 2
-        self.odds[rows], self.near[rows], self.grown[rows] = 0.0, False, False
-        self.field[rows], self.blocked[rows], self.standing[rows] = np.inf, False, False
+        want = (lo[rows] + hi[rows]) / 2 - np.array([w, h]) * p.cell_m / 2
+        if not same:
+            self.origin[rows] = want
+            return
+        shift = np.round((want - old_origin[rows]) / p.cell_m).astype(int)  # whole cells: the map moves, unchanged
+        self.origin[rows] = old_origin[rows] + shift * p.cell_m
+        oh, ow = old_odds.shape[1:]
+        for r, (sj, si) in zip(rows, shift, strict=True):
+            grid = np.zeros((h, w), dtype=np.float32)
+            i0, i1, j0, j1 = max(0, -si), min(h, oh - si), max(0, -sj), min(w, ow - sj)
+            if i1 > i0 and j1 > j0:
+                grid[i0:i1, j0:j1] = old_odds[r, i0 + si : i1 + si, j0 + sj : j1 + sj]
+            self.odds[r] = grid
+        self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
+        self.grown[rows], self.field[rows], self.standing[rows] = False, np.inf, False
 
     def _cells(self, x: np.ndarray, y: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Flat cell indices of world points (B, ...) of each episode (``rows``: which), and whether each is on the grid."""

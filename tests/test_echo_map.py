@@ -84,3 +84,15 @@ def test_whatever_the_belt_reads_the_grid_is_bounded_and_the_way_finite_or_none(
         via = grid.way(base, goal)
         assert np.isnan(via).all() or np.isfinite(via).all()
     assert (grid.odds >= p.least).all() and (grid.odds <= p.most).all()
+
+
+def test_a_grid_moved_with_its_platform_keeps_what_it_had_mapped():
+    grid = EchoMap(BODY, 0.01)
+    goal = np.array([[0.0, 4.0, 0.8]])
+    _look(grid, WALL, [(0.0, 0.8, math.pi / 2)], goal)
+    before = grid.odds[0][_cell(grid, 0.0, 1.5)], grid.odds[0][_cell(grid, 0.2, 1.96)]
+    for x, y in ((6.0, 0.8), (6.0, -4.0), (3.0, 0.8)):  # off the grid's edge: it grows, then moves back
+        grid.see(np.full((1, BODY.belt.count), BODY.belt.max_m), np.array([[x, y, 0.0]]), goal)
+        assert grid.origin[0, 0] + grid.shape[1] * grid.params.cell_m > x + grid.params.border_m / 2
+        assert grid.origin[0, 1] < y - grid.params.border_m / 2
+        assert (grid.odds[0][_cell(grid, 0.0, 1.5)], grid.odds[0][_cell(grid, 0.2, 1.96)]) == before
