@@ -271,13 +271,18 @@ class BaseAgent(StateArrays):
         self.turning = np.where(behind, way, 0.0)
         to_goal = np.where(behind & (np.sign(to_goal) != way), to_goal + 2 * np.pi * way, to_goal)
         foot = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) - p.comfort_m
+        if via is not None:  # the way's end: stop there (the axle on it)
+            foot = np.where(self.map.ending & ~np.isnan(via[:, 0]), np.linalg.norm(via - obs.base[:, :2], axis=-1), foot)
         self.arrived |= gap <= p.arrived_m
         # the gripper's gap as a distance to brake over at gap_brake of the planned deceleration
         ahead = np.where(self.arrived, 0.0, np.maximum(np.minimum(foot, gap * p.gap_brake), 0.0))
         turn = np.minimum(np.minimum(np.abs(to_goal) / p.approach_s, lim.max_w),
                           np.sqrt(2 * p.brake * lim.max_dw * np.abs(to_goal)))  # fmt: skip
         speed = np.minimum(lim.max_v, np.sqrt(2 * p.brake * lim.max_dv * ahead))
-        return speed * np.maximum(np.cos(to_goal), 0.0), np.sign(to_goal) * turn
+        lined = np.maximum(np.cos(to_goal), 0.0)
+        if via is not None:  # on the way round what the belt mapped: line up first (a door's mouth leaves no room to turn)
+            lined = np.where(np.isnan(via[:, 0]), lined, lined**p.map.line_up)
+        return speed * lined, np.sign(to_goal) * turn
 
     def _reach(self, obs: Observation, ee, err, goal_v, engaged, local, echoes) -> tuple[np.ndarray, np.ndarray]:
         """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
@@ -416,6 +421,9 @@ class BaseAgent(StateArrays):
             else:
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
+        if via is not None:  # come to a standpoint the belt's map gave (square on): no turn left for the arm to wait out
+            square = self.map.at_standpoint(obs.goal) & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg))
+            w = np.where(approach & square, 0.0, w)
         wanted = v  # what the approach wants ...
         # ... within the platform's limits (never backwards: only squaring up to what holds it back, ``go_round``)
         v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)

@@ -48,17 +48,19 @@ class MapParams:
     stand_m: float = 0.85  # ... else where the arm's foot is this near it, facing it, ``margin_m`` clear
     margin_m: float = 0.06
     best_m: float = 0.05  # ... the standpoints that bring it within this of the nearest one (square to a table)
-    arrive: float = 3.0  # cells of cost to go within which the way is done: the approach takes over
-    replan: int = 25  # ticks between fresh fields
+    arrive_m: float = 0.15  # the way is done this near where it ends: the approach takes over ...
+    square_deg: float = 10.0  # ... and, at a standpoint, turns no further than this short of facing the goal
+    replan: int = 50  # ticks between fresh fields
     nearest: int = 32  # what is held nearest the platform, as points its keep-clear rule judges motions against ...
     around_m: float = 1.0  # ... looked for this far round it
+    line_up: float = 8.0  # following the way, the forward speed goes as the cosine of the heading error to this power
     look: int = 6  # cells of the descent looked along for the point to head for (a pure pursuit's lookahead)
 
 
 class EchoMap(StateArrays):
     """The certainty grids of a batch of platforms, and their ways to the goal."""
 
-    _fields = ("odds", "near", "origin", "field", "grown", "ticks", "blocked", "standing")
+    _fields = ("odds", "near", "origin", "field", "grown", "ticks", "blocked", "standing", "stood", "ending")
 
     def __init__(self, body: MobileArm, dt: float, params: MapParams = MapParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -77,11 +79,13 @@ class EchoMap(StateArrays):
         self.odds = np.zeros((batch, h, w), dtype=np.float32)
         self.near = np.zeros((batch, h, w), dtype=bool)  # within ``grow_m`` of what is held
         self.origin = np.zeros((batch, 2))  # world x, y of the grid's corner
-        self.field = np.full((batch, h, w), np.inf)  # cost to go, in cells
+        self.field = np.full((batch, h, w), np.inf, dtype=np.float32)  # cost to go, in cells
         self.grown = np.zeros((batch, h, w), dtype=bool)  # what the platform's centre keeps ``sight_m`` from
         self.ticks = np.zeros(batch, dtype=int)
         self.blocked = np.zeros(batch, dtype=bool)  # the straight way was blocked: this episode has a field ...
         self.standing = np.zeros(batch, dtype=bool)  # ... to standpoints (not only to within ``region_m``)
+        self.stood = np.full((batch, 2), np.nan)  # the goal the platform came to a standpoint of
+        self.ending = np.zeros(batch, dtype=bool)  # the point headed for is where the way ends: stop there
 
     def _fit(self, base: np.ndarray, goal: np.ndarray) -> None:
         """Each grid moved where its platform or goal came within ``border_m / 2`` of its edge, to cover both with
@@ -178,6 +182,12 @@ class EchoMap(StateArrays):
         )
         self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
 
+    def at_standpoint(self, goal: np.ndarray) -> np.ndarray:
+        """(B,) the platform came to a standpoint of this goal (the way to it is done)."""
+        if len(self.stood) != len(goal):
+            return np.zeros(len(goal), dtype=bool)
+        return (self.stood == goal[:, :2]).all(axis=1)
+
     def held_near(self, base: np.ndarray) -> np.ndarray:
         """(B, K, 2) the centres of the held cells nearest each platform's axle, within ``around_m`` (nan where fewer
         are held): beside and behind it too, where the belt, facing the front, hears nothing now."""
@@ -223,7 +233,7 @@ class EchoMap(StateArrays):
         sx = base[:, 0:1] + along[:, 0:1] * short[:, None] * t
         sy = base[:, 1:2] + along[:, 1:2] * short[:, None] * t
         cells, on = self._cells(sx, sy)
-        self.blocked |= (self.near.reshape(-1)[cells] & on).any(axis=1) & (short > 0)
+        self.blocked = (self.blocked | (self.near.reshape(-1)[cells] & on).any(axis=1)) & (length > p.region_m)
         rows = np.flatnonzero(self.blocked)
         if not len(rows):
             return out
@@ -233,8 +243,10 @@ class EchoMap(StateArrays):
         if len(fresh):
             self._plan(fresh, self.odds[fresh] > p.held, goal[fresh])
         out[rows], left = self._head_for(rows, base[rows])
-        done = rows[left <= p.arrive]  # there: the approach's from here (and, at a standpoint, for good)
-        self.blocked[done[self.standing[done]]] = False
+        done = rows[left <= p.arrive_m]  # there: the approach's from here
+        self.blocked[done] = False
+        stood = done[self.standing[done]]
+        self.stood[stood] = goal[stood, :2]
         out[done] = np.nan
         return out
 
@@ -309,7 +321,7 @@ class EchoMap(StateArrays):
 
     def _head_for(self, rows: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R, 2) the farthest point along the field's descent from each platform that it sees straight, clear, and
-        (R,) the cost to go from where it stands."""
+        (R,) how far it stands from where the way ends (inf: farther than ``grow_m``)."""
         p = self.params
         h, w = self.shape
         field = self.field[rows].reshape(len(rows), -1)
@@ -349,7 +361,9 @@ class EchoMap(StateArrays):
         seen[:, 0] = True
         far = pi.shape[1] - 1 - np.argmax(seen[:, ::-1], axis=1)
         rr = np.arange(len(rows))
-        return np.where(known[:, None], np.stack([px[rr, far], py[rr, far]], -1), np.nan), np.where(known, vals.min(axis=1), np.inf)
+        end = np.where(np.take_along_axis(field, ci * w + cj, axis=1) == 0, np.hypot(di, dj).ravel(), np.inf).min(axis=1)
+        self.ending[rows] = np.take_along_axis(field, (pi[rr, far] * w + pj[rr, far])[:, None], axis=1)[:, 0] == 0
+        return np.where(known[:, None], np.stack([px[rr, far], py[rr, far]], -1), np.nan), end * p.cell_m
 
 
 def _grow(cells: np.ndarray, square: bool) -> np.ndarray:
