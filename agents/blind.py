@@ -67,7 +67,11 @@ class BlindJointAgent(JointAgent):
         reward = np.where(success, np.sign(self.direction), -np.sign(self.direction))
         self.bias = np.where(judged, (1 - p.learn) * self.bias + p.learn * reward, self.bias)
         drawn = chance.uniform(p.seed, self.joint, obs.episode, obs.tick, 1) < 0.5 * (1 + self.bias)
-        spread = 2.0 ** (p.spread * (2 * self._draw(obs, 4) - 1))
+        exponent = p.spread * (2 * self._draw(obs, 4) - 1)
+        spread = np.ones_like(exponent)
+        rows = np.flatnonzero(fresh)
+        # C's pow, as the scalar twin's ``**``: numpy's vectorised power differs from it by an ulp on AVX-512 CPUs
+        spread[rows] = [2.0**e for e in exponent[rows].tolist()]
         self.direction = np.where(fresh, np.where(drawn, 1.0, -1.0) * spread, self.direction)
         grown = np.minimum(self.step * p.blind_grow, self.max_step)
         shrunk = np.maximum(self.step * p.blind_shrink, p.min_step)
