@@ -30,14 +30,13 @@ BIG = 1e9  # keeps a sweep's running minimum within one stretch of free cells
 class MapParams:
     cell_m: float = 0.05
     border_m: float = 2.0  # the grid reaches this far beyond the platform and the goal it was laid out for
-    free: float = 0.4  # log-odds taken off a cell a reading passed through (one with no echo: ``silent``) ...
-    silent: float = 0.1
+    free: float = 0.4  # log-odds taken off a cell an echo's reading passed through (one with none frees nothing: a
+    # dropout reads the same, and the table it passed into was not free) ...
     occupied: float = 0.9  # ... and added to the cells of its arc, times ``arc_m`` over the arc's length (at most 1)
     arc_m: float = 0.15
     least: float = -2.0  # log-odds are held within these bounds (the map forgets what stopped being true) ...
     most: float = 4.0
     held: float = 0.5  # ... and above this a cell holds something
-    free_max_m: float = 2.0  # a reading with no echo frees its cone this far (a dropout reads like one)
     inner_deg: float = 30.0  # the cone's part taken as read through (its rim is where a surface may hide)
     every: int = 5  # ticks between readings taken into the map
     grow_m: float = 0.22  # the platform's centre keeps this far from what is held (its half width and a little) ...
@@ -152,7 +151,7 @@ class EchoMap(StateArrays):
         oy = s * self._origins[:, 0] + c * self._origins[:, 1] + at[:, 1:2]
         look = at[:, 2:3] + g.angles()  # (R, S)
         heard = belt < g.max_m
-        reach = np.where(heard, belt - 2 * p.cell_m, p.free_max_m)
+        reach = np.where(heard, belt - 2 * p.cell_m, 0.0)
         # the cone's inside, nearer than the range: free
         a = look[..., None, None] + self._inner[:, None]  # (R, S, A, 1)
         r = self._radii  # (M,)
@@ -174,13 +173,16 @@ class EchoMap(StateArrays):
         gain = np.zeros(flat.shape, dtype=np.float32)
         np.maximum.at(gain, hit[open_], np.broadcast_to((p.occupied * weight)[..., None], hit.shape)[open_].astype(np.float32))
         loss = np.zeros(flat.shape, dtype=np.float32)
-        np.maximum.at(loss, free[inside], np.broadcast_to(np.where(heard, p.free, p.silent)[..., None, None],
-                                                          free.shape)[inside].astype(np.float32))  # fmt: skip
+        loss[free[inside]] = p.free
         touched = np.flatnonzero((gain > 0) | (loss > 0))
         flat[touched] = np.clip(
             flat[touched] + np.where(gain[touched] > 0, gain[touched], -loss[touched]), p.least, p.most
         )
         self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
+
+    def holds(self) -> np.ndarray:
+        """(B,) the grid holds something (the belt heard an obstacle)."""
+        return self.near.reshape(len(self.near), -1).any(axis=1)
 
     def at_standpoint(self, goal: np.ndarray) -> np.ndarray:
         """(B,) the platform came to a standpoint of this goal (the way to it is done)."""
