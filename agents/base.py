@@ -87,7 +87,6 @@ class BaseParams:
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
     posture_s: float = 2.0  # ... over this time, asked of the reach as the align turn is
     clear: ClearParams = ClearParams()  # in a room: the margin kept from what the belt heard ...
-    arm_clear_m: float = 0.02  # ... the arm this near something (the simulator's clearance): the platform stands ...
     round: RoundParams = RoundParams()  # ... how the platform goes round what it cannot pass ...
     map: MapParams = MapParams()  # ... and the way round what it has mapped
     # the ranked behaviours, highest first: each chooses only among what the ones before it leave equal
@@ -431,12 +430,6 @@ class BaseAgent(StateArrays):
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
         if echoes is not None and approach.any():
             v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes, ~np.isnan(via[:, 0]))
-        if obs.clearance is not None and echoes is not None:
-            # the arm within its margin of something the belt heard: the platform stands, the arm gets clear (the base
-            # cannot tell what its own motion would carry the arm into)
-            tight = approach & (obs.clearance < p.arm_clear_m) & self.map.holds()
-            v = np.where(tight, np.maximum(self.v - dv, 0.0), v)
-            w = np.where(tight, self.w - np.clip(self.w, -dw, dw), w)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]
