@@ -357,8 +357,7 @@ class BaseAgent(StateArrays):
         cv, cw = cv[rows, choice], cw[rows, choice]
         # Wedged (it wants to move, and only standing still keeps clear: a corner against what it would turn from):
         # back up a little, over the ground it came over, turning as it wanted (``go_round``'s budget).
-        still = np.where(mapped, 0.01, 1e-3)  # on the way: a creep to and fro that lines up nothing is standing too
-        wedged = approach & (np.abs(cv) < still) & (np.abs(cw) < still) & ((np.abs(v) > still) | (np.abs(w) > still))
+        wedged = approach & (np.abs(cv) < 1e-3) & (np.abs(cw) < 1e-3) & ((np.abs(v) > 1e-3) | (np.abs(w) > 1e-3))
         back = self.round.back(wedged)
         if back.any():
             bv, bw = self._candidates(np.where(back, -self.params.round.back_v, 0.0))
@@ -422,11 +421,9 @@ class BaseAgent(StateArrays):
             else:
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
-        if via is not None:  # at a standpoint the belt's map gave: the arm reaches from here; the platform only faces the
-            # goal (square on, so no turn is left for the arm to wait out), and carries no arm over a table's edge into it
-            stand = approach & self.map.at_standpoint(obs.goal)
-            v = np.where(stand, np.maximum(self.v - dv, 0.0), v)
-            w = np.where(stand & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg)), 0.0, w)
+        if via is not None:  # come to a standpoint the belt's map gave (square on): no turn left for the arm to wait out
+            square = self.map.at_standpoint(obs.goal) & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg))
+            w = np.where(approach & square, 0.0, w)
         wanted = v  # what the approach wants ...
         # ... within the platform's limits (never backwards: only squaring up to what holds it back, ``go_round``)
         v = np.where(approach, np.clip(v, np.maximum(self.v - dv, 0.0), np.minimum(self.v + dv, lim.max_v)), v)
