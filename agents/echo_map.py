@@ -2,16 +2,17 @@
 
 Each reading of the belt (``sim/belt.py``: per sensor the nearest surface in its cone) is evidence on a grid of the
 floor, in log-odds (the certainty grid of ultrasonic belts, after Moravec and Elfes): the cells inside the cone
-nearer than the range are free, the arc at the range holds something somewhere on it, the more surely the
-narrower the arc.  Readings from many poses sharpen it: a doorway that a cone aimed at a post shadowed is carved
-open by the cones that read through it.  Cells nothing has been heard of count as free.
+nearer than the range are free, and something stands somewhere on the arc at the range, on the part of it not
+already known free, the more surely the shorter that part.  Readings from many poses sharpen it: a doorway that a
+cone aimed at a post shadowed is carved open by the cones that read through it.  Cells nothing has been heard of
+count as free; a reading with no echo frees nothing (a dropout reads the same).
 
-The way: where the straight line from the platform to the goal crosses what the grid holds farther from the goal
-than ``region_m`` (not the table the goal stands on: the arm reaches over that), the approach heads instead for a
-point on the way round.  The way is a cost-to-go field over the grid, the obstacles grown by the platform's half
-width and dearer to pass near, from every free cell within ``region_m`` of the goal; the point is the farthest
-along the field's descent that the platform sees straight from where it stands, clear by its margin.  Each
-episode alone, vectorised over a batch.
+The way: where the straight line from the platform to a goal more than ``region_m`` away crosses what the grid
+holds, the approach heads instead for a point on the way round.  The way is a cost-to-go field over the grid, what
+is held grown by the platform's half width and dearer to pass near, down to the goal's standpoints (where the
+platform, facing the goal, has the arm's foot nearest it and stands clear, on floor the belt read free); the point
+is the farthest of the next few cells down the field that the platform sees straight, clear by its margin (a pure
+pursuit).  Each episode alone, vectorised over a batch.
 """
 
 from __future__ import annotations
