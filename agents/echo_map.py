@@ -50,7 +50,8 @@ class MapParams:
     best_m: float = 0.05  # ... the standpoints that bring it within this of the nearest one (square to a table)
     arrive_m: float = 0.15  # the way is done this near where it ends: the approach takes over ...
     square_deg: float = 10.0  # ... and, at a standpoint, turns no further than this short of facing the goal
-    replan: int = 50  # ticks between fresh fields
+    replan: int = 50  # ticks between fresh fields ...
+    settle: float = 0.5  # ... swept until no cell's cost to go falls by more than this (cells)
     nearest: int = 32  # what is held nearest the platform, as points its keep-clear rule judges motions against ...
     around_m: float = 1.0  # ... looked for this far round it
     line_up: float = 8.0  # following the way, the forward speed goes as the cosine of the heading error to this power
@@ -286,7 +287,7 @@ class EchoMap(StateArrays):
             for axis in (2, 1):
                 field = _sweep(field, cost, axis, reverse=False)
                 field = _sweep(field, cost, axis, reverse=True)
-            if np.array_equal(before, field):
+            if not (field < before - p.settle).any():  # a sweep only lowers: no cell lowered by more is settled
                 break
         self.field[rows] = field
         self.grown[rows] = self._near(held, p.sight_m)
