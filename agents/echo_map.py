@@ -38,7 +38,7 @@ class MapParams:
     least: float = -2.0  # log-odds are held within these bounds (the map forgets what stopped being true) ...
     most: float = 4.0
     held: float = 0.5  # ... and above this a cell holds something
-    inner_deg: float = 30.0  # the cone's part taken as read through (its rim is where a surface may hide)
+    inner_deg: float = 30.0  # the part of the cone taken as read through (all of it: a reading is the nearest echo in it)
     every: int = 5  # ticks between readings taken into the map
     grow_m: float = 0.22  # the platform's centre keeps this far from what is held (its half width and a little) ...
     sight_m: float = 0.28  # ... and a straight way to the point it heads for this far (its margin besides)
@@ -46,7 +46,7 @@ class MapParams:
     dear: float = 8.0  # ... up to this much more, so the way keeps to the middle of a door
     region_m: float = 1.0  # the way ends within this of the goal (horizontally) where no standpoint is known ...
     stand_m: float = 0.85  # ... else where the arm's foot is this near it, facing it, ``margin_m`` clear
-    margin_m: float = 0.06
+    margin_m: float = 0.06  # ... the platform's outline this clear of what is held ...
     best_m: float = 0.05  # ... the standpoints that bring it within this of the nearest one (square to a table)
     arrive_m: float = 0.15  # the way is done this near where it ends: the approach takes over ...
     square_deg: float = 10.0  # ... and, at a standpoint, turns no further than this short of facing the goal
