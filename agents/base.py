@@ -87,6 +87,7 @@ class BaseParams:
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
     posture_s: float = 2.0  # ... over this time, asked of the reach as the align turn is
     clear: ClearParams = ClearParams()  # in a room: the margin kept from what the belt heard ...
+    arm_slow_m: float = 0.05  # ... full speed only with the arm this clear of everything, slower in proportion ...
     round: RoundParams = RoundParams()  # ... how the platform goes round what it cannot pass ...
     map: MapParams = MapParams()  # ... and the way round what it has mapped
     # the ranked behaviours, highest first: each chooses only among what the ones before it leave equal
@@ -430,6 +431,12 @@ class BaseAgent(StateArrays):
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
         if echoes is not None and approach.any():
             v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes, ~np.isnan(via[:, 0]))
+        if obs.clearance is not None and echoes is not None:
+            # in a room the belt heard, the arm near something (the simulator's clearance): the platform drives no
+            # faster than the arm's joint agents can keep it clear of what the platform carries it toward
+            slow = approach & self.map.holds()
+            cap = lim.max_v * np.clip(obs.clearance / p.arm_slow_m, 0.0, 1.0)
+            v = np.where(slow, np.minimum(v, np.maximum(cap, self.v - dv)), v)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]

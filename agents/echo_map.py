@@ -182,6 +182,10 @@ class EchoMap(StateArrays):
         )
         self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
 
+    def holds(self) -> np.ndarray:
+        """(B,) the grid holds something: the belt heard an obstacle."""
+        return self.near.reshape(len(self.near), -1).any(axis=1)
+
     def at_standpoint(self, goal: np.ndarray) -> np.ndarray:
         """(B,) the platform came to a standpoint of this goal (the way to it is done)."""
         if len(self.stood) != len(goal):
