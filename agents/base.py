@@ -434,7 +434,7 @@ class BaseAgent(StateArrays):
         if obs.clearance is not None and echoes is not None:
             # in a room the belt heard, the arm near something (the simulator's clearance): the platform drives no
             # faster than the arm's joint agents can keep it clear of what the platform carries it toward
-            slow = approach & self.map.holds()
+            slow = approach & self.map.heard
             cap = lim.max_v * np.clip(obs.clearance / p.arm_slow_m, 0.0, 1.0)
             v = np.where(slow, np.minimum(v, np.maximum(cap, self.v - dv)), v)
 

@@ -61,7 +61,7 @@ class MapParams:
 class EchoMap(StateArrays):
     """The certainty grids of a batch of platforms, and their ways to the goal."""
 
-    _fields = ("odds", "near", "origin", "field", "grown", "ticks", "blocked", "standing", "stood", "ending")
+    _fields = ("odds", "near", "heard", "origin", "field", "grown", "ticks", "blocked", "standing", "stood", "ending")
 
     def __init__(self, body: MobileArm, dt: float, params: MapParams = MapParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -78,7 +78,8 @@ class EchoMap(StateArrays):
     def reset(self, batch: int) -> None:
         h, w = self.shape
         self.odds = np.zeros((batch, h, w), dtype=np.float32)
-        self.near = np.zeros((batch, h, w), dtype=bool)  # within ``grow_m`` of what is held
+        self.near = np.zeros((batch, h, w), dtype=bool)  # within ``grow_m`` of what is held ...
+        self.heard = np.zeros(batch, dtype=bool)  # ... anywhere: the belt heard an obstacle
         self.origin = np.zeros((batch, 2))  # world x, y of the grid's corner
         self.field = np.full((batch, h, w), np.inf, dtype=np.float32)  # cost to go, in cells
         self.grown = np.zeros((batch, h, w), dtype=bool)  # what the platform's centre keeps ``sight_m`` from
@@ -124,7 +125,7 @@ class EchoMap(StateArrays):
             if i1 > i0 and j1 > j0:
                 grid[i0:i1, j0:j1] = old_odds[r, i0 + si : i1 + si, j0 + sj : j1 + sj]
             self.odds[r] = grid
-        self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
+        self._hold(rows)
         self.grown[rows], self.field[rows], self.standing[rows] = False, np.inf, False
 
     def _cells(self, x: np.ndarray, y: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -174,17 +175,16 @@ class EchoMap(StateArrays):
         weight = np.minimum(1.0, p.arc_m / np.maximum(belt * np.radians(g.cone_deg) * share, 1e-9))
         gain = np.zeros(flat.shape, dtype=np.float32)
         np.maximum.at(gain, hit[open_], np.broadcast_to((p.occupied * weight)[..., None], hit.shape)[open_].astype(np.float32))
-        loss = np.zeros(flat.shape, dtype=np.float32)
-        loss[free[inside]] = p.free
-        touched = np.flatnonzero((gain > 0) | (loss > 0))
-        flat[touched] = np.clip(
-            flat[touched] + np.where(gain[touched] > 0, gain[touched], -loss[touched]), p.least, p.most
-        )
-        self.near[rows] = self._near(self.odds[rows] > p.held, p.grow_m)
+        freed = np.zeros(flat.shape, dtype=bool)
+        freed[free[inside]] = True
+        touched = np.flatnonzero((gain > 0) | freed)
+        flat[touched] = np.clip(flat[touched] + np.where(gain[touched] > 0, gain[touched], -p.free), p.least, p.most)
+        self._hold(rows)
 
-    def holds(self) -> np.ndarray:
-        """(B,) the grid holds something: the belt heard an obstacle."""
-        return self.near.reshape(len(self.near), -1).any(axis=1)
+    def _hold(self, rows: np.ndarray) -> None:
+        """What episodes ``rows`` hold, grown by ``grow_m``, after their grids changed."""
+        self.near[rows] = self._near(self.odds[rows] > self.params.held, self.params.grow_m)
+        self.heard[rows] = self.near[rows].reshape(len(rows), -1).any(axis=1)
 
     def at_standpoint(self, goal: np.ndarray) -> np.ndarray:
         """(B,) the platform came to a standpoint of this goal (the way to it is done)."""
@@ -214,7 +214,7 @@ class EchoMap(StateArrays):
         dist = np.where(held, np.hypot(x - base[:, 0, None], y - base[:, 1, None]), np.inf)
         n = min(p.nearest, dist.shape[1])
         pick = np.argpartition(dist, n - 1, axis=1)[:, :n]
-        near = np.isfinite(np.take_along_axis(dist, pick, axis=1)) & (np.take_along_axis(dist, pick, axis=1) <= p.around_m)
+        near = np.take_along_axis(dist, pick, axis=1) <= p.around_m  # inf (nothing held there) is not
         out[:, :n, 0] = np.where(near, np.take_along_axis(x, pick, axis=1), np.nan)
         out[:, :n, 1] = np.where(near, np.take_along_axis(y, pick, axis=1), np.nan)
         return out
@@ -226,7 +226,7 @@ class EchoMap(StateArrays):
         out = np.full((len(base), 2), np.nan)
         if self.odds.shape[0] != len(base) or not self.odds.size:
             return out
-        if not self.near.any():
+        if not self.heard.any():
             return out
         # the straight way, short of the goal's region: blocked by what is held?
         to = goal[:, :2] - base[:, :2]
@@ -262,19 +262,16 @@ class EchoMap(StateArrays):
         return grown
 
     def _plan(self, rows: np.ndarray, held: np.ndarray, goal: np.ndarray) -> None:
-        """Fresh fields for episodes ``rows``: cost to go to the free cells within ``region_m`` of their goals."""
+        """Fresh fields for episodes ``rows``: cost to go to their goals' standpoints (or, none known, to the free
+        cells within ``region_m`` of the goals)."""
         p = self.params
         layers = int(round(p.dear_m / p.cell_m))
         depth = np.zeros(held.shape)
         grown = held.copy()
-        wall = int(round(p.grow_m / p.cell_m))
         for k in range(layers):
             depth += ~grown
             grown = _grow(grown, square=k % 2 == 1)
-            if k + 1 == wall:
-                blocked = grown.copy()
-        if layers < wall:
-            blocked = self._near(held, p.grow_m)
+        blocked = self.near[rows]
         cost = 1.0 + p.dear * np.clip(1.0 - depth / max(layers, 1), 0.0, 1.0)
         h, w = self.shape
         ys = self.origin[rows, 1, None, None] + (np.arange(h)[:, None] + 0.5) * p.cell_m
@@ -335,7 +332,9 @@ class EchoMap(StateArrays):
         reach = int(round(p.grow_m / p.cell_m))
         di, dj = np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1), indexing="ij")
         ci, cj = np.clip(i0[:, None] + di.ravel(), 0, h - 1), np.clip(j0[:, None] + dj.ravel(), 0, w - 1)
-        vals = np.take_along_axis(field, ci * w + cj, axis=1) + np.hypot(di, dj).ravel()
+        around = np.take_along_axis(field, ci * w + cj, axis=1)
+        steps_off = np.hypot(di, dj).ravel()
+        vals = around + steps_off
         pick = np.argmin(vals, axis=1)
         i, j = ci[np.arange(len(rows)), pick], cj[np.arange(len(rows)), pick]
         known = np.isfinite(vals.min(axis=1))
@@ -365,7 +364,7 @@ class EchoMap(StateArrays):
         seen[:, 0] = True
         far = pi.shape[1] - 1 - np.argmax(seen[:, ::-1], axis=1)
         rr = np.arange(len(rows))
-        end = np.where(np.take_along_axis(field, ci * w + cj, axis=1) == 0, np.hypot(di, dj).ravel(), np.inf).min(axis=1)
+        end = np.where(around == 0, steps_off, np.inf).min(axis=1)
         self.ending[rows] = np.take_along_axis(field, (pi[rr, far] * w + pj[rr, far])[:, None], axis=1)[:, 0] == 0
         return np.where(known[:, None], np.stack([px[rr, far], py[rr, far]], -1), np.nan), end * p.cell_m
 
