@@ -30,7 +30,8 @@ BIG = 1e9  # keeps a sweep's running minimum within one stretch of free cells
 @dataclass(frozen=True)
 class MapParams:
     cell_m: float = 0.05
-    border_m: float = 2.0  # the grid reaches this far beyond the platform and the goal it was laid out for
+    border_m: float = 2.0  # the grid reaches this far beyond the platform and the goal it was laid out for ...
+    span_m: float = 10.0  # ... a goal farther away taken as the point this far toward it (a grid of bounded size)
     free: float = 0.4  # log-odds taken off a cell an echo's reading passed through (one with none frees nothing: a
     # dropout reads the same, and the table it passed into was not free) ...
     occupied: float = 0.9  # ... and added to the cells of its arc, times ``arc_m`` over the arc's length (at most 1)
@@ -142,7 +143,7 @@ class EchoMap(StateArrays):
     def see(self, belt: np.ndarray, base: np.ndarray, goal: np.ndarray) -> None:
         """Take this tick's readings (B, S) at the platforms' poses (B, 3), toward their goals (B, 3), into the grids."""
         p, g = self.params, self.body.belt
-        self._fit(base, goal)
+        self._fit(base, self._toward(base, goal))
         take = (self.ticks % p.every) == 0
         self.ticks = self.ticks + 1
         rows = np.flatnonzero(take)
@@ -219,10 +220,18 @@ class EchoMap(StateArrays):
         out[:, :n, 1] = np.where(near, np.take_along_axis(y, pick, axis=1), np.nan)
         return out
 
+    def _toward(self, base: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """(B, 2) each goal, or the point ``span_m`` toward it from a platform it is farther from."""
+        to = goal[:, :2] - base[:, :2]
+        far = np.hypot(to[:, 0], to[:, 1])
+        scale = np.minimum(1.0, self.params.span_m / np.maximum(far, 1e-9))[:, None]
+        return np.where(scale < 1.0, base[:, :2] + to * scale, goal[:, :2])
+
     def way(self, base: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """(B, 2) the point each platform heads for instead of its goal (nan: the straight way is open, or no way
         is known yet)."""
         p = self.params
+        goal = self._toward(base, goal)
         out = np.full((len(base), 2), np.nan)
         if self.odds.shape[0] != len(base) or not self.odds.size:
             return out

@@ -96,3 +96,14 @@ def test_a_grid_moved_with_its_platform_keeps_what_it_had_mapped():
         assert grid.origin[0, 0] + grid.shape[1] * grid.params.cell_m > x + grid.params.border_m / 2
         assert grid.origin[0, 1] < y - grid.params.border_m / 2
         assert (grid.odds[0][_cell(grid, 0.0, 1.5)], grid.odds[0][_cell(grid, 0.2, 1.96)]) == before
+
+
+def test_a_goal_far_beyond_the_room_lays_out_a_grid_of_bounded_size():
+    """A goal 1 km off (within ``arph goal``'s bound) asked for a grid of 2e8 cells, and the base agent died of it."""
+    grid = EchoMap(BODY, 0.01)
+    base, goal = np.array([[0.0, 0.0, 0.0]]), np.array([[700.0, 700.0, 0.5]])
+    for _ in range(2):
+        grid.see(np.full((1, BODY.belt.count), 1.0), base, goal)
+        assert np.isnan(grid.way(base, goal)).all() or np.isfinite(grid.way(base, goal)).all()
+    side = 2 * (grid.params.span_m + 2 * grid.params.border_m) / grid.params.cell_m
+    assert grid.shape[0] <= side and grid.shape[1] <= side
