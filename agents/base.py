@@ -356,9 +356,13 @@ class BaseAgent(StateArrays):
             too_close = self._too_close(obs, cv, cw, echoes)
         choice = _ranked([(too_close, 0.0), (self._nearest(cv, cw, v, w), 0.0)])
         cv, cw = cv[rows, choice], cw[rows, choice]
-        # Wedged (it wants to move, and only standing still keeps clear: a corner against what it would turn from):
-        # back up a little, over the ground it came over, turning as it wanted (``go_round``'s budget).
-        wedged = approach & (np.abs(cv) < 1e-3) & (np.abs(cw) < 1e-3) & ((np.abs(v) > 1e-3) | (np.abs(w) > 1e-3))
+        # Wedged (it wants to move, and keep clear admits next to nothing: a corner against what it would turn from):
+        # back up a little, over the ground it came over, turning as it wanted (``go_round``'s budget). Far from the
+        # goal only standing still counts: there a crawl is the platform lining up in a door's mouth.
+        rp = self.params.round
+        near = dist < rp.reach_m
+        crawl_v, crawl_w = np.where(near, rp.crawl_v, 1e-3), np.where(near, rp.crawl_w, 1e-3)
+        wedged = approach & (np.abs(cv) < crawl_v) & (np.abs(cw) < crawl_w) & ((np.abs(v) > crawl_v) | (np.abs(w) > crawl_w))
         back = self.round.back(wedged)
         if back.any():
             bv, bw = self._candidates(np.where(back, -self.params.round.back_v, 0.0))

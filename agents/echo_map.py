@@ -8,11 +8,13 @@ cone aimed at a post shadowed is carved open by the cones that read through it. 
 count as free; a reading with no echo frees nothing (a dropout reads the same).
 
 The way: where the straight line from the platform to a goal more than ``region_m`` away crosses what the grid
-holds, the approach heads instead for a point on the way round.  The way is a cost-to-go field over the grid, what
+holds, or the goal is nearer than that with something held beside it (a table: the straight line ends at whatever
+corner faces the platform), the approach heads instead for a point on the way round.  The way is a cost-to-go field over the grid, what
 is held grown by the platform's half width and dearer to pass near, down to the goal's standpoints (where the
-platform, facing the goal, has the arm's foot nearest it and stands clear, on floor the belt read free); the point
+platform, facing the goal, has the arm's foot nearest it and its whole outline on floor the belt read free); the point
 is the farthest of the next few cells down the field that the platform sees straight, clear by its margin (a pure
-pursuit).  Each episode alone, vectorised over a batch.
+pursuit).  Near the goal with no standpoint known yet the approach drives straight while the map looks on; once
+blocked the way stays until the platform stands at a standpoint.  Each episode alone, vectorised over a batch.
 """
 
 from __future__ import annotations
@@ -193,6 +195,26 @@ class EchoMap(StateArrays):
             return np.zeros(len(goal), dtype=bool)
         return (self.stood == goal[:, :2]).all(axis=1)
 
+    def _held_round(self, centre: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(B, N) the cells of the square of half side ``radius_m`` round each centre: held?, their x and y."""
+        p = self.params
+        h, w = self.shape
+        k = int(np.ceil(radius_m / p.cell_m))
+        d = np.arange(-k, k + 1)
+        j0 = np.floor((centre[:, 0] - self.origin[:, 0]) / p.cell_m).astype(int)
+        i0 = np.floor((centre[:, 1] - self.origin[:, 1]) / p.cell_m).astype(int)
+        i = np.repeat(i0[:, None] + d, len(d), axis=1)
+        j = np.tile(j0[:, None] + d, (1, len(d)))
+        on = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        cells = (np.arange(len(centre))[:, None] * h + np.clip(i, 0, h - 1)) * w + np.clip(j, 0, w - 1)
+        held = on & (self.odds.reshape(-1)[cells] > p.held)
+        return held, self.origin[:, 0, None] + (j + 0.5) * p.cell_m, self.origin[:, 1, None] + (i + 0.5) * p.cell_m
+
+    def _held_within(self, centre: np.ndarray, radius_m: float) -> np.ndarray:
+        """(B,) something is held within ``radius_m`` of each centre (a goal on a table, beside a wall)."""
+        held, x, y = self._held_round(centre, radius_m)
+        return (held & (np.hypot(x - centre[:, 0, None], y - centre[:, 1, None]) <= radius_m)).any(axis=1)
+
     def held_near(self, base: np.ndarray) -> np.ndarray:
         """(B, K, 2) the centres of the held cells nearest each platform's axle, within ``around_m`` (nan where fewer
         are held): beside and behind it too, where the belt, facing the front, hears nothing now."""
@@ -200,18 +222,7 @@ class EchoMap(StateArrays):
         out = np.full((len(base), p.nearest, 2), np.nan)
         if self.odds.shape[0] != len(base) or not self.odds.size:
             return out
-        h, w = self.shape
-        k = int(np.ceil(p.around_m / p.cell_m))
-        d = np.arange(-k, k + 1)
-        j0 = np.floor((base[:, 0] - self.origin[:, 0]) / p.cell_m).astype(int)
-        i0 = np.floor((base[:, 1] - self.origin[:, 1]) / p.cell_m).astype(int)
-        i = np.repeat(i0[:, None] + d, len(d), axis=1)
-        j = np.tile(j0[:, None] + d, (1, len(d)))
-        on = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        cells = (np.arange(len(base))[:, None] * h + np.clip(i, 0, h - 1)) * w + np.clip(j, 0, w - 1)
-        held = on & (self.odds.reshape(-1)[cells] > p.held)
-        x = self.origin[:, 0, None] + (j + 0.5) * p.cell_m
-        y = self.origin[:, 1, None] + (i + 0.5) * p.cell_m
+        held, x, y = self._held_round(base, p.around_m)
         dist = np.where(held, np.hypot(x - base[:, 0, None], y - base[:, 1, None]), np.inf)
         n = min(p.nearest, dist.shape[1])
         pick = np.argpartition(dist, n - 1, axis=1)[:, :n]
@@ -246,7 +257,9 @@ class EchoMap(StateArrays):
         sx = base[:, 0:1] + along[:, 0:1] * short[:, None] * t
         sy = base[:, 1:2] + along[:, 1:2] * short[:, None] * t
         cells, on = self._cells(sx, sy)
-        self.blocked = (self.blocked | (self.near.reshape(-1)[cells] & on).any(axis=1)) & (length > p.region_m)
+        near = length <= p.region_m
+        crowded = near & self._held_within(goal, p.stand_m) & ~self.at_standpoint(goal)
+        self.blocked |= ((self.near.reshape(-1)[cells] & on).any(axis=1) & ~near) | crowded
         rows = np.flatnonzero(self.blocked)
         if not len(rows):
             return out
@@ -256,11 +269,14 @@ class EchoMap(StateArrays):
         if len(fresh):
             self._plan(fresh, self.odds[fresh] > p.held, goal[fresh])
         out[rows], left = self._head_for(rows, base[rows])
-        done = rows[left <= p.arrive_m]  # there: the approach's from here
+        # near the goal with no standpoint known yet, the approach drives while the map looks on for one: the straight
+        # way may end on the wrong side of a table
+        looking = rows[(near[rows] | (left <= p.arrive_m)) & ~self.standing[rows]]
+        done = rows[(left <= p.arrive_m) & self.standing[rows]]  # at a standpoint: the approach's from here
         self.blocked[done] = False
-        stood = done[self.standing[done]]
-        self.stood[stood] = goal[stood, :2]
+        self.stood[done] = goal[done, :2]
         out[done] = np.nan
+        out[looking] = np.nan
         return out
 
     def _near(self, held: np.ndarray, radius_m: float) -> np.ndarray:
@@ -320,8 +336,8 @@ class EchoMap(StateArrays):
         oj = np.floor((ox - origin[r, 0, None]) / p.cell_m).astype(int)
         oi = np.floor((oy - origin[r, 1, None]) / p.cell_m).astype(int)
         inside = (oi >= 0) & (oi < h) & (oj >= 0) & (oj < w)
-        hold = self._near(held, p.margin_m)
-        hit = hold[r[:, None], np.clip(oi, 0, h - 1), np.clip(oj, 0, w - 1)] & inside
+        bad = self._near(held, p.margin_m) | ~seen
+        hit = bad[r[:, None], np.clip(oi, 0, h - 1), np.clip(oj, 0, w - 1)] | ~inside
         ok = (foot <= p.stand_m) & ~hit.any(axis=1) & seen[r, i, j]
         best = np.full(len(held), np.inf)
         np.minimum.at(best, r[ok], foot[ok])

@@ -40,7 +40,9 @@ class RoundParams:
     reach_m: float = 1.0  # held back with the goal this near the arm's foot: square up to the obstacle first ...
     square_ticks: int = 800  # ... for at most this many ticks
     back_v: float = 0.05  # wedged (no room to turn): back up at this speed (m/s) ...
-    back_m: float = 0.3  # ... at most this far an approach (over ground it just came over)
+    back_m: float = 0.3  # ... at most this far an approach (over ground it just came over) ...
+    crawl_v: float = 0.01  # ... and, the goal within ``reach_m``, wedged too where keep clear admits no more than
+    crawl_w: float = 0.02  # this (m/s) and this (rad/s): creeping along a table's corner is going nowhere
 
 
 class GoRound(StateArrays):

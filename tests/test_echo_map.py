@@ -61,6 +61,29 @@ def test_a_way_through_a_door_heads_for_the_door():
     assert via[0] > 1.9 and via[1] > 3.0  # east, toward the door (2.3-3.15 m), not west round the wall
 
 
+def test_a_goal_on_a_table_near_its_corner_is_reached_from_a_standpoint_square_to_its_side():
+    """The straight way never crosses the table, yet it ends at the table's corner: within the goal's region the way
+    leads to a standpoint facing the table's long side, the arm's foot within reach."""
+    table = Scene("table", (Shape("box", "table", (0.0, 2.0, 0.36), (1.2, 0.7, 0.72)),))  # its south face at y = 1.65
+    grid = EchoMap(BODY, 0.01)
+    goal = np.array([[0.35, 1.93, 0.8]])
+    path = ((0.0, 0.0), (0.6, 0.2), (1.2, 0.5), (1.6, 1.0))  # coming from the south-east, looking round
+    _look(grid, table, [(x, y, h) for x, y in path for h in np.radians([60, 90, 120, 150])], goal)
+    base = np.array([[1.1, 1.4, math.radians(150)]])  # beside the table's east end, the goal 0.92 m off
+    grid.ticks[:] = 1
+    assert np.isfinite(grid.way(base, goal)).all()
+    for _ in range(400):  # follow the way a centimetre a tick, facing the goal
+        grid.ticks[:] = 1
+        via = grid.way(base, goal)[0]
+        if np.isnan(via).all():
+            break
+        base[0, :2] += 0.01 * (via - base[0, :2]) / np.linalg.norm(via - base[0, :2])
+        base[0, 2] = math.atan2(goal[0, 1] - base[0, 1], goal[0, 0] - base[0, 0])
+    assert grid.at_standpoint(goal)[0]
+    assert base[0, 1] + BODY.footprint.front * math.sin(base[0, 2]) < 1.65  # before the long side, not at the corner
+    assert abs(base[0, 2] - math.pi / 2) < math.radians(20)
+
+
 def test_an_empty_room_leaves_the_straight_way():
     grid = EchoMap(BODY, 0.01)
     base, goal = np.array([[0.0, 0.0, 0.0]]), np.array([[3.0, 1.0, 0.8]])
