@@ -64,7 +64,8 @@ class MapParams:
 class EchoMap(StateArrays):
     """The certainty grids of a batch of platforms, and their ways to the goal."""
 
-    _fields = ("odds", "near", "heard", "origin", "field", "grown", "ticks", "blocked", "standing", "stood", "ending")
+    _fields = ("odds", "near", "heard", "origin", "field", "grown", "ticks", "blocked", "standing", "stood", "ending",
+               "planned")
 
     def __init__(self, body: MobileArm, dt: float, params: MapParams = MapParams()):
         self.body, self.dt, self.params = body, dt, params
@@ -91,6 +92,7 @@ class EchoMap(StateArrays):
         self.standing = np.zeros(batch, dtype=bool)  # ... to standpoints (not only to within ``region_m``)
         self.stood = np.full((batch, 2), np.nan)  # the goal the platform came to a standpoint of
         self.ending = np.zeros(batch, dtype=bool)  # the point headed for is where the way ends: stop there
+        self.planned = np.full((batch, 2), np.nan)  # the goal the field leads to (another: plan afresh at once)
 
     def _fit(self, base: np.ndarray, goal: np.ndarray) -> None:
         """Each grid moved where its platform or goal came within ``border_m / 2`` of its edge, to cover both with
@@ -242,7 +244,7 @@ class EchoMap(StateArrays):
         """(B, 2) the point each platform heads for instead of its goal (nan: the straight way is open, or no way
         is known yet)."""
         p = self.params
-        goal = self._toward(base, goal)
+        asked, goal = goal[:, :2], self._toward(base, goal)
         out = np.full((len(base), 2), np.nan)
         if self.odds.shape[0] != len(base) or not self.odds.size:
             return out
@@ -259,15 +261,17 @@ class EchoMap(StateArrays):
         cells, on = self._cells(sx, sy)
         near = length <= p.region_m
         crowded = near & self._held_within(goal, p.stand_m) & ~self.at_standpoint(goal)
-        self.blocked |= ((self.near.reshape(-1)[cells] & on).any(axis=1) & ~near) | crowded
+        crossing = (self.near.reshape(-1)[cells] & on).any(axis=1) & ~near
+        self.blocked = (self.blocked & (~near | crowded)) | crossing | crowded
         rows = np.flatnonzero(self.blocked)
         if not len(rows):
             return out
         due = rows[(self.ticks[rows] - 1) % p.replan == 0]
-        stale = rows[~np.isfinite(self.field[rows]).any(axis=(1, 2))]
+        stale = rows[~np.isfinite(self.field[rows]).any(axis=(1, 2)) | (self.planned[rows] != asked[rows]).any(axis=1)]
         fresh = np.union1d(due, stale)
         if len(fresh):
             self._plan(fresh, self.odds[fresh] > p.held, goal[fresh])
+            self.planned[fresh] = asked[fresh]
         out[rows], left = self._head_for(rows, base[rows])
         # near the goal with no standpoint known yet, the approach drives while the map looks on for one: the straight
         # way may end on the wrong side of a table

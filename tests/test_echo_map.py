@@ -82,6 +82,10 @@ def test_a_goal_on_a_table_near_its_corner_is_reached_from_a_standpoint_square_t
     assert grid.at_standpoint(goal)[0]
     assert base[0, 1] + BODY.footprint.front * math.sin(base[0, 2]) < 1.65  # before the long side, not at the corner
     assert abs(base[0, 2] - math.pi / 2) < math.radians(20)
+    beyond = np.array([[0.0, 2.6, 0.8]])  # a new goal beyond the table: a way round it at once, not the last one
+    grid.ticks[:] = 2  # not a tick of the regular replan
+    via = grid.way(base, beyond)[0]
+    assert np.isfinite(via).all() and np.hypot(*(via - base[0, :2])) > grid.params.cell_m
 
 
 def test_an_empty_room_leaves_the_straight_way():
