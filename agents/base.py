@@ -362,12 +362,13 @@ class BaseAgent(StateArrays):
         rp = self.params.round
         near = dist < rp.reach_m
         crawl_v, crawl_w = np.where(near, rp.crawl_v, 1e-3), np.where(near, rp.crawl_w, 1e-3)
-        wedged = approach & (np.abs(cv) < crawl_v) & (np.abs(cw) < crawl_w) & ((np.abs(v) > crawl_v) | (np.abs(w) > crawl_w))
+        wants = (np.abs(v) > crawl_v) | (np.abs(w) > crawl_w)
+        wedged = approach & (np.abs(cv) < crawl_v) & (np.abs(cw) < crawl_w) & wants
         back = self.round.back(wedged)
         if back.any():
-            bv, bw = self._candidates(np.where(back, -self.params.round.back_v, 0.0))
+            bv, bw = self._candidates(np.where(back, -rp.back_v, 0.0))
             far = self._too_close(obs, bv, bw, echoes)
-            pick = _ranked([(far, 0.0), (self._nearest(bv, bw, np.full(len(v), -self.params.round.back_v), w), 0.0)])
+            pick = _ranked([(far, 0.0), (self._nearest(bv, bw, np.full(len(v), -rp.back_v), w), 0.0)])
             cv, cw = np.where(back, bv[rows, pick], cv), np.where(back, bw[rows, pick], cw)
         self.round.moved(np.minimum(cv, 0.0))
         return np.where(approach, cv, v), np.where(approach, cw, w)

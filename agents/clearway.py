@@ -25,7 +25,7 @@ ARC = 3  # points an echo is spread over, across its cone: the surface that retu
 
 @dataclass(frozen=True)
 class ClearParams:
-    margin_m: float = 0.04  # the platform's outline keeps at least this far from every echo (four deviations of the belt's noise)
+    margin_m: float = 0.04  # the platform's outline keeps at least this far from every echo (4 x the belt's noise)
     memory: int = 40  # snapshots of the belt remembered ...
     every: int = 5  # ... one every this many ticks
     near: int = 32  # the echoes nearest the platform that a candidate is judged against

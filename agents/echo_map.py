@@ -9,12 +9,13 @@ count as free; a reading with no echo frees nothing (a dropout reads the same).
 
 The way: where the straight line from the platform to a goal more than ``region_m`` away crosses what the grid
 holds, or the goal is nearer than that with something held beside it (a table: the straight line ends at whatever
-corner faces the platform), the approach heads instead for a point on the way round.  The way is a cost-to-go field over the grid, what
-is held grown by the platform's half width and dearer to pass near, down to the goal's standpoints (where the
-platform, facing the goal, has the arm's foot nearest it and its whole outline on floor the belt read free); the point
-is the farthest of the next few cells down the field that the platform sees straight, clear by its margin (a pure
-pursuit).  Near the goal with no standpoint known yet the approach drives straight while the map looks on; once
-blocked the way stays until the platform stands at a standpoint.  Each episode alone, vectorised over a batch.
+corner faces the platform), the approach heads instead for a point on the way round.  The way is a cost-to-go
+field over the grid, what is held grown by the platform's half width and dearer to pass near, down to the goal's
+standpoints (where the platform, facing the goal, has the arm's foot nearest it and its whole outline on floor the
+belt read free); the point is the farthest of the next few cells down the field that the platform sees straight,
+clear by its margin (a pure pursuit).  Near the goal with no standpoint known yet the approach drives straight
+while the map looks on; once blocked the way stays until the platform stands at a standpoint.  Each episode alone,
+vectorised over a batch.
 """
 
 from __future__ import annotations
@@ -267,7 +268,8 @@ class EchoMap(StateArrays):
         if not len(rows):
             return out
         due = rows[(self.ticks[rows] - 1) % p.replan == 0]
-        stale = rows[~np.isfinite(self.field[rows]).any(axis=(1, 2)) | (self.planned[rows] != asked[rows]).any(axis=1)]
+        moved = (self.planned[rows] != asked[rows]).any(axis=1)  # a new goal (or none planned for yet)
+        stale = rows[~np.isfinite(self.field[rows]).any(axis=(1, 2)) | moved]
         fresh = np.union1d(due, stale)
         if len(fresh):
             self._plan(fresh, self.odds[fresh] > p.held, goal[fresh])
