@@ -87,7 +87,7 @@ class BaseParams:
     posture_deg: float | None = None  # opt-in: the j2-j3 angle the platform brings the arm to (``_posture``) ...
     posture_s: float = 2.0  # ... over this time, asked of the reach as the align turn is
     clear: ClearParams = ClearParams()  # in a room: the margin kept from what the belt heard ...
-    arm_slow_m: float = 0.05  # ... full speed only with the arm this clear of everything, slower in proportion ...
+    arm_keep_m: float = 0.003  # ... the arm it carries able to stop this short of what the simulator says it is near ...
     round: RoundParams = RoundParams()  # ... how the platform goes round what it cannot pass ...
     map: MapParams = MapParams()  # ... and the way round what it has mapped
     # the ranked behaviours, highest first: each chooses only among what the ones before it leave equal
@@ -373,6 +373,27 @@ class BaseAgent(StateArrays):
         self.round.moved(np.minimum(cv, 0.0))
         return np.where(approach, cv, v), np.where(approach, cw, w)
 
+    def _carry_clear(self, clearance: np.ndarray, local: tuple[np.ndarray, np.ndarray], v: np.ndarray, w: np.ndarray,
+                     rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """(v, w) scaled down, together, so that the platform can stop before it carries any point of its arm as far
+        as the arm's ``clearance`` (less ``arm_keep_m``): braking at ``brake`` of its limits, after a tick at (v, w);
+        in ``rows``, the others as they were.
+        A point ``r`` from the platform's centre is carried at most |v| + r |w|; ``r`` is the arm's farthest point's.
+        Where the arm is clear, nothing changes; where it is not, the platform no longer sweeps it into something
+        its joint agents are not moving it away from (they hold still while the platform turns in place)."""
+        p, lim, dt = self.params, self.body.limits, self.dt
+        r = np.maximum(np.linalg.norm(local[0][:, :2], axis=-1), np.linalg.norm(local[1][..., :2], axis=-1).max(axis=-1))
+        r = r + self.body.footprint.link_radius
+        a = (v * v) / (2 * p.brake * lim.max_dv) + r * (w * w) / (2 * p.brake * lim.max_dw)  # braking, at full (v, w)
+        b = dt * (np.abs(v) + r * np.abs(w))  # the tick before the brakes
+        c = np.maximum(clearance - p.arm_keep_m, 0.0)
+        # the largest share s <= 1 with s^2 a + s b <= c
+        den = b + np.sqrt(b * b + 4 * a * c)
+        s = np.minimum(np.where(den > 0, 2 * c / np.maximum(den, 1e-300), 1.0), 1.0)
+        dv, dw = lim.max_dv * dt, lim.max_dw * dt
+        return (np.where(rows, np.clip(v * s, self.v - dv, self.v + dv), v),
+                np.where(rows, np.clip(w * s, self.w - dw, self.w + dw), w))
+
     def act(self, obs: Observation) -> np.ndarray:
         """(B, 2): forward speed (m/s) and turn rate (rad/s) for the next tick."""
         p, body, dt = self.params, self.body, self.dt
@@ -436,12 +457,8 @@ class BaseAgent(StateArrays):
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
         if echoes is not None and approach.any():
             v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes, ~np.isnan(via[:, 0]))
-        if obs.clearance is not None and echoes is not None:
-            # in a room the belt heard, the arm near something (the simulator's clearance): the platform drives no
-            # faster than the arm's joint agents can keep it clear of what the platform carries it toward
-            slow = approach & self.map.heard
-            cap = lim.max_v * np.clip(obs.clearance / p.arm_slow_m, 0.0, 1.0)
-            v = np.where(slow, np.minimum(v, np.maximum(cap, self.v - dv)), v)
+        if obs.clearance is not None and echoes is not None:  # in a room the belt heard
+            v, w = self._carry_clear(obs.clearance, local, v, w, self.map.heard)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
         q1 = obs.q[:, 0]
