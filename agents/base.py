@@ -98,6 +98,7 @@ class BaseParams:
 # change its speed quickly and hold it finely (a coarse step would shake the gripper every tick).
 STEPS = (-1.0, -1 / 3, -1 / 9, -1 / 27, 0.0, 1 / 27, 1 / 9, 1 / 3, 1.0)
 STEPS2 = np.array([(a, b) for a in STEPS for b in STEPS])  # (C, 2) changes of (v, w)
+FINEST = min(abs(s) for s in STEPS if s)
 
 
 class BaseAgent(StateArrays):
@@ -328,6 +329,9 @@ class BaseAgent(StateArrays):
         least = np.reshape(least, (-1, 1)) if np.ndim(least) else least
         v = np.clip(self.v[:, None] + STEPS2[:, 0] * lim.max_dv * dt, least, lim.max_v)
         w = np.clip(self.w[:, None] + STEPS2[:, 1] * lim.max_dw * dt, -lim.max_w, lim.max_w)
+        # a turn within half the ladder's finest step of none is none: the ladder could not otherwise come back to
+        # standing still, and a residual turn of a few 1e-5 rad/s left the arm's agents carried, never exploring
+        w = np.where(np.abs(w) < FINEST * lim.max_dw * dt / 2, 0.0, w)
         return v, w
 
     def _too_close(self, obs: Observation, v: np.ndarray, w: np.ndarray, echoes: np.ndarray) -> np.ndarray:

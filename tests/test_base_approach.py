@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from arph.agents.base import BaseAgent
 from arph.agents.policy import Observation
@@ -91,3 +93,19 @@ def test_the_far_postures_benchmark_times_each_goal_against_its_budget():
     assert s["goals"] == 2 and s["reached"] == sum(r["seconds"] is not None for r in rows)
     assert all(r["budget_s"] >= 5.0 for r in rows) and s["median_s"] <= s["max_s"]
 
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-1.0, 1.0))
+def test_the_platform_can_always_come_back_to_standing_still(share):
+    """From any turn, choosing each tick the candidate nearest to none stops the turn exactly, within the ticks its
+    deceleration takes and a few: a residual turn of 1e-5 rad/s, which the ladder of changes alone can never take
+    back, counted as the platform carrying the arm, whose agents then never explored."""
+    agent = BaseAgent(BODY, 0.01)
+    agent.reset(1)
+    dw = BODY.limits.max_dw * 0.01
+    agent.w = np.array([share * BODY.limits.max_w])
+    for _ in range(int(BODY.limits.max_w / dw) + 5):
+        _, w = agent._candidates()
+        agent.w = w[:, np.argmin(np.abs(w[0]))]
+    assert agent.w[0] == 0.0
