@@ -144,24 +144,30 @@ def test_a_motion_toward_an_echo_is_not_clear_and_one_away_is():
     assert toward < still  # braking from 0.3 m/s still carries the platform nearer
 
 
-def test_the_base_never_drives_into_what_its_belt_hears():
-    """A goal beyond a wall: the platform drives toward it and stops clear of the wall, by the belt alone."""
+def _base_alone(scene: Scene, q: np.ndarray, base: np.ndarray, goal: tuple[float, float, float], ticks: int):
+    """The base agent driving the platform in ``scene`` toward ``goal`` for ``ticks``, the arm held at ``q``, the
+    simulator's clearance of it shown: asserts the contact rule never stopped the platform; its pose and clearance."""
     agent = BaseAgent(BODY, 0.01)
     agent.reset(1)
-    room = Room(BODY, WALL)
-    q, base = BODY.home()
-    base = np.array([0.0, 0.0, math.pi / 2])
+    room = Room(BODY, scene)
     now = room.clearance(q, base)
     vw = np.zeros(2)
     rng = np.random.default_rng(0)
-    for tick in range(1500):
-        belt = ranges(BODY.belt, WALL, base, rng)
-        obs = Observation(goal=np.array([[0.0, 4.0, 0.8]]), episode=np.zeros(1, int), tick=np.array([tick]), q=q[None],
-                          ee=BODY.fk(q, base)[None], base=base[None], vw=vw[None], belt=belt)  # fmt: skip
+    for tick in range(ticks):
+        belt = ranges(BODY.belt, scene, base, rng)
+        obs = Observation(goal=np.array([goal]), episode=np.zeros(1, int), tick=np.array([tick]), q=q[None],
+                          ee=BODY.fk(q, base)[None], base=base[None], vw=vw[None], belt=belt,
+                          clearance=np.atleast_1d(now.arm))  # fmt: skip
         v, w = BODY.limit(*agent.act(obs)[0], *vw, 0.01)
         q, base1, contact, now = room.step(now, q, base, q, BODY.drive(base, np.float64(v), np.float64(w), 0.01))
         assert not contact.base
         base, vw = base1, np.array([v, w])
+    return base, now
+
+
+def test_the_base_never_drives_into_what_its_belt_hears():
+    """A goal beyond a wall: the platform drives toward it and stops clear of the wall, by the belt alone."""
+    base, now = _base_alone(WALL, BODY.home()[0], np.array([0.0, 0.0, math.pi / 2]), (0.0, 4.0, 0.8), 1500)
     assert base[1] > 0.5 and now.base > 0  # it went toward the goal, and stopped clear
 
 
@@ -170,24 +176,9 @@ def test_the_base_never_sweeps_its_arm_into_something(posture):
     """The platform turns in place toward a goal behind it, its arm held (as the model agents hold it through such
     a turn): stretched out beside a post the turn would sweep it into, the platform stops short of it by the
     simulator's clearance alone; at home, clear of the post, it turns on as freely as before."""
-    agent = BaseAgent(BODY, 0.01)
-    agent.reset(1)
     post = Scene("post", (Shape("box", "post", (0.8 * math.cos(0.6), 0.8 * math.sin(0.6), 0.6), (0.1, 0.1, 1.2)),))
-    room = Room(BODY, post)
     q = np.array([-math.pi / 2, 0.3, 0.0, 0.0, 0.0, 0.0]) if posture != "at home" else BODY.home()[0]
-    base = np.array([0.0, 0.0, math.pi / 2])
-    now = room.clearance(q, base)
-    vw = np.zeros(2)
-    rng = np.random.default_rng(0)
-    for tick in range(300):
-        belt = ranges(BODY.belt, post, base, rng)
-        obs = Observation(goal=np.array([[-3.0, -3.0, 0.8]]), episode=np.zeros(1, int), tick=np.array([tick]), q=q[None],
-                          ee=BODY.fk(q, base)[None], base=base[None], vw=vw[None], belt=belt,
-                          clearance=np.atleast_1d(now.arm))  # fmt: skip
-        v, w = BODY.limit(*agent.act(obs)[0], *vw, 0.01)
-        q, base1, contact, now = room.step(now, q, base, q, BODY.drive(base, np.float64(v), np.float64(w), 0.01))
-        assert not contact.base
-        base, vw = base1, np.array([v, w])
+    base, now = _base_alone(post, q, np.array([0.0, 0.0, math.pi / 2]), (-3.0, -3.0, 0.8), 300)
     turned = math.degrees(base[2]) - 90
     if posture == "at home":
         assert turned > 60
