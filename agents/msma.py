@@ -140,7 +140,7 @@ class JointAgent(StateArrays):
         waiting = self.idle > patience
         if not waiting.any():  # the common case, decided in one call instead of six
             return waiting
-        collapsed = (self.step < self.collapsed_below) & ~closing
+        collapsed = (self.step < self.collapsed_below) & np.logical_not(closing)  # ~False is -1: an integer mask
         return (
             waiting
             & (collapsed | (self.idle > patience * p.crawl))

@@ -245,3 +245,23 @@ def test_an_arm_near_something_does_not_wait_out_a_turn_in_place(clearance, wait
                           clearance=np.array([clearance]))  # fmt: skip
         moved.append(np.abs(team.act(obs)[0]).max())
     assert (max(moved) == 0.0) == waits
+
+
+def test_an_agent_that_spent_its_explorations_in_a_room_goes_on_deciding():
+    """A model agent in a room whose exploration budget is spent and whose stuck watch is due goes back toward its
+    best value: its masks stay boolean (a Python ``False`` negated is -1, which made them integers, and an agent
+    process of a long room episode with a broken joint raised there)."""
+    arm, body = load_robot("mobile-manus")
+    team = msma_team(arm, "model", 0.01, MsmaParams(), body=body, room=Room(body, load_scene("room-table")))
+    team.reset(1)
+    q, base = body.home()
+    obs = Observation(goal=np.array([[4.9, 3.78, 0.77]]), episode=np.zeros(1, int), tick=np.array([0]),
+                      ee=body.fk(q, base)[None], q=q[None], base=base[None], vw=np.zeros((1, 2)),
+                      base_cmd=np.zeros((1, 2)), clearance=np.array([0.01]))  # fmt: skip
+    team.act(obs)
+    for agent in team.agents[:3]:
+        agent.explored[:] = MsmaParams().max_explorations
+        agent.idle[:] = 10 * MsmaParams().patience
+        agent.mark[:] = 0.0
+    dq = team.act(obs)
+    assert np.all(np.isfinite(dq))
