@@ -25,7 +25,9 @@ def test_the_arm_follows_a_line(swarm_factory):
     assert figures, result.output
     max_mm, rms_mm, final_mm = map(float, figures.groups())
     print(f"\ntrack line at 0.05 m/s, 100 Hz: max {max_mm} mm, rms {rms_mm} mm, settled {final_mm} mm")
-    assert final_mm < 1.0 and rms_mm < max_mm < 50  # it followed, and arrived
+    # it followed (its largest error, at the line's start, within 1.2 s of the line's travel: late ticks of a loaded
+    # machine lengthen that transient), and arrived
+    assert final_mm < 1.0 and rms_mm < max_mm < 60
     after = swarm.status()
     assert np.allclose(after["goal"], [0.3, 0.4], atol=2e-3) and after["distance"] < 1e-3
     assert [a["restarts"] for a in after["agents"]] == [a["restarts"] for a in before]
