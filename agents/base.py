@@ -461,7 +461,7 @@ class BaseAgent(StateArrays):
         w = np.where(approach, np.clip(w, np.maximum(self.w - dw, -lim.max_w), np.minimum(self.w + dw, lim.max_w)), w)
         if echoes is not None and approach.any():
             v, w = self._clear_approach(obs, v, w, wanted, approach, column, d_now, echoes, ~np.isnan(via[:, 0]))
-        if obs.clearance is not None and echoes is not None:  # in a room the belt heard
+        if obs.clearance is not None and echoes is not None and self.map.heard.any():  # in a room the belt heard
             v, w = self._carry_clear(obs.clearance, local, v, w, self.map.heard)
 
         # Deadlock: platform and shoulder turning against each other with no progress -> wait.
