@@ -26,13 +26,14 @@ from arph.sim.robots import load_robot
 
 ROBOT = "mobile-manus"
 REACHED_M = 1e-3
-EPISODE_S = 120.0  # wall-clock seconds an episode's goal is waited for
+WALL_S = 60.0  # wall-clock seconds a swarm is given beyond its episode's simulated time (start-up, a slow machine)
 
 
-def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed: int, timeout: float = EPISODE_S,
-                       log: Callable[[str], None] | None = None) -> dict:  # fmt: skip
-    """The scene's episodes in a live swarm: ``broken`` joint name -> locked angle in degrees (as ``--broken J=DEG``);
-    the JSON of ``arph bench room`` (``{"scene", "summary", "episodes"}``; a start is x, y, heading in radians)."""
+def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed: int, mode: str = "model",
+                       max_seconds: float = 90.0, log: Callable[[str], None] | None = None) -> dict:  # fmt: skip
+    """The scene's episodes in a live swarm: ``broken`` joint name -> locked angle in degrees (as ``--broken J=DEG``),
+    an episode not reached within ``max_seconds`` of simulated time a miss, as in the batch; the JSON of ``arph bench
+    room`` (``{"scene", "summary", "episodes"}``; a start is x, y, heading in radians)."""
     arm, body = load_robot(ROBOT)
     room = Room(body, scene_for(scene, arm, body))
     if not room.scene.goals:
@@ -46,7 +47,7 @@ def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed
     goals = [room.scene.goals[i % len(room.scene.goals)] for i in range(episodes)]
     rows = []
     for i, (start, goal) in enumerate(zip(starts, goals, strict=True)):
-        rows.append(episode(scene, start, goal, broken, seed + i, timeout))
+        rows.append(episode(scene, start, goal, broken, seed + i, mode, max_seconds))
         if log is not None:
             r = rows[-1]
             log(f"episode {i + 1}/{episodes}: {'reached' if r['reached'] else 'not reached'}, "
@@ -54,11 +55,11 @@ def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed
     return {"scene": room.scene.name, "summary": summary(rows), "episodes": rows}
 
 
-def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict[str, float], seed: int,
-            timeout: float) -> dict:  # fmt: skip
-    """One episode in a swarm of its own."""
+def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict[str, float], seed: int, mode: str,
+            max_seconds: float) -> dict:  # fmt: skip
+    """One episode in a swarm of its own, followed until the reach or ``max_seconds`` of the simulator's ticks."""
     x, y, heading = (float(v) for v in start)
-    args = ["--arm", ROBOT, "--lockstep", "--scene", scene, "--seed", str(seed),
+    args = ["--arm", ROBOT, "--lockstep", "--mode", mode, "--scene", scene, "--seed", str(seed),
             "--start", repr(x), repr(y), repr(math.degrees(heading))]  # fmt: skip
     with LocalSwarm(*args) as swarm:
         if broken:
@@ -66,12 +67,14 @@ def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict
         feed = StateFeed(swarm.client().session, swarm.name)
         try:
             swarm.call("goal", p=list(goal))
-            reached, state = False, None
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline and not reached:
+            reached, spent, state = False, 0.0, None
+            deadline = time.monotonic() + WALL_S + max_seconds
+            while time.monotonic() < deadline and not reached and spent < max_seconds:
                 feed.wait(feed.count, 0.2)
                 state, _ = feed.latest()
-                reached = state is not None and tuple(state.goal) == tuple(goal) and _distance(state, goal) < REACHED_M
+                mine = state is not None and tuple(state.goal) == tuple(goal)
+                reached = mine and _distance(state, goal) < REACHED_M
+                spent = (state.tick - state.since) * LOCKSTEP_DT if mine else 0.0
             status = swarm.status()
         finally:
             feed.close()

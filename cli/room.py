@@ -71,7 +71,7 @@ def room(
         from arph.bench.room_swarm import run_swarm_episodes
 
         try:
-            data = run_swarm_episodes(scene, episodes, names, seed, log=console.print)
+            data = run_swarm_episodes(scene, episodes, names, seed, mode, max_seconds, log=console.print)
         except (RuntimeError, TimeoutError, ValueError) as exc:  # the swarm would not start, or died
             raise fail(str(exc), code=1) from None
     else:
