@@ -37,6 +37,11 @@ up and the platform circles).  The base turns to face it and drives forward as t
 a speed from which it can stop with the arm's foot ``comfort_m`` from the goal, or the gripper on it, and
 stays once the gripper has been on it (``_approach``).
 
+A still goal the arm does not reach alone: where the gripper has come no closer for ``lasting_ticks`` and the
+shoulder has stood still all that while (broken, which nobody is told; the blackboard shows it), the base turns
+in place until the gripper's plane, not its heading, passes through the goal (``_face_with_arm``), and within
+the arm's comfort takes up the lasting error as it does a moving goal's (``_lasting``).
+
 Real time: the base accelerates from its own last command, and takes the platform's (v, w) from the
 state only where the two parted by more than a few ticks of latency explain (its commands went unheard).
 
@@ -79,6 +84,8 @@ class BaseParams:
     brake: float = 0.8  # ... and the share of the acceleration limits planned on when slowing down
     gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
     arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
+    lasting_ticks: int = 200  # a still goal within comfort the gripper came no closer to in this long is the base's too
+    facing_deg: float = 1.0  # ... and its shoulder standing still, the base turns it to face the goal within this
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
     face_deg: float = 90.0  # a goal that moves more than this off the heading is turned to ...
     face_s: float = 1.0  # ... over this time, asked of the reach as the align turn is
@@ -104,7 +111,7 @@ FINEST = min(abs(s) for s in STEPS if s)
 class BaseAgent(StateArrays):
     _fields = (
         "v", "w", "prev_q1", "last_d", "against", "waiting", "seen", "goal_v", "held", "prev_q", "was_engaged", "still_for",
-        "turning", "arrived",
+        "turning", "arrived", "best", "idle", "lasting", "still1", "facing",
     )  # fmt: skip
 
     def __init__(self, body: MobileArm, dt: float, params: BaseParams = BaseParams()):
@@ -114,6 +121,10 @@ class BaseAgent(StateArrays):
         self.map = EchoMap(body, dt, params.map)
         if params.posture_deg is not None:
             self._posture_geometry(params.posture_deg)
+        # the farthest the gripper gets from the shoulder yaw's top (the arm's links beyond it, stretched or not)
+        zero = body.arm.zero()[None]
+        links = np.concatenate([body.arm.points(zero)[0, 1:], body.arm.fk(zero)], axis=0)
+        self.shoulder_reach = float(np.linalg.norm(np.diff(links, axis=0), axis=-1).sum())
         self.reset(0)
 
     def keep(self, mask: np.ndarray) -> None:
@@ -149,6 +160,11 @@ class BaseAgent(StateArrays):
         self.still_for = np.zeros((batch, 0), dtype=int)  # ticks each position joint has stood still with work to do
         self.turning = np.zeros(batch)  # approaching: the way (+1 left, -1 right) it turns round to a goal behind
         self.arrived = np.zeros(batch, dtype=bool)  # approaching: the gripper was on the goal (the arm reaches it)
+        self.best = np.full(batch, np.inf)  # the gripper's least distance to this goal ...
+        self.idle = np.zeros(batch, dtype=int)  # ... ticks since it last fell by ``progress_m`` ...
+        self.lasting = np.zeros(batch, dtype=bool)  # ... and whether the arm is taken as unable to reach it alone
+        self.still1 = np.zeros(batch, dtype=int)  # ticks the shoulder (joint1) has stood still
+        self.facing = np.zeros(batch, dtype=bool)  # turning the shoulder's direction onto the goal
         self.way.reset(batch)
         self.round.reset(batch)
         self.map.reset(batch)
@@ -167,6 +183,53 @@ class BaseAgent(StateArrays):
         self.goal_v = np.where(jumped, 0.0, (1 - share) * self.goal_v + share * moved / self.dt)
         self.seen = goal.copy()
         return self.goal_v
+
+    def _lasting(self, goal: np.ndarray, aimed: np.ndarray, d_now: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Whether the gripper came no closer to this goal for ``lasting_ticks``: an arm that cannot reach a still
+        goal within its comfort alone (a broken joint, which nobody is told about, leaves it beyond the arm's
+        reach from where the platform stands), so the base takes up the error as it does a moving goal's, until
+        the goal is set anew (the platform would otherwise stand there for ever)."""
+        p = self.params
+        if len(self.best) != len(d_now):
+            self.best, self.idle = np.full(len(d_now), np.inf), np.zeros(len(d_now), dtype=int)
+            self.lasting, self.facing = np.zeros(len(d_now), dtype=bool), np.zeros(len(d_now), dtype=bool)
+            self.still1 = np.zeros(len(d_now), dtype=int)
+        self.still1 = np.where(q1 == self.prev_q1, self.still1 + 1, 0)
+        new = np.any(goal != aimed, axis=-1)
+        closer = d_now < self.best - p.progress_m
+        self.best = np.where(new, d_now, np.minimum(self.best, d_now))
+        self.idle = np.where(new | closer, 0, self.idle + 1)
+        self.lasting = ~new & (self.lasting | ((self.idle >= p.lasting_ticks) & (d_now > p.reached_m)))
+        return self.lasting
+
+    def _face_with_arm(self, obs: Observation, local: tuple[np.ndarray, np.ndarray], far: np.ndarray) -> np.ndarray:
+        """(B,) the turn rate in place that brings the gripper's plane (the shoulder's direction, off the foot's axis
+        by the arm's offset across it), not the platform's heading, onto the goal, where the arm has not come
+        closer to a still goal for long (``_lasting``) and the shoulder has stood still all that while (the
+        blackboard shows it; nobody says it is broken): the turn the shoulder cannot make.  Matching the gripper's
+        error alone drove the platform onto the goal or turned the arm's plane onto it from behind, the shoulder
+        pitched back over the top; the approach held back short of a table faced the goal with the heading.
+        Only where the goal is within the links' reach of the shoulder.  Within the arm's comfort, once faced,
+        the arm has the goal to itself again for ``lasting_ticks``; held back beyond it, the platform holds the
+        plane on the goal.  Zero where it is not turning."""
+        p, lim = self.params, self.body.limits
+        q1 = obs.q[:, 0]
+        out = (local[0] - local[1][:, 0])[:, :2]
+        across = np.cos(q1) * out[:, 1] - np.sin(q1) * out[:, 0]
+        to = obs.goal[:, :2] - to_world(local[1][:, 0], obs.base)[:, :2]
+        r = np.linalg.norm(to, axis=-1)
+        within = np.linalg.norm(obs.goal - to_world(local[1][:, 1], obs.base), axis=-1) < self.shoulder_reach
+        aim = np.arctan2(to[:, 1], to[:, 0]) - np.arcsin(np.clip(across / np.maximum(r, 1e-9), -1.0, 1.0))
+        off = off_heading(aim - q1, obs.base)
+        turning = self.lasting & (self.still1 >= p.lasting_ticks) & within
+        apart = np.abs(off) > np.radians(p.facing_deg)
+        faced = turning & self.facing & ~apart & ~far
+        self.lasting &= ~faced
+        self.idle = np.where(faced, 0, self.idle)
+        self.facing = turning & ~faced & (self.facing | apart | far)
+        rate = np.sign(off) * np.minimum(np.minimum(np.abs(off) / p.approach_s, lim.max_w),
+                                         np.sqrt(2 * p.brake * lim.max_dw * np.abs(off)))  # fmt: skip
+        return np.where(self.facing, rate, 0.0)
 
     def _align_turn(self, obs: Observation, ee: np.ndarray, goal_v: np.ndarray) -> np.ndarray:
         """The gripper velocity of the turn that brings the arm round to the platform's front
@@ -286,7 +349,7 @@ class BaseAgent(StateArrays):
             lined = np.where(np.isnan(via[:, 0]), lined, lined**p.map.line_up)
         return speed * lined, np.sign(to_goal) * turn
 
-    def _reach(self, obs: Observation, ee, err, goal_v, engaged, local, echoes) -> tuple[np.ndarray, np.ndarray]:
+    def _reach(self, obs: Observation, ee, err, goal_v, engaged, local, echoes, face) -> tuple[np.ndarray, np.ndarray]:
         """The reactive core and the ranked behaviours (the module's docstring): (v, w) for each row."""
         p, body, dt = self.params, self.body, self.dt
         lim = body.limits
@@ -300,6 +363,8 @@ class BaseAgent(StateArrays):
         if p.posture_deg is not None:
             lead = lead + self._posture(obs, ee)
         want = np.where(engaged, lead, 0.0)
+        arm = ee - obs.base  # axle to gripper (the heading's slot is unused): the swing of the turn toward the goal
+        want = np.where(self.facing[:, None], face[:, None] * np.stack([-arm[:, 1], arm[:, 0], 0 * face], -1), want)
         # the arm held: the same gripper and shoulder in the platform's frame for every candidate
         ee_local, shoulder_local = local[0][:, None, :], local[1][:, None, 2, :]
         carried = (to_world(ee_local, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
@@ -422,6 +487,7 @@ class BaseAgent(StateArrays):
         err = (aimed - ee) * [1.0, 1.0, 0.0]
         if self.held.shape != err.shape:
             self.held = np.zeros_like(err)
+        lasting = self._lasting(obs.goal, aimed, d_now, obs.q[:, 0])
         goal_v = self._goal_velocity(obs.goal)
         # Engaged while the goal moves, or while it stands beyond the arm's comfortable reach; a goal
         # that stands still within it is the arm's to reach: the platform stops (both correcting the
@@ -429,7 +495,9 @@ class BaseAgent(StateArrays):
         column = to_world(local[1][:, 0], obs.base)[:, :2]  # the arm's foot: where it stands, however it turns
         far = np.linalg.norm(obs.goal[:, :2] - column, axis=-1) > p.comfort_m
         moving = np.linalg.norm(goal_v, axis=-1) > p.still_m_s
-        engaged = (moving | far)[:, None]
+        self.lasting &= ~moving
+        face = self._face_with_arm(obs, local, far)
+        engaged = (moving | far | lasting)[:, None]
         # A goal that stands still beyond the arm's comfort is approached (``_approach``): the base brings the
         # arm to it, rather than carrying the gripper at a velocity it cannot reach (the error is metres, the
         # speed a third of a metre a second), which left the platform circling and winding up a lasting error.
@@ -445,13 +513,15 @@ class BaseAgent(StateArrays):
             self._forget_arm(obs, engaged[:, 0])
             v, w = self._approach(obs, column, d_now, via)
         else:
-            v, w = self._reach(obs, ee, err, goal_v, engaged, local, echoes)
+            v, w = self._reach(obs, ee, err, goal_v, engaged, local, echoes, face)
             if approach.any():
                 v = np.where(approach, (go := self._approach(obs, column, d_now, via))[0], v)
                 w = np.where(approach, go[1], w)
             else:
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
+        held = approach & self.facing  # held back near the goal: turning the arm's plane onto it, in place
+        v, w = np.where(held, 0.0, v), np.where(held, face, w)
         if via is not None:  # come to a standpoint the belt's map gave (square on): no turn left for the arm to wait out
             square = self.map.at_standpoint(obs.goal) & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg))
             w = np.where(approach & square, 0.0, w)

@@ -11,11 +11,13 @@ from hypothesis import strategies as st
 
 from arph.agents.base import BaseAgent
 from arph.agents.policy import Observation
+from arph.bench.room import run_room
 from arph.bench.track import run_goal
 from arph.bus.messages import BaseCommand, Command
 from arph.sim.clocks import STALE_TICKS
 from arph.sim.inbox import Inbox
 from arph.sim.robots import load_mobile
+from arph.sim.scene import scene_from_toml
 
 BODY = load_mobile("mobile-manus")
 
@@ -109,3 +111,19 @@ def test_the_platform_can_always_come_back_to_standing_still(share):
         _, w = agent._candidates()
         agent.w = w[:, np.argmin(np.abs(w[0]))]
     assert agent.w[0] == 0.0
+
+
+# An open floor: the platform starts anywhere in a metre square, the goals 1.5 m round a point 2-4 m off.
+OPEN = scene_from_toml("[start]\nx = [0, 1]\ny = [0, 1]\n" + "".join(
+    f'[[goal]]\nname = "g{i}"\np = [{3 + 1.5 * np.cos(a):.3f}, {3 + 1.5 * np.sin(a):.3f}, 0.8]\n'
+    for i, a in enumerate(np.radians([0, 90, 180, 270]))), "open")  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_broken_shoulder_is_made_up_by_the_platform_turning_the_arms_plane_onto_a_still_goal():
+    """joint1 locked 60 deg off the platform's front, nobody told: the approach faces each goal with the heading, so
+    the arm's plane misses it; the base, seeing the gripper come no closer while the shoulder stands still, turns
+    the plane onto it (the base before this stood there for ever: none of 16 such episodes reached)."""
+    r = run_room(BODY, OPEN, 4, locked={0: np.radians(60)}, seed=3, max_seconds=40)
+    assert r.reached.all(), r.distance
+    assert r.collisions.sum() == 0
