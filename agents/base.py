@@ -520,8 +520,7 @@ class BaseAgent(StateArrays):
             else:
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
-        held = approach & self.facing  # held back near the goal: turning the arm's plane onto it, in place
-        v, w = np.where(held, 0.0, v), np.where(held, face, w)
+        w = np.where(approach & self.facing, face, w)  # near the goal: the arm's plane onto it, not the heading
         if via is not None:  # come to a standpoint the belt's map gave (square on): no turn left for the arm to wait out
             square = self.map.at_standpoint(obs.goal) & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg))
             w = np.where(approach & square, 0.0, w)
