@@ -51,7 +51,8 @@ def run_swarm_episodes(scene: str, episodes: int, broken: dict[str, float], seed
         if log is not None:
             r = rows[-1]
             log(f"episode {i + 1}/{episodes}: {'reached' if r['reached'] else 'not reached'}, "
-                f"{r['collisions']} collisions, least clearance {r['min_clearance_m']} m, {r['seconds']:.1f} s")  # fmt: skip
+                f"{r['collisions']} collisions, least clearance {r['min_clearance_m']} m, {r['seconds']:.1f} s"
+                f"{' (cut short by the wall clock)' if r['cut_short'] else ''}")  # fmt: skip
     return {"scene": room.scene.name, "summary": summary(rows), "episodes": rows}
 
 
@@ -86,6 +87,7 @@ def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict
         "collisions": int(state.collisions if state is not None else sim.get("collisions", 0)),
         "min_clearance_m": float(least) if least is not None else None,
         "seconds": (state.tick - since) * LOCKSTEP_DT if state is not None else 0.0,
+        "cut_short": not reached and spent < max_seconds,  # the wall clock ended it first (a slow or stalled swarm)
     }  # fmt: skip
 
 
