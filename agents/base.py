@@ -84,7 +84,7 @@ class BaseParams:
     brake: float = 0.8  # ... and the share of the acceleration limits planned on when slowing down
     gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
     arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
-    lasting_ticks: int = 200  # a still goal within comfort the gripper came no closer to in this long is the base's too
+    lasting_ticks: int = 200  # a still goal the gripper came no closer to in this long is the base's too
     facing_deg: float = 1.0  # ... and its shoulder standing still, the base turns it to face the goal within this
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
     face_deg: float = 90.0  # a goal that moves more than this off the heading is turned to ...
@@ -213,6 +213,9 @@ class BaseAgent(StateArrays):
         the arm has the goal to itself again for ``lasting_ticks``; held back beyond it, the platform holds the
         plane on the goal.  Zero where it is not turning."""
         p, lim = self.params, self.body.limits
+        if not self.lasting.any():  # the common case: no row is turning, and no geometry is needed
+            self.facing = np.zeros(len(self.lasting), dtype=bool)
+            return np.zeros(len(self.lasting))
         q1 = obs.q[:, 0]
         out = (local[0] - local[1][:, 0])[:, :2]
         across = np.cos(q1) * out[:, 1] - np.sin(q1) * out[:, 0]
@@ -246,8 +249,7 @@ class BaseAgent(StateArrays):
         off = off_heading(np.arctan2(goal_v[:, 1], goal_v[:, 0]), obs.base)
         behind = (np.linalg.norm(goal_v[:, :2], axis=-1) > p.still_m_s) & (np.abs(off) > np.radians(p.face_deg))
         rate = np.where(follows, obs.q[:, 0] / p.align_s + np.where(behind, off / p.face_s, 0.0), 0.0)
-        arm = ee - obs.base  # axle to gripper (the heading's slot is unused)
-        return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
+        return _swing(ee, obs.base, rate)
 
     def _stand_off(self, obs: Observation, ee: np.ndarray) -> np.ndarray:
         """The gripper velocity of the platform's move that takes the arm's foot back to ``near_m`` from the
@@ -363,8 +365,7 @@ class BaseAgent(StateArrays):
         if p.posture_deg is not None:
             lead = lead + self._posture(obs, ee)
         want = np.where(engaged, lead, 0.0)
-        arm = ee - obs.base  # axle to gripper (the heading's slot is unused): the swing of the turn toward the goal
-        want = np.where(self.facing[:, None], face[:, None] * np.stack([-arm[:, 1], arm[:, 0], 0 * face], -1), want)
+        want = np.where(self.facing[:, None], _swing(ee, obs.base, face), want)
         # the arm held: the same gripper and shoulder in the platform's frame for every candidate
         ee_local, shoulder_local = local[0][:, None, :], local[1][:, None, 2, :]
         carried = (to_world(ee_local, body.drive(obs.base[:, None, :], v, w, dt)) - ee[:, None, :]) / dt
@@ -550,6 +551,12 @@ class BaseAgent(StateArrays):
         self.prev_q1, self.last_d = q1, d_now
         self.v, self.w = v, w
         return np.stack([v, w], axis=-1)
+
+
+def _swing(ee: np.ndarray, base: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """(B, 3) the gripper's velocity when the platform turns in place at ``rate`` (B,), the arm held."""
+    arm = ee - base  # axle to gripper (the heading's slot is unused)
+    return rate[:, None] * np.stack([-arm[:, 1], arm[:, 0], np.zeros_like(rate)], axis=-1)
 
 
 def _ranked(costs: list[tuple[np.ndarray, float]]) -> np.ndarray:
