@@ -232,6 +232,7 @@ class BaseAgent(StateArrays):
         self.facing = turning & ~faced & (self.facing | apart | far)
         rate = np.sign(off) * np.minimum(np.minimum(np.abs(off) / p.approach_s, lim.max_w),
                                          np.sqrt(2 * p.brake * lim.max_dw * np.abs(off)))  # fmt: skip
+        rate = np.where(np.abs(rate) < FINEST * lim.max_dw * self.dt / 2, 0.0, rate)  # as ``_candidates``: none is none
         return np.where(self.facing, rate, 0.0)
 
     def _align_turn(self, obs: Observation, ee: np.ndarray, goal_v: np.ndarray) -> np.ndarray:
@@ -522,6 +523,12 @@ class BaseAgent(StateArrays):
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
         w = np.where(approach & self.facing, face, w)  # near the goal: the arm's plane onto it, not the heading
+        # Within the comfort the plane's turn is taken as it is, in place: the reach, indifferent between turns that
+        # hardly move a folded arm's gripper, left the choice to the align turn, which a shoulder that never moves
+        # never satisfies (the platform spun round and round).
+        turn = self.facing & ~approach
+        v = np.where(turn, np.maximum(self.v - dv, 0.0), v)
+        w = np.where(turn, np.clip(face, self.w - dw, self.w + dw), w)
         if via is not None:  # come to a standpoint the belt's map gave (square on): no turn left for the arm to wait out
             square = self.map.at_standpoint(obs.goal) & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg))
             w = np.where(approach & square, 0.0, w)

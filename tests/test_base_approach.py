@@ -127,3 +127,32 @@ def test_a_broken_shoulder_is_made_up_by_the_platform_turning_the_arms_plane_ont
     r = run_room(BODY, OPEN, 4, locked={0: np.radians(60)}, seed=3, max_seconds=40)
     assert r.reached.all(), r.distance
     assert r.collisions.sum() == 0
+
+
+@pytest.mark.parametrize("folded_deg", [(-25, -179), (30, -90), (60, 40)])
+def test_the_plane_is_turned_onto_a_goal_near_the_foot_without_spinning(folded_deg):
+    """joint1 locked 100 deg off the front and the arm held still in any posture, the goal within the comfort
+    and off the arm's plane: the base turns in place until the plane passes through the goal, then stands still
+    (the reach, indifferent between turns that hardly move a folded gripper, left the choice to an align turn a
+    locked shoulder never satisfies: the platform spun round and round; a residual turn of 1e-14 rad/s would
+    leave the arm's agents carried, never exploring)."""
+    dt = 0.01
+    q = np.radians([[-100.0, *folded_deg, 0.0, 0.0, 0.0]])
+    base, vw = np.array([[1.6, 3.7, 1.43]]), np.zeros((1, 2))
+    goal = np.array([[1.673, 4.216, 1.0]])
+    agent = BaseAgent(BODY, dt)
+    agent.reset(1)
+    turned, heading = 0.0, base[0, 2]
+    for tick in range(2500):
+        ee = BODY.fk(q, base)
+        obs = Observation(goal=goal, episode=np.zeros(1, dtype=int), tick=np.full(1, tick), ee=ee, q=q, base=base, vw=vw)
+        v, w = BODY.limit(*agent.act(obs).T, vw[:, 0], vw[:, 1], dt)
+        base, vw = BODY.drive(base, v, w, dt), np.stack([v, w], -1)
+        turned += abs(base[0, 2] - heading)
+        heading = base[0, 2]
+    assert turned < 2 * np.pi
+    # the gripper's plane through the goal: the goal as far across the shoulder's direction as the gripper is
+    c, s = np.cos(base[0, 2] + q[0, 0]), np.sin(base[0, 2] + q[0, 0])
+    across = lambda p: c * (p[1] - base[0, 1]) - s * (p[0] - base[0, 0])  # noqa: E731
+    assert abs(across(goal[0]) - across(BODY.fk(q, base)[0])) < 1e-3
+    assert np.all(vw == 0.0)
