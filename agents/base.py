@@ -85,7 +85,7 @@ class BaseParams:
     gap_brake: float = 0.3  # ... slowing down for the gripper's gap at this share of that (the arm must fold)
     arrived_m: float = 0.0004  # ... and the gripper this close to it: the arm reaches it, the platform stops there
     lasting_ticks: int = 200  # a still goal the gripper came no closer to in this long is the base's too
-    facing_deg: float = 1.0  # ... and its shoulder standing still, the base turns it to face the goal within this
+    facing_m: float = 0.0005  # ... and its shoulder standing still, the base turns its plane to pass this near the goal
     resync_ticks: int = 4  # the platform's (v, w) this many ticks' acceleration off my command: mine went unheard
     face_deg: float = 90.0  # a goal that moves more than this off the heading is turned to ...
     face_s: float = 1.0  # ... over this time, asked of the reach as the align turn is
@@ -225,7 +225,7 @@ class BaseAgent(StateArrays):
         aim = np.arctan2(to[:, 1], to[:, 0]) - np.arcsin(np.clip(across / np.maximum(r, 1e-9), -1.0, 1.0))
         off = off_heading(aim - q1, obs.base)
         turning = self.lasting & (self.still1 >= p.lasting_ticks) & within
-        apart = np.abs(off) > np.radians(p.facing_deg)
+        apart = r * np.abs(np.sin(off)) > p.facing_m  # the goal's miss across the plane, not an angle
         faced = turning & self.facing & ~apart & ~far
         self.lasting &= ~faced
         self.idle = np.where(faced, 0, self.idle)

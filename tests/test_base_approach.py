@@ -124,7 +124,7 @@ def test_a_broken_shoulder_is_made_up_by_the_platform_turning_the_arms_plane_ont
     """joint1 locked 60 deg off the platform's front, nobody told: the approach faces each goal with the heading, so
     the arm's plane misses it; the base, seeing the gripper come no closer while the shoulder stands still, turns
     the plane onto it (the base before this stood there for ever: none of 16 such episodes reached)."""
-    r = run_room(BODY, OPEN, 4, locked={0: np.radians(60)}, seed=3, max_seconds=40)
+    r = run_room(BODY, OPEN, 4, locked={0: np.radians(60)}, seed=3, max_seconds=60)
     assert r.reached.all(), r.distance
     assert r.collisions.sum() == 0
 
