@@ -523,12 +523,15 @@ class BaseAgent(StateArrays):
                 self.turning = np.zeros(len(v))
         self.arrived &= approach
         w = np.where(approach & self.facing, face, w)  # near the goal: the arm's plane onto it, not the heading
-        # Within the comfort the plane's turn is taken as it is, in place: the reach, indifferent between turns that
-        # hardly move a folded arm's gripper, left the choice to the align turn, which a shoulder that never moves
-        # never satisfies (the platform spun round and round).
+        # Within the comfort the plane's turn is taken as it is, in place, where it keeps clear: the reach, indifferent
+        # between turns that hardly move a folded arm's gripper, left the choice to the align turn, which a shoulder
+        # that never moves never satisfies (the platform spun round and round).
         turn = self.facing & ~approach
-        v = np.where(turn, np.maximum(self.v - dv, 0.0), v)
-        w = np.where(turn, np.clip(face, self.w - dw, self.w + dw), w)
+        if turn.any():
+            tv, tw = np.maximum(self.v - dv, 0.0), np.clip(face, self.w - dw, self.w + dw)
+            if echoes is not None:  # keep clear ranks first, as in the reach's choice
+                turn &= self._too_close(obs, tv[:, None], tw[:, None], echoes)[:, 0] == 0.0
+            v, w = np.where(turn, tv, v), np.where(turn, tw, w)
         if via is not None:  # come to a standpoint the belt's map gave (square on): no turn left for the arm to wait out
             square = self.map.at_standpoint(obs.goal) & (np.abs(bearing(obs.goal, obs.base)) < np.radians(p.map.square_deg))
             w = np.where(approach & square, 0.0, w)
