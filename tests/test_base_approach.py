@@ -153,6 +153,9 @@ def test_the_plane_is_turned_onto_a_goal_near_the_foot_without_spinning(folded_d
     assert turned < 2 * np.pi
     # the gripper's plane through the goal: the goal as far across the shoulder's direction as the gripper is
     c, s = np.cos(base[0, 2] + q[0, 0]), np.sin(base[0, 2] + q[0, 0])
-    across = lambda p: c * (p[1] - base[0, 1]) - s * (p[0] - base[0, 0])  # noqa: E731
+
+    def across(p: np.ndarray) -> float:
+        return c * (p[1] - base[0, 1]) - s * (p[0] - base[0, 0])
+
     assert abs(across(goal[0]) - across(BODY.fk(q, base)[0])) < 1e-3
     assert np.all(vw == 0.0)
