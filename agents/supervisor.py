@@ -82,6 +82,7 @@ class Supervisor:
         self.goal: list[float] | None = None  # the goal in effect, kept and put again until the simulator shows it
         self.goal_quat: list[float] = []  # ... and its orientation (a pose goal)
         self.goal_follow = False
+        self.goal_due = 0  # ... and the tick it was put for (``Goal.since``: a trajectory put ahead)
         self.goal_sent_at = -math.inf
         self.q: list[float] = [0.0] * self.arm.n
         self.tick = 0
@@ -239,13 +240,14 @@ class Supervisor:
         """Put the goal in effect again while the simulator's heartbeats do not show it (a goal lost while the
         simulator was frozen, restarting or not yet subscribed), so no goal is answered and then dropped."""
         sim, goal = self.sim, self.goal
-        if goal is None or sim is None or self.simulator.watch.state is not State.RUNNING:
-            return
+        if goal is None or sim is None or self.simulator.watch.state is not State.RUNNING or sim.tick < self.goal_due:
+            return  # nothing to confirm yet: the simulator holds a goal put ahead until its tick
         if sim.goal is not None and list(sim.goal) == goal and list(sim.goal_quat) == self.goal_quat:
             return
         if sim.at - self.goal_sent_at > GOAL_CONFIRM_S and now - self.goal_sent_at > GOAL_CONFIRM_S:
             self.goal_sent_at = now
-            self.node.put(keys.goal(self.spec.swarm), Goal(p=goal, follow=self.goal_follow, quat=self.goal_quat))
+            self.node.put(keys.goal(self.spec.swarm),
+                          Goal(p=goal, follow=self.goal_follow, quat=self.goal_quat, since=self.goal_due))  # fmt: skip
 
     def _check_externals(self) -> None:
         """An external agent whose token went away: left, unless another token of its name is still there
@@ -332,6 +334,7 @@ class Supervisor:
             return
         with self.lock:
             self.goal, self.goal_quat, self.goal_follow, self.goal_sent_at = p, quat, g.follow, time.monotonic()
+            self.goal_due = g.since
 
     def base_now(self) -> list[float] | None:
         """Where the platform is, as the simulator's last heartbeat shows (before one, where it started)."""

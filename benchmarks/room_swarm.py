@@ -5,7 +5,7 @@ Each episode starts ``arph up --arm mobile-manus --lockstep --scene NAME --start
 locks the broken joints, sets the goal and follows the simulator's ``state`` until the gripper is within 1 mm of it
 or the episode's time is up.  It reports what the simulator saw: its collisions (``State.collisions``), the least
 clearance of the arm or the platform since the swarm started (its status telemetry), and the simulated seconds from
-the goal to the reach (ticks of ``LOCKSTEP_DT``).  The result has the shape of the batch's (``benchmarks/room.py``).
+the goal to the reach (ticks of ``DT``).  The result has the shape of the batch's (``benchmarks/room.py``).
 """
 
 from __future__ import annotations
@@ -19,13 +19,14 @@ import numpy as np
 from arph.bench.launcher import LocalSwarm
 from arph.bench.room import start_poses
 from arph.bus.feed import StateFeed
-from arph.bus.process import LOCKSTEP_DT
+from arph.bus.process import Clock
 from arph.sim.contact import Room
 from arph.sim.placement import scene_for
 from arph.sim.robots import load_robot
 
 ROBOT = "mobile-manus"
 REACHED_M = 1e-3
+DT = Clock(lockstep=True).dt  # the swarm's tick in the world's time
 WALL_S = 60.0  # wall-clock seconds a swarm is given beyond its episode's simulated time (start-up, a slow machine)
 
 
@@ -75,7 +76,7 @@ def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict
                 state, _ = feed.latest()
                 mine = state is not None and tuple(state.goal) == tuple(goal)
                 reached = mine and _distance(state, goal) < REACHED_M
-                spent = (state.tick - state.since) * LOCKSTEP_DT if mine else 0.0
+                spent = (state.tick - state.since) * DT if mine else 0.0
             status = swarm.status()
         finally:
             feed.close()
@@ -86,7 +87,7 @@ def episode(scene: str, start: np.ndarray, goal: tuple[float, ...], broken: dict
         "start": [x, y, heading], "goal": list(goal), "reached": reached,
         "collisions": int(state.collisions if state is not None else sim.get("collisions", 0)),
         "min_clearance_m": float(least) if least is not None else None,
-        "seconds": (state.tick - since) * LOCKSTEP_DT if state is not None else 0.0,
+        "seconds": (state.tick - since) * DT if state is not None else 0.0,
         "cut_short": not reached and spent < max_seconds,  # the wall clock ended it first (a slow or stalled swarm)
     }  # fmt: skip
 

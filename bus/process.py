@@ -16,12 +16,11 @@ from arph.bus import access, realtime
 from arph.bus.access import PASSWORD_ENV, USER_ENV, credentials
 from arph.bus.limits import GOAL_BOUND_M
 
-LOCKSTEP_DT = 0.01  # s: a lockstep tick stands for the real-time swarm's 100 Hz tick
-
 
 @dataclass(frozen=True)
 class Clock:
-    """Real time at ``rate`` Hz, or lockstep (a tick when every live agent answered, or ``deadline`` s)."""
+    """Real time at ``rate`` Hz, or lockstep (a tick when every live agent answered, or ``deadline`` s); either
+    way a tick stands for 1/``rate`` s of the world's time."""
 
     rate: float = 100.0
     lockstep: bool = False
@@ -30,7 +29,7 @@ class Clock:
     @property
     def dt(self) -> float:
         """The simulated time of one tick (s)."""
-        return LOCKSTEP_DT if self.lockstep else 1.0 / self.rate
+        return 1.0 / self.rate
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,7 @@ class ProcessSpec:
         for endpoint in self.connect:
             out += ["--connect", endpoint]
         c = self.clock
-        out += ["--lockstep", "--deadline", repr(c.deadline)] if c.lockstep else ["--rate", repr(c.rate)]
+        out += ["--rate", repr(c.rate)] + (["--lockstep", "--deadline", repr(c.deadline)] if c.lockstep else [])
         out += realtime.argv(self.rt_priority)
         if self.user:
             out += ["--user", self.user]

@@ -45,6 +45,9 @@ def track(
     ] = None,
     json_out: Annotated[Path | None, output_option("--json", help="Write every sample and the summary here.")] = None,
     swarm: Annotated[bool, typer.Option(help="Run as real processes (arph up, 60 ms ticks, real time).")] = False,
+    lockstep: Annotated[
+        bool, typer.Option(help="--swarm: each 60 ms tick waits for every agent's answer instead of the clock.")
+    ] = False,
     seed: Annotated[int, seed_option("Seed of the agents' random choices.")] = 0,
     shift: Annotated[
         str | None, typer.Option(help="Another line: the target's move per step, 'DX,DY,DZ' in cm (our frame, z up).")
@@ -56,6 +59,8 @@ def track(
             raise ValueError(f"unknown scenario {scenario!r}; valid: {', '.join(SCENARIOS)}")
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+        if lockstep and not swarm:
+            raise ValueError("--lockstep is a clock of the swarm: give --swarm too")
         if swarm and method != "msma":
             raise ValueError("--swarm runs the MSMA agents; MIM is a central controller (batch only)")
         body = load_mobile("mobile-manus")
@@ -65,14 +70,14 @@ def track(
         raise fail(str(exc)) from None
     if swarm:
         try:
-            result = run_track_swarm(body, locked, step, seed=seed)
+            result = run_track_swarm(body, locked, step, seed=seed, lockstep=lockstep)
         except (RuntimeError, TimeoutError) as exc:  # the swarm would not start, or died
             raise fail(str(exc), code=1) from None
     else:
         result = run_track(body, method, locked, seed=seed, shift=step)
     summary = result.summary()
     names = {body.joints[j]: round(float(np.degrees(a)), 3) for j, a in locked.items()}
-    where = "processes" if swarm else "batch"
+    where = ("processes, lockstep" if lockstep else "processes") if swarm else "batch"
     table = Table(title=f"track {scenario}: {method} ({where}), broken {names or 'none'}, {STEPS} steps of 60 ms")
     for col in ("figure", "ours", "paper"):
         table.add_column(col)

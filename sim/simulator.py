@@ -13,7 +13,8 @@ applied once; a joint whose agent went silent does not move.  A command for a ti
 (or far in the past) is dropped and counted.
 
 The simulator owns the goal's timeline: a goal put on ``goal`` by anyone is adopted at
-the next tick with a new sequence number, and the ``goal`` queryable answers with the
+the next tick (one put with ``since`` ahead of it at that tick: a trajectory put in advance takes effect
+tick by tick, however late its sender runs, until a goal due at once overrides it) with a new sequence number, and the ``goal`` queryable answers with the
 goal in effect, its sequence number and the tick it started (``Goal.seq``/``since``),
 so every agent starts the episode on the same tick.
 
@@ -48,7 +49,7 @@ from arph.sim.robots import load_robot
 from arph.sim.scene import SceneError
 from arph.sim.world import Resume, World
 
-PENDING_GOALS = 64  # goals put within one tick that are kept (the newest); a flood of them costs no memory
+PENDING_GOALS = 1024  # goals put and not yet in effect that are kept (the newest): a flood costs no memory
 
 
 class Simulator:
@@ -63,7 +64,7 @@ class Simulator:
         self.answering = arm.joints + ((keys.BASE,) if body is not None else ())  # who commands: the inbox's slots
         self.inbox = Inbox(arm.n, base=body is not None)
         self.alive: set[int] = set()
-        self.pending_goals: list[tuple[np.ndarray, bool]] = []
+        self.pending_goals: list[tuple[int, np.ndarray, bool, tuple]] = []  # (due tick, p, follow, quat), as put
         self.lock = threading.Lock()  # the world, between the bus's callbacks and the tick
         self.rate = RateMeter()
         self.clock: Lockstep | RealTime | None = None
@@ -113,8 +114,10 @@ class Simulator:
             self.node.drops.count(key, str(exc))
             return
         with self.lock:
+            if g.since <= self.world.tick + 1:  # due at the next tick: it overrides a trajectory put ahead
+                self.pending_goals = [held for held in self.pending_goals if held[0] <= self.world.tick + 1]
             del self.pending_goals[: -PENDING_GOALS]  # a flood keeps the newest
-            self.pending_goals.append((np.array(p), g.follow, quat))
+            self.pending_goals.append((g.since, np.array(p), g.follow, quat))
 
     def on_alive(self, name: str, alive: bool) -> None:
         if name in self.answering:
@@ -145,13 +148,19 @@ class Simulator:
         with self.lock:
             self.world.step(dq, vw)
 
+    def _adopt_goals(self, tick: int) -> None:
+        """Put the goals due at ``tick`` in effect, earliest due first (as put among equals); keep the rest."""
+        due = sorted((g for g in self.pending_goals if g[0] <= tick), key=lambda g: g[0])
+        for _, p, follow, quat in due:
+            self.world.set_goal(p, follow, quat)
+        self.pending_goals = [g for g in self.pending_goals if g[0] > tick]
+
     def publish(self) -> int:
         """Publish the tick the world is at; its number."""
         w = self.world
         with self.lock:
-            for p, follow, quat in self.pending_goals:
-                w.set_goal(p, follow, quat)
-            self.pending_goals.clear()
+            if self.pending_goals:
+                self._adopt_goals(w.tick)
             k, g = w.tick, w.goal_seq
             enc, ee, quat = w.reading()
             goal_quat = w.goal_orientation()

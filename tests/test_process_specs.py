@@ -25,7 +25,7 @@ def test_what_is_written_is_what_is_read(spec):
 
 def test_the_tick_period_is_derived_once():
     assert Clock(rate=250.0).dt == pytest.approx(0.004)
-    assert Clock(rate=250.0, lockstep=True).dt == 0.01  # a lockstep tick stands for the swarm's 100 Hz tick
+    assert Clock(rate=250.0, lockstep=True).dt == pytest.approx(0.004)  # lockstep: paced by the agents, same world time
 
 
 def test_the_password_never_travels_in_argv(monkeypatch):
