@@ -5,7 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from arph.cli.app import app
-from arph.cli.trajectory import line_points
+from arph.cli.trajectory import due_ticks, line_points
 
 runner = CliRunner()
 NOWHERE = ["--connect", "tcp/127.0.0.1:1"]
@@ -18,6 +18,12 @@ def test_line_points_cover_the_line_at_the_speed():
     assert np.allclose(p[-1], start + delta)
     steps = np.linalg.norm(np.diff(np.vstack([start, p]), axis=0), axis=1)
     assert np.allclose(steps, 0.1 / 20)
+
+
+def test_points_fall_due_on_the_simulators_ticks_at_the_rate():
+    assert due_ticks(4, rate=50, tick_rate=100).tolist() == [2, 4, 6, 8]  # a point every other tick
+    assert due_ticks(3, rate=100, tick_rate=16.67).tolist() == [1, 1, 1]  # faster than the clock: the latest counts
+    assert due_ticks(2, rate=20, tick_rate=100).tolist() == [5, 10]
 
 
 @pytest.mark.parametrize(
