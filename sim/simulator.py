@@ -12,11 +12,12 @@ The clock (``sim/clocks.py``) decides when the next tick starts: real time at ``
 applied once; a joint whose agent went silent does not move.  A command for a tick never published
 (or far in the past) is dropped and counted.
 
-The simulator owns the goal's timeline: a goal put on ``goal`` by anyone is adopted at
-the next tick (one put with ``since`` ahead of it at that tick: a trajectory put in advance takes effect
-tick by tick, however late its sender runs, until a goal due at once overrides it) with a new sequence number, and the ``goal`` queryable answers with the
-goal in effect, its sequence number and the tick it started (``Goal.seq``/``since``),
-so every agent starts the episode on the same tick.
+The simulator owns the goal's timeline: a goal put on ``goal`` by anyone is adopted at the next
+tick with a new sequence number, and the ``goal`` queryable answers with the goal in effect, its
+sequence number and the tick it started (``Goal.seq``/``since``), so every agent starts the episode
+on the same tick.  A goal put with ``since`` later than the next tick is held until that tick: a
+trajectory put in advance takes effect tick by tick however late its sender runs, until a goal due
+at once overrides it.
 
 A mobile arm lives in ``--scene`` (default the empty room: its floor), starting at ``--start`` or the scene's
 start pose; the world stops what would run into something and counts it (``State.collisions``), and a goal the
