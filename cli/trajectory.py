@@ -120,15 +120,16 @@ def line(
 
         def on_pose(sample) -> None:
             m = decode_or_drop(EePose, sample.payload.to_bytes(), drops, str(sample.key_expr))
-            if m is not None and len(m.goal) == len(m.p):
-                error = float(np.linalg.norm(np.subtract(m.p, m.goal)))
-                with ticked:
-                    if window[0] < m.tick <= window[1]:
-                        moving.add(error)
-                    elif m.tick > window[1]:
-                        final[:] = [error]
-                    now[0] = max(now[0], m.tick)
-                    ticked.notify_all()
+            if m is None:
+                return
+            error = float(np.linalg.norm(np.subtract(m.p, m.goal))) if len(m.goal) == len(m.p) else None
+            with ticked:
+                if error is not None and window[0] < m.tick <= window[1]:
+                    moving.add(error)
+                elif error is not None and m.tick > window[1]:
+                    final[:] = [error]
+                now[0] = max(now[0], m.tick)
+                ticked.notify_all()
 
         def wait_tick(tick: int) -> None:
             """Until the simulator is at ``tick`` (or stopped); SwarmError when its ticks stop coming."""

@@ -16,10 +16,15 @@ runner = CliRunner()
 
 def test_the_arm_follows_a_line(swarm_factory):
     swarm = swarm_factory("--mode", "model", "--rate", "100")
+    # a swarm that never had a goal: the line starts where the arm stands
+    start = np.array(swarm.wait_until(lambda s: s["ee"] is not None, 30, "the end effector")["ee"])
+    where = ["--connect", swarm.endpoint, "--swarm", swarm.name]
+    first = runner.invoke(app, ["track", "line", "-0.05", "0", "--speed", "0.05", *where])
+    assert first.exit_code == 0, first.output
+    assert np.allclose(swarm.status()["goal"], start + [-0.05, 0.0], atol=1e-9)
     swarm.reach([0.5, 0.3])
     before = swarm.status()["agents"]
-    result = runner.invoke(app, ["track", "line", "-0.2", "0.1", "--speed", "0.05", "--connect", swarm.endpoint,
-                                 "--swarm", swarm.name])  # fmt: skip
+    result = runner.invoke(app, ["track", "line", "-0.2", "0.1", "--speed", "0.05", *where])
     assert result.exit_code == 0, result.output
     figures = re.search(r"max ([\d.]+) mm, rms ([\d.]+) mm .*after\s+the\s+end: ([\d.]+) mm", result.output, re.S)
     assert figures, result.output
