@@ -212,7 +212,8 @@ def status(sup: Supervisor, args: dict) -> dict:
             })  # fmt: skip
         live = sup.simulator.watch.state is State.RUNNING and sup.sim is not None
         sim = sup.sim if live else None  # a dead simulator's last end effector is not where the arm is
-        goal = list(sim.goal) if sim is not None and sim.goal is not None else sup.goal
+        put = sup.goal if sim is None or sup.goal_due <= sim.tick else None  # a goal put ahead is not in effect yet
+        goal = list(sim.goal) if sim is not None and sim.goal is not None else put
         ee = None if sim is None else list(sim.ee)
         dist = None if goal is None or ee is None else float(np.linalg.norm(np.subtract(ee, goal)))
         alarms = [alarm(c) for c in sup._managed() if c.watch.state is State.GAVE_UP]

@@ -48,7 +48,7 @@ def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int, lead: int
         m = decode_or_drop(State, sample.payload.to_bytes(), drops, str(sample.key_expr))
         if m is None or done.is_set():
             return
-        states.setdefault(m.tick, m)
+        states[m.tick] = m
         seen["last"] = m.tick
         if not first.is_set():
             seen["first"] = m.tick
@@ -78,7 +78,8 @@ def _follow(client: Client, swarm: str, shift: np.ndarray, steps: int, lead: int
         raise RuntimeError(f"{len(missing)} ticks' state samples were lost (first: {missing[0]})")
     late = [j for j, p in enumerate(targets) if not np.array_equal(states[s + j].goal, p)]
     if late:
-        raise RuntimeError(f"{len(late)} of the line's targets were not in effect on their tick (first: step {late[0]})")
+        raise RuntimeError(f"{len(late)} of the line's targets were not in effect on their tick "
+                           f"(first: step {late[0]})")
     rows = [states[s + k + 1] for k in range(1, steps + 1)]
     base = np.array([r.base for r in rows])
     moved = np.diff(np.vstack([base[:1], base])[:, :2], axis=0)

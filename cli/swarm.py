@@ -53,7 +53,9 @@ def register(app: typer.Typer) -> None:
         base: Base = None,
         tip: Tip = None,
         mode: Annotated[str, typer.Option(help="Sensing mode: model | blind.")] = "model",
-        rate: Annotated[float, typer.Option(help="Tick rate, Hz: real time ticks at it; a lockstep tick stands for 1/rate s.")] = 100.0,
+        rate: Annotated[
+            float, typer.Option(help="Tick rate, Hz: real time ticks at it; a lockstep tick stands for 1/rate s.")
+        ] = 100.0,
         lockstep: Annotated[bool, typer.Option(help="Tick when every live agent answered (or a deadline).")] = False,
         deadline: Annotated[float, typer.Option(help="Lockstep: seconds to wait for a late agent.")] = 0.05,
         listen: Annotated[str, typer.Option(help="Endpoint the embedded router listens on.")] = DEFAULT_ENDPOINT,

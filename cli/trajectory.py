@@ -149,7 +149,8 @@ def line(
             with ticked:
                 window[:] = [s0, s0 + int(due[-1])]
             goal.put(encode(Goal(p=tuple(start), since=s0)))
-            console.print(f"line {delta.tolist()} m at {speed:g} m/s: {len(points)} goals over {len(points) / rate:.1f} s")
+            over = len(points) / rate
+            console.print(f"line {delta.tolist()} m at {speed:g} m/s: {len(points)} goals over {over:.1f} s")
             for p, k in zip(points, due, strict=True):
                 wait_tick(s0 + k - lead)
                 if stop.is_set():
@@ -167,4 +168,3 @@ def line(
         f"tracking error while moving: max {moving.max * 1e3:.2f} mm, rms {moving.rms() * 1e3:.2f} mm "
         f"({moving.n} samples); {SETTLE_S:g} s after the end: {f'{final[0] * 1e3:.2f} mm' if final else '-'}"
     )
-

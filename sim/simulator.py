@@ -115,8 +115,9 @@ class Simulator:
             self.node.drops.count(key, str(exc))
             return
         with self.lock:
-            if g.since <= self.world.tick + 1:  # due at the next tick: it overrides a trajectory put ahead
-                self.pending_goals = [held for held in self.pending_goals if held[0] <= self.world.tick + 1]
+            due = self.world.tick + 1  # the next tick published
+            if g.since <= due:  # due at once: it overrides a trajectory put ahead
+                self.pending_goals = [held for held in self.pending_goals if held[0] <= due]
             del self.pending_goals[: -PENDING_GOALS]  # a flood keeps the newest
             self.pending_goals.append((g.since, np.array(p), g.follow, quat))
 
