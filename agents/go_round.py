@@ -5,7 +5,7 @@ on, and no motion toward the goal is clear) and the gripper makes no progress ei
 priority for ``patience`` ticks (the arm may reach the goal from here, as over a table's edge); with the goal within the
 arm's reach it then turns to face the nearest surface squarely (a corner, not the front, met a table's edge: the arm's
 foot comes nearer square on) and drives up to it, and the arm has its turn again; then it goes round the
-obstacle (at once where an echo close ahead stands well short of the goal: it is in the way), keeping it on one side at ``follow_m`` as its side sensors read it (the side the goal lies to, or the
+obstacle (at once where an echo close ahead stands well short of a goal that lies ahead: it is in the way), keeping it on one side at ``follow_m`` as its side sensors read it (the side the goal lies to, or the
 more open one), turning away from what comes up ahead and round the obstacle's end where the side reads open.  It
 leaves the obstacle once the goal is nearer than where it was stopped and the belt reads the way toward it free:
 a bug algorithm, with only the belt to feel the obstacle.  Wedged (it wants to turn, and a corner against what it
@@ -31,6 +31,7 @@ class RoundParams:
     gain: float = 1.5  # ... turning this many rad/s per metre off it
     front_m: float = 0.55  # an echo this close ahead: turn away from it (going round, or where the goal lies ...
     beyond_m: float = 1.0  # ... this much farther: the obstacle is in the way, not what the arm reaches over)
+    ahead_deg: float = 90.0  # ... of a goal within this of the heading (one behind is turned to, not gone round for)
     lost_m: float = 1.0  # the side reads beyond this: the obstacle's end, turn round it
     free_m: float = 1.2  # the way toward the goal is free where the sensor facing it reads beyond this (or the goal)
     leave_m: float = 0.1  # ... and the goal is this much nearer than where the platform was stopped
@@ -97,7 +98,9 @@ class GoRound(StateArrays):
         self.least = np.where(held_back, np.where(progress | (self.held == 0), gap, self.least), np.inf)
         self.held = np.where(held_back, np.where(progress, 1, self.held + 1), 0)
         ahead = belt[:, self._front].min(axis=1)
+        # in the way only of a goal ahead: with the goal behind, the approach turns from the echo to face it
         in_way = approach & (self.side == 0) & (ahead < p.front_m) & (dist - ahead > p.beyond_m)
+        in_way &= np.abs(bearing) < np.radians(p.ahead_deg)
         start = (self.held >= p.patience) | in_way
         # Held back with the goal within the arm's reach beyond the obstacle (a table's edge): first face the
         # obstacle squarely, so the platform's front, not a corner, meets it and the arm's foot comes nearest.

@@ -203,6 +203,18 @@ def test_going_round_starts_only_when_held_back_without_progress():
     assert going.all()
 
 
+@pytest.mark.parametrize("bearing_deg, goes", [(0.0, True), (60.0, True), (120.0, False), (-170.0, False)])
+def test_an_echo_close_ahead_is_in_the_way_only_of_a_goal_ahead(bearing_deg, goes):
+    """A wall 0.4 m ahead, the goal 3 m off: going round starts at once toward a goal ahead; with the goal behind,
+    the wall is not in its way (the approach turns to face the goal; going round it would lead off along the wall)."""
+    rule = GoRound(BODY, 0.01)
+    belt = np.full((1, BODY.belt.count), 3.0)
+    belt[0, np.abs(BODY.belt.angles()) < math.radians(45)] = 0.4
+    going, *_ = rule.step(belt, np.full(1, math.radians(bearing_deg)), np.full(1, 3.0), np.full(1, 2.0),
+                          np.full(1, 0.3), np.full(1, 0.3), np.ones(1, bool))  # fmt: skip
+    assert bool(going[0]) is goes
+
+
 def test_bench_room_keeps_its_json_contract(tmp_path):
     out = tmp_path / "room.json"
     result = CliRunner().invoke(full(), ["bench", "room", "--scene", "room-table", "--episodes", "2", "--max-seconds", "2",
