@@ -10,6 +10,7 @@ import numpy as np
 
 from arph.agents.policy import Observation
 from arph.sim.arm import clip
+from arph.sim.mobile import bearing
 
 
 class Foresight:
@@ -63,19 +64,22 @@ class Foresight:
         return self.follows
 
     def _turning_to_far_goal(self, obs: Observation, still: np.ndarray) -> np.ndarray:
-        """(B,) the base turns in place (its command this tick, else its motion) with a ``still`` goal farther than
-        ``wait_m`` from the arm's foot: the platform is bringing a goal from abeam or behind round to its front.  A
-        joint that chased it now would swing the arm round (or over the shoulder) after a goal the turn brings back,
-        and end pinned at a limit on its far side; waiting, it reaches once the platform drives (``agents/msma.py``).
-        A moving goal is tracked through the turn as ever; and in a room an arm within twice its margin of something
-        (the clearance the simulator publishes) does not wait: the turn would sweep it in."""
+        """(B,) the base turns (its command this tick, else its motion) in place, or toward a goal more than
+        ``abeam_deg`` off its heading, with a ``still`` goal farther than ``wait_m`` from the arm's foot: the platform
+        is bringing a goal from abeam or behind round to its front.  A joint that chased it now would swing the arm
+        round (or over the shoulder) after a goal the turn brings back, and end pinned at a limit on its far side;
+        waiting, it reaches once the platform drives toward it (``agents/msma.py``).  A moving goal is tracked
+        through the turn as ever; and in a room an arm within twice its margin of something (the clearance the
+        simulator publishes) does not wait: the turn would sweep it in."""
         drive = obs.base_cmd if obs.base_cmd is not None else obs.vw
         if drive is None or obs.base is None:
             return np.zeros(len(obs.goal), dtype=bool)
-        in_place = (np.abs(drive[:, 0]) < 1e-3) & (np.abs(drive[:, 1]) > 1e-3) & still
+        turning = (np.abs(drive[:, 1]) > 1e-3) & still
         if obs.clearance is not None:
-            in_place &= obs.clearance > 2 * self.params.clear_m
-        if not in_place.any():  # most ticks: no forward kinematics to look for a goal the turn brings round
-            return in_place
+            turning &= obs.clearance > 2 * self.params.clear_m
+        if not turning.any():  # most ticks: no forward kinematics to look for a goal the turn brings round
+            return turning
+        abeam = np.abs(bearing(obs.goal, obs.base)) > np.radians(self.params.abeam_deg)
         foot = self.body.points(obs.q, obs.base)[:, 0]
-        return in_place & (np.linalg.norm(obs.goal[:, :3] - foot, axis=-1) > self.params.wait_m)
+        far = np.linalg.norm(obs.goal[:, :3] - foot, axis=-1) > self.params.wait_m
+        return turning & ((np.abs(drive[:, 0]) < 1e-3) | abeam) & far

@@ -35,7 +35,8 @@ class MsmaParams:
     closing: float = 0.01  # blind mode: a descent below this share of the distance it began at is closing in
     stopped_ticks: int = 3  # model mode: a goal that moved, then stood still this long, has stopped (less: a late goal)
     clear_m: float = 0.02  # in a room: the margin every link keeps from everything (agents/clearance.py)
-    wait_m: float = 0.45  # mobile arms: a still goal farther than this from the arm's foot waits out a turn in place
+    wait_m: float = 0.45  # mobile arms: a still goal farther than this from the arm's foot waits out a turn in place ...
+    abeam_deg: float = 60.0  # ... or a turn toward it while it lies more than this off the heading
     # model mode, planar arm on a fixed base, position goals: my trial is judged as if the nearest joint before mine seen
     # to move turned the chain beyond it towards the goal, by up to this many ticks of its speed (0: judged as it is)
     aim: float = 30.0

@@ -10,7 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from arph.agents.base import BaseAgent
+from arph.agents.msma import MsmaParams
 from arph.agents.policy import Observation
+from arph.agents.team import msma_team
 from arph.bench.room import run_room
 from arph.bench.track import run_goal
 from arph.bus.messages import BaseCommand, Command
@@ -159,3 +161,22 @@ def test_the_plane_is_turned_onto_a_goal_near_the_foot_without_spinning(folded_d
 
     assert abs(across(goal[0]) - across(BODY.fk(q, base)[0])) < 1e-3
     assert np.all(vw == 0.0)
+
+
+@pytest.mark.parametrize(("bearing_deg", "waits"), [(120.0, True), (-80.0, True), (20.0, False)])
+def test_the_arm_waits_out_a_turn_toward_a_far_goal_abeam_even_while_the_platform_drives(bearing_deg, waits):
+    """The platform turning toward a still goal 3 m off and more than 60° off its heading brings it round to its
+    front: the model agents hold their joints (a joint chasing it would swing round to a limit after a goal the
+    turn brings back), whether the platform drives as it turns or not; toward a goal ahead the arm reaches."""
+    arm = BODY.arm
+    team = msma_team(arm, "model", 0.01, MsmaParams(), body=BODY)
+    team.reset(1)
+    q, base = BODY.home()
+    a = base[2] + np.radians(bearing_deg)
+    goal = np.array([[base[0] + 3.0 * np.cos(a), base[1] + 3.0 * np.sin(a), 0.7]])
+    moved = []
+    for tick in range(5):
+        obs = Observation(goal=goal, episode=np.zeros(1, int), tick=np.array([tick]), ee=BODY.fk(q, base)[None],
+                          q=q[None], base=base[None], vw=np.array([[0.2, 0.4]]), base_cmd=np.array([[0.2, 0.4]]))  # fmt: skip
+        moved.append(np.abs(team.act(obs)[0]).max())
+    assert (max(moved) == 0.0) == waits
