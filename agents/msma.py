@@ -336,6 +336,8 @@ class ModelJointAgent(Foresight, JointAgent):
         if stopped.any():
             self.step = np.where(stopped, np.maximum(self.step, self.params.step0 * self.max_step), self.step)
         tracking = moved.any()  # the centre needs its own trial only where the goal moved
+        if tracking:
+            self._leave_exploration(moved)
         center, up, down, d0, d_plus, d_minus, d_center, d_explore = self._trials(obs, qj, moved, moved_ep, tracking)
         move, better, side = self._choose(obs, qj, center, up, down, d_plus, d_minus, d_center)
         self._rprop(center, side, better, moved, tracking)
@@ -348,6 +350,17 @@ class ModelJointAgent(Foresight, JointAgent):
         move = np.where(hold, 0.0, move)
         self.velocity = move
         return move
+
+    def _leave_exploration(self, moved: np.ndarray) -> None:
+        """A goal that moves is a new task: an exploration under way (its set-point drawn for the still goal the team
+        was stuck on) ends where the goal moved, and I take the moving goal up from where my joint is, at rest with a
+        fresh step.  Carried on, it swung the arm about through the whole of a line that followed a stall."""
+        left = moved & (self.target == self.target)
+        if left.any():
+            self.target = np.where(left, np.nan, self.target)
+            self.velocity = np.where(left, 0.0, self.velocity)
+            self.step = np.where(left, self.params.step0 * self.max_step, self.step)
+            self.mark = np.where(left, np.inf, self.mark)
 
     def _trials(self, obs: Observation, qj, moved, moved_ep, tracking: bool) -> tuple[np.ndarray, ...]:
         """The distances where I am, a step either side of where keeping going puts me (the centre), and

@@ -161,6 +161,8 @@ class ScalarModelAgent:
         self.unmoved = 0 if moved else self.unmoved + 1
         if self.unmoved == p.stopped_ticks:  # the goal stopped (_decide): my step starts afresh
             self.step = max(self.step, p.step0 * ms)
+        if moved and not math.isnan(self.target):  # a moving goal ends an exploration (_leave_exploration)
+            self.target, self.velocity, self.step, self.mark = NAN, 0.0, p.step0 * ms, INF
         # trials (ModelJointAgent._trials); the others ahead (_others_ahead): their last motion kept while the goal moves
         prev = row if self.q_prev is None or len(self.q_prev) != len(row) else self.q_prev
         self.q_prev = row

@@ -8,6 +8,7 @@ agent's at B = 1, not close: the lockstep swarm must give the batch harness's ti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -33,10 +34,11 @@ TWINS = {
 }
 
 
-def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False, mode="model"):
+def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False, mode="model", moving_from=0, goal=None):
     """Run a batch team and a scalar team side by side on one arm, the model team reading the blackboard, the blind
     one the end effector; every step and state must agree.  ``floats``: the scalar team reads the arm as an agent
-    process of a planar arm does, as floats from its file (no numpy)."""
+    process of a planar arm does, as floats from its file (no numpy).  ``moving``: the goal moves from tick
+    ``moving_from`` on (two ticks of three); ``goal``: this one instead of a drawn (reachable) one."""
     twin, shown, state = TWINS[mode]
     joints = arm.positions()
     batch = {j: agent_for(arm, j, mode, DT, params) for j in joints}
@@ -45,13 +47,14 @@ def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False,
     for j in joints:
         batch[j].reset(1)
     q = arm.clip(rng.uniform(arm.lower, arm.upper))
-    goal = arm.fk(arm.clip(rng.uniform(arm.lower, arm.upper)))
+    drawn = arm.fk(arm.clip(rng.uniform(arm.lower, arm.upper)))
+    goal = drawn if goal is None else np.asarray(goal, dtype=float)
     episode = int(rng.integers(1, 2**31))
     mask = np.isin(np.arange(arm.n), list(locked))
     velocity = rng.normal(0, 0.002, arm.dim)
-    counts = {"explored": 0, "held": 0, "homed": 0}
+    counts = {"explored": 0, "held": 0, "homed": 0, "explored_still": 0, "exploring_moved": 0}
     for tick in range(ticks):
-        if moving and tick % 3:
+        if moving and tick >= moving_from and tick % 3:
             goal = goal + velocity
         ee = arm.fk(q)
         obs = Observation(goal=goal[None], episode=np.array([episode]), tick=np.array([tick]),
@@ -67,6 +70,10 @@ def _episode(arm, params, rng, ticks=400, locked=(), moving=False, floats=False,
                 assert mine == theirs or (np.isnan(mine) and np.isnan(theirs)), f"joint {j} tick {tick}: {name}"
             dq[j] = got
         counts["held"] += not dq.any()
+        if tick == moving_from - 1:
+            counts["explored_still"] = max(a.explored for a in scalar.values())
+        if moving and tick >= moving_from and tick % 3:  # the goal moved this tick
+            counts["exploring_moved"] += sum(not math.isnan(getattr(a, "target", math.nan)) for a in scalar.values())
         q = advance(arm, q, dq, DT, mask, q.copy())
     counts["explored"] = max(a.explored for a in scalar.values())
     counts["homed"] = sum(math.isfinite(getattr(a, "pos", math.nan)) for a in scalar.values())
@@ -93,6 +100,22 @@ def test_scalar_equals_batch_through_exploration_and_spent_budget():
 @pytest.mark.parametrize("seed", range(3))
 def test_scalar_equals_batch_tracking_a_moving_goal(seed):
     _episode(load_arm("planar5"), MsmaParams(seed=seed), np.random.default_rng(200 + seed), moving=True)
+
+
+def test_a_goal_that_starts_moving_ends_an_exploration_in_scalar_and_batch_alike():
+    """Stuck on a still goal the team explores; once the goal moves, no exploration is under way on a tick it moved
+    (the set-point was drawn for the still goal), and the twin still equals the batch agent every tick.  Trials are
+    judged as they are (``aim`` 0): an aimed trial's ``np.arctan2`` differs from ``math.atan2`` by an ulp on AVX-512
+    CPUs, now and then (benchmarks/README.md, "A moving goal ends an exploration"), which is not what this test is of."""
+    rng = np.random.default_rng(300)
+    seen = {"explored_still": 0, "exploring_moved": 0}
+    params = dataclasses.replace(BRANCHY, aim=0.0)
+    for k in range(6):
+        counts = _episode(load_arm("planar5"), params, rng, ticks=300, moving=True, moving_from=120 + 7 * k,
+                          goal=(1.2 + 0.05 * k, 0.3))  # beyond the arm's 1 m: the team is stuck, and explores
+        seen = {key: seen[key] + counts[key] for key in seen}
+    assert seen["explored_still"] > 0  # explorations were under way when the goal set off
+    assert seen["exploring_moved"] == 0
 
 
 @pytest.mark.parametrize("seed", range(2))
