@@ -79,6 +79,7 @@ from arph.agents.clearance import KeepClear, within
 from arph.agents.params import UNSEEN, MsmaParams
 from arph.agents.policy import Observation, StateArrays
 from arph.sim import pose
+from arph.sim.arctan import atan2_of
 from arph.sim.arm import Arm, clip
 from arph.sim.kinematics import distance, distance_of
 
@@ -281,7 +282,7 @@ class ModelJointAgent(Foresight, JointAgent):
         below, above = self.arm.lower[k] - qk, self.arm.upper[k] - qk
         wx, wy = gx - px, gy - py
         rx, ry = x - px, y - py
-        want = np.arctan2(rx * wy - ry * wx, rx * wx + ry * wy)
+        want = atan2_of(rx * wy - ry * wx, rx * wx + ry * wy)  # the scalar twin's atan2, bit for bit (sim/arctan.py)
         turn = np.where(pivot >= 0, np.minimum(np.maximum(want, np.maximum(below, -reach)), np.minimum(above, reach)), 0.0)
         c, s = np.cos(turn), np.sin(turn)
         ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy

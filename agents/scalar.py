@@ -21,6 +21,7 @@ from collections.abc import Sequence
 
 from arph.agents import chance_one
 from arph.agents.params import UNSEEN, MsmaParams
+from arph.sim.arctan import atan2
 
 INF, NAN = math.inf, math.nan
 
@@ -130,7 +131,7 @@ class ScalarModelAgent:
 
         def aimed(xy: Sequence[float]) -> float:
             rx, ry = xy[0] - px, xy[1] - py
-            want = math.atan2(rx * wy - ry * wx, rx * wx + ry * wy)
+            want = atan2(rx * wy - ry * wx, rx * wx + ry * wy)  # not math.atan2: the batch's, bit for bit
             turn = min(max(want, max(below, -reach)), min(above, reach)) if pivot >= 0 else 0.0
             c, s = math.cos(turn), math.sin(turn)
             ax, ay = px + c * rx - s * ry - gx, py + s * rx + c * ry - gy

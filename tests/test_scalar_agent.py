@@ -8,7 +8,6 @@ agent's at B = 1, not close: the lockstep swarm must give the batch harness's ti
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -88,6 +87,14 @@ def test_scalar_equals_batch_planar(seed, floats):
     _episode(load_arm("planar5"), MsmaParams(seed=seed), rng, locked=locked, floats=floats)
 
 
+def test_scalar_equals_batch_where_numpy_arctan2_parted_them():
+    """These draws' third episode parted the twins (tick 50, joint3, in the 12th digit) when the aimed trial took
+    ``np.arctan2`` and the twin ``math.atan2``; both now take ``sim/arctan.py``'s (``_episode`` checks every tick)."""
+    rng = np.random.default_rng(300)
+    for _ in range(3):
+        _episode(load_arm("planar5"), BRANCHY, rng, ticks=400, locked=(1, 3))
+
+
 def test_scalar_equals_batch_through_exploration_and_spent_budget():
     rng = np.random.default_rng(100)
     seen = {"explored": 0, "held": 0}
@@ -104,14 +111,11 @@ def test_scalar_equals_batch_tracking_a_moving_goal(seed):
 
 def test_a_goal_that_starts_moving_ends_an_exploration_in_scalar_and_batch_alike():
     """Stuck on a still goal the team explores; once the goal moves, no exploration is under way on a tick it moved
-    (the set-point was drawn for the still goal), and the twin still equals the batch agent every tick.  Trials are
-    judged as they are (``aim`` 0): an aimed trial's ``np.arctan2`` differs from ``math.atan2`` by an ulp on AVX-512
-    CPUs, now and then (benchmarks/README.md, "A moving goal ends an exploration"), which is not what this test is of."""
+    (the set-point was drawn for the still goal), and the twin still equals the batch agent every tick."""
     rng = np.random.default_rng(300)
     seen = {"explored_still": 0, "exploring_moved": 0}
-    params = dataclasses.replace(BRANCHY, aim=0.0)
     for k in range(6):
-        counts = _episode(load_arm("planar5"), params, rng, ticks=300, moving=True, moving_from=120 + 7 * k,
+        counts = _episode(load_arm("planar5"), BRANCHY, rng, ticks=300, moving=True, moving_from=120 + 7 * k,
                           goal=(1.2 + 0.05 * k, 0.3))  # beyond the arm's 1 m: the team is stuck, and explores
         seen = {key: seen[key] + counts[key] for key in seen}
     assert seen["explored_still"] > 0  # explorations were under way when the goal set off
