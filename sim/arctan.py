@@ -4,8 +4,8 @@ A model agent's aimed trial takes an angle (``agents/msma.py``, ``ModelJointAgen
 same angle in floats (``agents/scalar.py``), and the two must agree bit for bit.  ``np.arctan2`` does not always agree
 with ``math.atan2``: on CPUs with AVX-512 numpy's vectorised arctan2 differs from the C library's by an ulp now and
 then.  Addition, multiplication, division and comparison are correctly rounded in numpy and in Python alike, so the
-angle is computed here from them only, in the same order for both: Cephes' ``atan`` (range reduction to
-|x| <= tan(pi/8)-ish, a rational approximation, within a couple of ulps of the true value) and its quadrant rule.
+angle is computed here from them only, in the same order for both: Cephes' ``atan`` (the argument reduced to
+|x| <= 0.66, a rational approximation, within a couple of ulps of the true value) and its quadrant rule.
 No numpy at import: an agent process of a planar arm runs without it.
 """
 

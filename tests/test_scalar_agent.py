@@ -88,8 +88,9 @@ def test_scalar_equals_batch_planar(seed, floats):
 
 
 def test_scalar_equals_batch_where_numpy_arctan2_parted_them():
-    """These draws' third episode parted the twins (tick 50, joint3, in the 12th digit) when the aimed trial took
-    ``np.arctan2`` and the twin ``math.atan2``; both now take ``sim/arctan.py``'s (``_episode`` checks every tick)."""
+    """These draws' third episode parted the twins (tick 50, joint3, in the 12th digit) on an AVX-512 CPU when the
+    aimed trial took ``np.arctan2`` and the twin ``math.atan2``; both now take ``sim/arctan.py``'s (``_episode`` checks
+    every tick).  Elsewhere the two atan2 may agree, and the test then passes either way."""
     rng = np.random.default_rng(300)
     for _ in range(3):
         _episode(load_arm("planar5"), BRANCHY, rng, ticks=400, locked=(1, 3))
